@@ -16,7 +16,7 @@ from .kernel import KERNEL
 import numpy as np
 
 from .integrate import damped
-from .laws import LI_DAMPING, LI_NORMAL, LP_DAMP, pair_force
+from .laws import LI_DAMPING, LI_NORMAL, LI_ROLLING, LP_DAMP, pair_force
 from .neighbours import build_pairs, by_second, carry_history
 from .walls import servo, wall_contact
 
@@ -24,19 +24,51 @@ from .walls import servo, wall_contact
 OK, BLOWUP_OVERLAP, BLOWUP_NONFINITE = 0, 1, 2
 
 
+@numba.njit(**KERNEL, inline="always")
+def _select(k0, k1, pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, tk):
+    """Write to tk[k0:] the pairs k in [k0, k1) that need the contact law (overlapping or bonded)
+    and return how many. The others get zero history, force and flags, all without a branch:
+    which pairs touch is close to random, so a branch per pair would be mispredicted often, and
+    the law then runs on a list of pairs that all touch."""
+    cnt = 0
+    for k in range(k0, k1):
+        j = pj[k]
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        dz = pos[j, 2] - pos[i, 2]
+        rs = radius[i] + radius[j]
+        t = (dx * dx + dy * dy + dz * dz < rs * rs) | (hb[k] != 0)
+        keep = 1.0 if t else 0.0
+        hs[k, 0] *= keep
+        hs[k, 1] *= keep
+        hs[k, 2] *= keep
+        if rolling:
+            hr[k, 0] *= keep
+            hr[k, 1] *= keep
+            hr[k, 2] *= keep
+        touch[k] = 0
+        slide[k] = 0
+        fnk[k] = 0.0
+        tk[k0 + cnt] = k
+        cnt += t
+    return cnt
+
+
 @numba.njit(**KERNEL, parallel=True)
 def _pairs_fused(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, force, torque,
-                 touch, slide, fnk, ovi, kvi):
+                 touch, slide, fnk, ovi, kvi, tk):
     """Pair loop adding forces straight onto the particles: ONE THREAD ONLY (force[j] would race).
 
     Written as a prange because numba's parallel pass compiles the loop body with no-alias array
     access: run on one thread it is ~2.8x faster than the same plain loop. Pairs are sorted by i,
     so the force and torque of i are summed in registers over its segment and written once.
-    ovi, kvi: (N,) scratch for the largest overlap ratio per particle and its pair.
+    ovi, kvi: (N,) scratch for the largest overlap ratio per particle and its pair; tk: (M,)
+    scratch for the touching pairs of each segment (see _select).
     """
     force[:, :] = 0.0
     torque[:, :] = 0.0
     n = radius.shape[0]
+    rolling = li[LI_ROLLING] == 1
     for i in numba.prange(n):
         fxi = 0.0
         fyi = 0.0
@@ -46,29 +78,31 @@ def _pairs_fused(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, 
         tzi = 0.0
         om = 0.0
         km = -1
-        for k in range(istart[i], istart[i + 1]):
+        k0 = istart[i]
+        cnt = _select(k0, istart[i + 1], pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, tk)
+        for q in range(k0, k0 + cnt):
+            k = tk[q]
             j = pj[k]
             fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
                 k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt)
             touch[k] = t
             slide[k] = s
             fnk[k] = fnv
-            if t:
-                fxi += fx
-                fyi += fy
-                fzi += fz
-                txi += tix
-                tyi += tiy
-                tzi += tiz
-                force[j, 0] -= fx
-                force[j, 1] -= fy
-                force[j, 2] -= fz
-                torque[j, 0] += tjx
-                torque[j, 1] += tjy
-                torque[j, 2] += tjz
-                if ov > om:
-                    om = ov
-                    km = k
+            fxi += fx
+            fyi += fy
+            fzi += fz
+            txi += tix
+            tyi += tiy
+            tzi += tiz
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            force[j, 2] -= fz
+            torque[j, 0] += tjx
+            torque[j, 1] += tjy
+            torque[j, 2] += tjz
+            if ov > om:
+                om = ov
+                km = k
         force[i, 0] += fxi
         force[i, 1] += fyi
         force[i, 2] += fzi
@@ -82,30 +116,41 @@ def _pairs_fused(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, 
 
 
 @numba.njit(**KERNEL, parallel=True)
-def _pairs_store(pi, pj, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, fp, ti, tj, touch, slide,
-                 fnk, nchunk):
-    m = pi.shape[0]
+def _pairs_store(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, fp, ti, tj, touch,
+                 slide, fnk, nchunk, tk):
+    """Pair loop storing per-pair forces fp, ti, tj (M, 3) for _particles to gather (threads)."""
+    n = radius.shape[0]
     om = np.zeros(nchunk)
     km = np.full(nchunk, -1, dtype=np.int64)
+    rolling = li[LI_ROLLING] == 1
     for c in numba.prange(nchunk):
-        for k in range(c * m // nchunk, (c + 1) * m // nchunk):
-            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
-                k, pi[k], pj[k], pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt)
-            touch[k] = t
-            slide[k] = s
-            fnk[k] = fnv
-            fp[k, 0] = fx
-            fp[k, 1] = fy
-            fp[k, 2] = fz
-            ti[k, 0] = tix
-            ti[k, 1] = tiy
-            ti[k, 2] = tiz
-            tj[k, 0] = tjx
-            tj[k, 1] = tjy
-            tj[k, 2] = tjz
-            if ov > om[c]:
-                om[c] = ov
-                km[c] = k
+        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
+            k0 = istart[i]
+            cnt = _select(k0, istart[i + 1], pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, tk)
+            for k in range(k0, istart[i + 1]):
+                for a in range(3):
+                    fp[k, a] = 0.0
+                    ti[k, a] = 0.0
+                    tj[k, a] = 0.0
+            for q in range(k0, k0 + cnt):
+                k = tk[q]
+                fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
+                    k, i, pj[k], pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt)
+                touch[k] = t
+                slide[k] = s
+                fnk[k] = fnv
+                fp[k, 0] = fx
+                fp[k, 1] = fy
+                fp[k, 2] = fz
+                ti[k, 0] = tix
+                ti[k, 1] = tiy
+                ti[k, 2] = tiz
+                tj[k, 0] = tjx
+                tj[k, 1] = tjy
+                tj[k, 2] = tjz
+                if ov > om[c]:
+                    om[c] = ov
+                    km[c] = k
     c = np.argmax(om)
     return om[c], km[c]
 
@@ -232,6 +277,7 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     fp = np.empty((mbuf, 3))
     ti = np.empty((mbuf, 3))
     tj = np.empty((mbuf, 3))
+    tk = np.empty(pi.shape[0], dtype=np.int64)
     worst = 0.0
     ovi = np.zeros(radius.shape[0])
     kvi = np.zeros(radius.shape[0], dtype=np.int64)
@@ -245,15 +291,16 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
             fp = np.empty((mbuf, 3))
             ti = np.empty((mbuf, 3))
             tj = np.empty((mbuf, 3))
+            tk = np.empty(pi.shape[0], dtype=np.int64)
             pos_ref[:, :] = pos
             must_rebuild = False
             rebuilds += 1
         if fused:
             omax, kmax = _pairs_fused(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt,
-                                      force, torque, touch, slide, fnk, ovi, kvi)
+                                      force, torque, touch, slide, fnk, ovi, kvi, tk)
         else:
-            omax, kmax = _pairs_store(pi, pj, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt,
-                                      fp, ti, tj, touch, slide, fnk, nchunk)
+            omax, kmax = _pairs_store(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt,
+                                      fp, ti, tj, touch, slide, fnk, nchunk, tk)
         if omax > worst:
             worst = omax
         if omax > overlap_limit:

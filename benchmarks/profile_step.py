@@ -1,0 +1,95 @@
+#!/usr/bin/env python3
+"""Where the time of one step goes: the kernels of ``liquefy.engine.advance`` timed one by one.
+
+    python3 benchmarks/profile_step.py [-n 8000] [--threads 1] [--steps 1000] [--dim 3]
+
+Loads the cached benchmark packing (liquefy/bench.py: builds it if needed) and replays advance()'s
+step in Python, timing each kernel: the pair loop (``_pairs_fused`` on one thread, ``_pairs_store``
+on more), the particle update (``_particles``: gather, walls, damped leapfrog), the servo and the
+neighbour rebuilds. One thread is timed with the thread's CPU time (robust to other jobs on the
+machine), more threads with the wall clock. py-spy cannot look inside numba-compiled code (it shows
+only ``advance``), hence this script.
+
+It calls the kernels' private signatures as of this writing: if engine.advance changes, update it.
+"""
+import argparse
+import time
+
+import numba
+import numpy as np
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-n", type=int, default=8000)
+    ap.add_argument("--dim", type=int, default=3, choices=(2, 3))
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--skin", type=float, default=None, help="Verlet skin as a fraction of the mean radius")
+    a = ap.parse_args()
+    numba.set_num_threads(a.threads)
+    from liquefy import bench, engine
+    from liquefy.walls import servo
+
+    sim = bench.dense_packing(a.dim, a.n, 1)
+    if a.skin is not None:
+        sim.skin = a.skin * float(np.mean(sim.particles.radius))
+        sim._must_rebuild = True
+    sim.run(200)
+    p, w = sim.particles, sim.walls
+    n, dim, thr = p.n, sim.dim, a.threads
+    nchunk = 1 if thr == 1 else 8 * thr
+    ovi, kvi = np.zeros(n), np.zeros(n, dtype=np.int64)
+    fp = ti = tj = np.empty((0, 3))
+    clock = time.thread_time if thr == 1 else time.perf_counter
+    half_skin2 = 0.25 * sim.skin ** 2
+    t = {"pairs": 0.0, "particles": 0.0, "servo": 0.0, "rebuild": 0.0}
+    rebuilds = 0
+    tk = np.empty(0, dtype=np.int64)
+    for _ in range(a.steps):
+        if tk.size != sim.pi.size:
+            tk = np.empty(sim.pi.size, dtype=np.int64)
+        c0 = clock()
+        if thr == 1:
+            engine._pairs_fused(sim.pi, sim.pj, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp,
+                                sim._li, sim.hs, sim.hr, sim.hb, sim.dt, sim.force, sim.torque, sim.touch, sim.slide,
+                                sim.fnk, ovi, kvi, tk)
+        else:
+            if fp.shape[0] != sim.pi.size:
+                fp, ti, tj = (np.empty((sim.pi.size, 3)) for _ in range(3))
+            engine._pairs_store(sim.pi, sim.pj, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, sim._li,
+                                sim.hs, sim.hr, sim.hb, sim.dt, fp, ti, tj, sim.touch, sim.slide, sim.fnk, nchunk, tk)
+        c1 = clock()
+        f, k, _, d2max, _ = engine._particles(thr > 1, sim.istart, sim.order, sim.jstart, fp, ti, tj, p.pos, p.vel,
+                                              p.angvel, p.radius, p.mass, p.inertia, p.fixed, sim.force, sim.torque,
+                                              w.pos, dim, sim._lp, sim._li, sim.gravity, sim.damping, sim.dt,
+                                              sim._pos_ref, nchunk)
+        c2 = clock()
+        w.force[:] = f
+        w.stiffness[:] = k
+        servo(w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.force, w.stiffness, dim, sim.dt, w.wall_damping)
+        w.pos[:] += w.vel * sim.dt
+        c3 = clock()
+        if d2max > half_skin2:
+            (sim.pi, sim.pj, sim.istart, sim.order, sim.jstart, sim.hs, sim.hr, sim.hb) = engine.rebuild(
+                p.pos, p.radius, dim, sim.skin, sim.pi, sim.pj, sim.istart, sim.hs, sim.hr, sim.hb)
+            m = sim.pi.size
+            sim.touch, sim.slide, sim.fnk = np.zeros(m, np.int8), np.zeros(m, np.int8), np.zeros(m)
+            sim._pos_ref[:] = p.pos
+            rebuilds += 1
+        c4 = clock()
+        t["pairs"] += c1 - c0
+        t["particles"] += c2 - c1
+        t["servo"] += c3 - c2
+        t["rebuild"] += c4 - c3
+    tot = sum(t.values())
+    print(f"{dim}D N={n} threads={thr}: {sim.pi.size / n:.2f} neighbour pairs per particle, "
+          f"{sim.touch.sum() / sim.pi.size:.2f} of them touching, {rebuilds} rebuilds in {a.steps} steps")
+    for key, v in t.items():
+        print(f"  {key:10s} {v / a.steps * 1e6:9.1f} us/step {v / a.steps / n * 1e9:7.1f} ns/particle {100 * v / tot:5.1f} %")
+    print(f"  total      {tot / a.steps * 1e6:9.1f} us/step {tot / a.steps / n * 1e9:7.1f} ns/particle "
+          f"-> {n * a.steps / tot:.3g} particle-steps/s")
+
+
+if __name__ == "__main__":
+    main()

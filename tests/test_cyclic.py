@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from liquefy import config
+from liquefy import config, measure
 from liquefy.cyclic import cyclic_biaxial
 from liquefy.history import read_history
 from liquefy.laws import ContactModel
@@ -40,6 +40,31 @@ def test_stress_cycles_liquefy_with_constant_area(loose_sample, tmp_path):
     disk = read_history(tmp_path / "history.csv")
     assert len(disk["p"]) == len(h["p"])
     assert len(list((tmp_path / "snapshots").glob("snap_*.npz"))) >= 2  # start and liquefaction
+
+
+def test_dense_sample_liquefies_by_cyclic_mobility(tmp_path):
+    """A dense 100-disc sample (ID ~ 0.7 against e_min/e_max of the same cloud) loses p cycle by
+    cycle and reaches initial liquefaction after several cycles, not in a first-quarter collapse.
+
+    The sample (seed 3, compacted with 10 deg friction) is the one of experiments/cyclic_stress.toml.
+    100-disc samples are fabric-sensitive: other seeds at the same friction liquefy after 1 to 20+
+    cycles (README), so this pins one fabric and checks the whole cyclic-mobility signature on it."""
+    model = ContactModel(params={"friction_deg": 30.0})
+    e = {f: measure.void_ratio(make_sample(2, 100, P0, seed=3, model=model, compaction_friction_deg=f))
+         for f in (0.0, 10.0, 60.0)}
+    density = (e[60.0] - e[10.0]) / (e[60.0] - e[0.0])
+    assert 0.6 <= density <= 1.0, f"ID = {density:.2f}, e = {e}"
+    sim = make_sample(2, 100, P0, seed=3, model=model, compaction_friction_deg=10.0)
+    res = cyclic_biaxial(sim, mode="stress", q_amp=10e3, max_cycles=25, post_cycles=0, outdir=tmp_path,
+                         progress=False)
+    h = res.history
+    assert res.liquefied, f"no liquefaction in {res.cycles_done:.1f} cycles (p min {h['p'].min():.0f} Pa)"
+    assert 3.0 <= res.cycles_to_liquefaction <= 25.0
+    # progressive: p at the extension reversals (q = -q_amp) falls, but stays up for the first cycles
+    peaks = h["p"][(h["q"] <= -0.99 * 10e3) & (h["cycle"] <= res.cycles_to_liquefaction)]
+    assert len(peaks) >= 3
+    assert peaks[0] > 0.8 * P0 and peaks[-1] < peaks[0]
+    assert np.min(h["p"][h["cycle"] <= 2.0]) > 0.4 * P0
 
 
 def test_strain_cycles_reverse_at_gamma_amp(loose_sample, tmp_path):

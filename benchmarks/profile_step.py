@@ -4,9 +4,8 @@
     python3 benchmarks/profile_step.py [-n 8000] [--threads 1] [--steps 1000] [--dim 3]
 
 Loads the cached benchmark packing (liquefy/bench.py: builds it if needed) and replays advance()'s
-step in Python, timing each kernel: the pair loop (``_pairs_fused`` on one thread, ``_pairs_store``
-on more), the particle update (``_particles``: gather, walls, damped leapfrog), the servo and the
-neighbour rebuilds. One thread is timed with the thread's CPU time (robust to other jobs on the
+step in Python, timing each kernel: the pair loop (``_pairs``), the particle update (``_particles``:
+sum of the thread buffers, walls, damped leapfrog), the servo and the neighbour rebuilds. One thread is timed with the thread's CPU time (robust to other jobs on the
 machine), more threads with the wall clock. py-spy cannot look inside numba-compiled code (it shows
 only ``advance``), hence this script.
 
@@ -40,7 +39,10 @@ def main():
     n, dim, thr = p.n, sim.dim, a.threads
     nchunk = 1 if thr == 1 else 8 * thr
     ovi, kvi = np.zeros(n), np.zeros(n, dtype=np.int64)
-    fp = ti = tj = np.empty((0, 3))
+    if thr == 1:
+        fbuf, tbuf = sim.force.reshape(1, n, 3), sim.torque.reshape(1, n, 3)
+    else:
+        fbuf, tbuf = np.zeros((thr, n, 3)), np.zeros((thr, n, 3))
     clock = time.thread_time if thr == 1 else time.perf_counter
     half_skin2 = 0.25 * sim.skin ** 2
     t = {"pairs": 0.0, "particles": 0.0, "servo": 0.0, "rebuild": 0.0}
@@ -50,20 +52,12 @@ def main():
         if tk.size != sim.pi.size:
             tk = np.empty(sim.pi.size, dtype=np.int64)
         c0 = clock()
-        if thr == 1:
-            engine._pairs_fused(sim.pi, sim.pj, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp,
-                                sim._li, sim.hs, sim.hr, sim.hb, sim.dt, sim.force, sim.torque, sim.touch, sim.slide,
-                                sim.fnk, ovi, kvi, tk)
-        else:
-            if fp.shape[0] != sim.pi.size:
-                fp, ti, tj = (np.empty((sim.pi.size, 3)) for _ in range(3))
-            engine._pairs_store(sim.pi, sim.pj, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, sim._li,
-                                sim.hs, sim.hr, sim.hb, sim.dt, fp, ti, tj, sim.touch, sim.slide, sim.fnk, nchunk, tk)
+        engine._pairs(sim.pj, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, sim._li,
+                      sim.hs, sim.hr, sim.hb, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, ovi, kvi, tk)
         c1 = clock()
-        f, k, _, d2max, _ = engine._particles(thr > 1, sim.istart, sim.order, sim.jstart, fp, ti, tj, p.pos, p.vel,
-                                              p.angvel, p.radius, p.mass, p.inertia, p.fixed, sim.force, sim.torque,
-                                              w.pos, dim, sim._lp, sim._li, sim.gravity, sim.damping, sim.dt,
-                                              sim._pos_ref, nchunk)
+        f, k, _, d2max, _ = engine._particles(fbuf, tbuf, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia,
+                                              p.fixed, sim.force, sim.torque, w.pos, dim, sim._lp, sim._li,
+                                              sim.gravity, sim.damping, sim.dt, sim._pos_ref, nchunk)
         c2 = clock()
         w.force[:] = f
         w.stiffness[:] = k
@@ -71,7 +65,7 @@ def main():
         w.pos[:] += w.vel * sim.dt
         c3 = clock()
         if d2max > half_skin2:
-            (sim.pi, sim.pj, sim.istart, sim.order, sim.jstart, sim.hs, sim.hr, sim.hb) = engine.rebuild(
+            (sim.pi, sim.pj, sim.istart, sim.hs, sim.hr, sim.hb) = engine.rebuild(
                 p.pos, p.radius, dim, sim.skin, sim.pi, sim.pj, sim.istart, sim.hs, sim.hr, sim.hb)
             m = sim.pi.size
             sim.touch, sim.slide, sim.fnk = np.zeros(m, np.int8), np.zeros(m, np.int8), np.zeros(m)

@@ -2,13 +2,12 @@
 
 One call of :func:`advance` runs many steps without returning to Python; the
 :class:`~liquefy.simulation.Simulation` object orchestrates calls and owns the arrays.
-With one numba thread the pair loop adds forces straight onto the particles; with more it
-stores per-pair forces and a particle loop gathers them (no write races), so the result of
-a step does not depend on the thread count beyond summation order.
+The pair loop runs over particle ranges, one per thread, each adding its pair forces into a
+buffer of its own (with one thread the buffer is the force array); the particle loop sums the
+buffers. So there are no write races, and the result of a step depends on the thread count
+only through the summation order.
 """
 from __future__ import annotations
-
-import math
 
 import numba
 
@@ -17,7 +16,7 @@ import numpy as np
 
 from .integrate import damped
 from .laws import LI_DAMPING, LI_NORMAL, LI_ROLLING, LP_DAMP, pair_force
-from .neighbours import build_pairs, by_second, carry_history
+from .neighbours import build_pairs, carry_history
 from .walls import servo, wall_contact
 
 # status codes returned by advance
@@ -55,113 +54,82 @@ def _select(k0, k1, pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, 
 
 
 @numba.njit(**KERNEL, parallel=True)
-def _pairs_fused(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, force, torque,
-                 touch, slide, fnk, ovi, kvi, tk):
-    """Pair loop adding forces straight onto the particles: ONE THREAD ONLY (force[j] would race).
+def _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, fbuf, tbuf, touch, slide, fnk,
+           ovi, kvi, tk):
+    """Contact forces and torques of every pair, summed per particle into fbuf, tbuf (C, N, 3).
 
-    Written as a prange because numba's parallel pass compiles the loop body with no-alias array
-    access: run on one thread it is ~2.8x faster than the same plain loop. Pairs are sorted by i,
-    so the force and torque of i are summed in registers over its segment and written once.
+    The particles are cut into C = fbuf.shape[0] ranges, one per thread, and chunk c adds the
+    forces of its pairs (on i and on j) into its own buffer c, so no two threads write to the same
+    memory; the caller sums the C buffers (with C = 1 the buffer is the force array itself). Pairs
+    are sorted by i, so the force and torque of i are summed in registers over its segment and
+    written once. Written as a prange also for C = 1: numba's parallel pass compiles the loop body
+    with no-alias array access, which makes it ~2.8x faster than the same plain loop.
     ovi, kvi: (N,) scratch for the largest overlap ratio per particle and its pair; tk: (M,)
     scratch for the touching pairs of each segment (see _select).
+    Returns (largest overlap ratio delta/min(R1, R2), its pair).
     """
-    force[:, :] = 0.0
-    torque[:, :] = 0.0
     n = radius.shape[0]
+    nchunk = fbuf.shape[0]
     rolling = li[LI_ROLLING] == 1
-    for i in numba.prange(n):
-        fxi = 0.0
-        fyi = 0.0
-        fzi = 0.0
-        txi = 0.0
-        tyi = 0.0
-        tzi = 0.0
-        om = 0.0
-        km = -1
-        k0 = istart[i]
-        cnt = _select(k0, istart[i + 1], pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, tk)
-        for q in range(k0, k0 + cnt):
-            k = tk[q]
-            j = pj[k]
-            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
-                k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt)
-            touch[k] = t
-            slide[k] = s
-            fnk[k] = fnv
-            fxi += fx
-            fyi += fy
-            fzi += fz
-            txi += tix
-            tyi += tiy
-            tzi += tiz
-            force[j, 0] -= fx
-            force[j, 1] -= fy
-            force[j, 2] -= fz
-            torque[j, 0] += tjx
-            torque[j, 1] += tjy
-            torque[j, 2] += tjz
-            if ov > om:
-                om = ov
-                km = k
-        force[i, 0] += fxi
-        force[i, 1] += fyi
-        force[i, 2] += fzi
-        torque[i, 0] += txi
-        torque[i, 1] += tyi
-        torque[i, 2] += tzi
-        ovi[i] = om
-        kvi[i] = km
+    for c in numba.prange(nchunk):
+        force = fbuf[c]
+        torque = tbuf[c]
+        force[:, :] = 0.0
+        torque[:, :] = 0.0
+        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
+            fxi = 0.0
+            fyi = 0.0
+            fzi = 0.0
+            txi = 0.0
+            tyi = 0.0
+            tzi = 0.0
+            om = 0.0
+            km = -1
+            k0 = istart[i]
+            cnt = _select(k0, istart[i + 1], pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, tk)
+            for q in range(k0, k0 + cnt):
+                k = tk[q]
+                j = pj[k]
+                fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
+                    k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt)
+                touch[k] = t
+                slide[k] = s
+                fnk[k] = fnv
+                fxi += fx
+                fyi += fy
+                fzi += fz
+                txi += tix
+                tyi += tiy
+                tzi += tiz
+                force[j, 0] -= fx
+                force[j, 1] -= fy
+                force[j, 2] -= fz
+                torque[j, 0] += tjx
+                torque[j, 1] += tjy
+                torque[j, 2] += tjz
+                if ov > om:
+                    om = ov
+                    km = k
+            force[i, 0] += fxi
+            force[i, 1] += fyi
+            force[i, 2] += fzi
+            torque[i, 0] += txi
+            torque[i, 1] += tyi
+            torque[i, 2] += tzi
+            ovi[i] = om
+            kvi[i] = km
     i = np.argmax(ovi)
     return ovi[i], kvi[i]
 
 
 @numba.njit(**KERNEL, parallel=True)
-def _pairs_store(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, fp, ti, tj, touch,
-                 slide, fnk, nchunk, tk):
-    """Pair loop storing per-pair forces fp, ti, tj (M, 3) for _particles to gather (threads)."""
-    n = radius.shape[0]
-    om = np.zeros(nchunk)
-    km = np.full(nchunk, -1, dtype=np.int64)
-    rolling = li[LI_ROLLING] == 1
-    for c in numba.prange(nchunk):
-        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
-            k0 = istart[i]
-            cnt = _select(k0, istart[i + 1], pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, tk)
-            for k in range(k0, istart[i + 1]):
-                for a in range(3):
-                    fp[k, a] = 0.0
-                    ti[k, a] = 0.0
-                    tj[k, a] = 0.0
-            for q in range(k0, k0 + cnt):
-                k = tk[q]
-                fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
-                    k, i, pj[k], pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt)
-                touch[k] = t
-                slide[k] = s
-                fnk[k] = fnv
-                fp[k, 0] = fx
-                fp[k, 1] = fy
-                fp[k, 2] = fz
-                ti[k, 0] = tix
-                ti[k, 1] = tiy
-                ti[k, 2] = tiz
-                tj[k, 0] = tjx
-                tj[k, 1] = tjy
-                tj[k, 2] = tjz
-                if ov > om[c]:
-                    om[c] = ov
-                    km[c] = k
-    c = np.argmax(om)
-    return om[c], km[c]
-
-
-@numba.njit(**KERNEL, parallel=True)
-def _particles(gather, istart, order, jstart, fp, ti, tj, pos, vel, angvel, radius, mass, inertia, fixed, force,
-               torque, wpos, dim, lp, li, gravity, damping, dt, pos_ref, nchunk):
+def _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
+               damping, dt, pos_ref, nchunk):
     """Total force (pairs, walls, gravity) and damped leapfrog update of every particle.
 
-    Returns wall forces (W,), wall stiffness sums (W,), wall contact counts (W,), the largest
-    squared displacement since the last neighbour build and the first non-finite particle (-1).
+    fbuf, tbuf: (C, N, 3) per-thread pair sums from _pairs (C > 1; with C = 1 they are force and
+    torque themselves). Returns wall forces (W,), wall stiffness sums (W,), wall contact counts (W,),
+    the largest squared displacement since the last neighbour build and the first non-finite particle (-1).
     """
     n = radius.shape[0]
     nw = 2 * dim
@@ -173,36 +141,18 @@ def _particles(gather, istart, order, jstart, fp, ti, tj, pos, vel, angvel, radi
     normal_id = li[LI_NORMAL]
     damp_id = li[LI_DAMPING]
     damp_c = lp[LP_DAMP]
+    nbuf = fbuf.shape[0]
     for c in numba.prange(nchunk):
         for i in range(c * n // nchunk, (c + 1) * n // nchunk):
-            if gather:
-                fx = 0.0
-                fy = 0.0
-                fz = 0.0
-                tx = 0.0
-                ty = 0.0
-                tz = 0.0
-                for k in range(istart[i], istart[i + 1]):
-                    fx += fp[k, 0]
-                    fy += fp[k, 1]
-                    fz += fp[k, 2]
-                    tx += ti[k, 0]
-                    ty += ti[k, 1]
-                    tz += ti[k, 2]
-                for q in range(jstart[i], jstart[i + 1]):
-                    k = order[q]
-                    fx -= fp[k, 0]
-                    fy -= fp[k, 1]
-                    fz -= fp[k, 2]
-                    tx += tj[k, 0]
-                    ty += tj[k, 1]
-                    tz += tj[k, 2]
-                force[i, 0] = fx
-                force[i, 1] = fy
-                force[i, 2] = fz
-                torque[i, 0] = tx
-                torque[i, 1] = ty
-                torque[i, 2] = tz
+            if nbuf > 1:
+                for a in range(3):
+                    fs = 0.0
+                    ts = 0.0
+                    for b in range(nbuf):
+                        fs += fbuf[b, i, a]
+                        ts += tbuf[b, i, a]
+                    force[i, a] = fs
+                    torque[i, a] = ts
             m = mass[i]
             r = radius[i]
             for a in range(dim):
@@ -251,67 +201,58 @@ def rebuild(pos, radius, dim, skin, pi, pj, istart, hs, hr, hb):
     """New neighbour list with the history of surviving pairs."""
     npi, npj, nistart = build_pairs(pos, radius, dim, skin)
     nhs, nhr, nhb = carry_history(npi, npj, pj, istart, hs, hr, hb)
-    order, jstart = by_second(npj, radius.shape[0])
-    return npi, npj, nistart, order, jstart, nhs, nhr, nhb
+    return npi, npj, nistart, nhs, nhr, nhb
 
 
 @numba.njit(**KERNEL)
 def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, pos_ref,
-            pi, pj, istart, order, jstart, hs, hr, hb, touch, slide, fnk,
+            pi, pj, istart, hs, hr, hb, touch, slide, fnk,
             wpos, wvel, wmode, wtarget, wmaxvel, wshift, wforce, wstiff, wncont, wall_damping,
             dim, lp, li, gravity, damping, dt, skin, must_rebuild, overlap_limit, nthreads):
     """Run up to ``nsteps`` steps. Array arguments are updated in place, except the neighbour
     list and history, which are returned because a rebuild replaces them.
 
     Returns (steps done, status, offending particle or pair, max overlap ratio, rebuild count,
-    pi, pj, istart, order, jstart, hs, hr, hb, touch, slide).
+    pi, pj, istart, hs, hr, hb, touch, slide, fnk).
     status: OK, BLOWUP_OVERLAP (pair index returned), BLOWUP_NONFINITE (particle index returned).
     nthreads: numba threads in use (passed in: reading it inside would stop numba caching this function).
     """
+    n = radius.shape[0]
+    # the particle loop is cut finer than the pair loop: it has no buffers, and finer chunks
+    # balance the threads when one of them is slowed down by another process
     nchunk = 1 if nthreads == 1 else 8 * nthreads
-    fused = nthreads == 1
+    if nthreads == 1:
+        fbuf = force.reshape((1, n, 3))
+        tbuf = torque.reshape((1, n, 3))
+    else:
+        fbuf = np.zeros((nthreads, n, 3))
+        tbuf = np.zeros((nthreads, n, 3))
     half_skin2 = 0.25 * skin * skin
     rebuilds = 0
-    # per-pair force buffers are only needed by the threaded path
-    mbuf = 0 if fused else pi.shape[0]
-    fp = np.empty((mbuf, 3))
-    ti = np.empty((mbuf, 3))
-    tj = np.empty((mbuf, 3))
     tk = np.empty(pi.shape[0], dtype=np.int64)
     worst = 0.0
-    ovi = np.zeros(radius.shape[0])
-    kvi = np.zeros(radius.shape[0], dtype=np.int64)
+    ovi = np.zeros(n)
+    kvi = np.zeros(n, dtype=np.int64)
     for step in range(nsteps):
         if must_rebuild:
-            pi, pj, istart, order, jstart, hs, hr, hb = rebuild(pos, radius, dim, skin, pi, pj, istart, hs, hr, hb)
+            pi, pj, istart, hs, hr, hb = rebuild(pos, radius, dim, skin, pi, pj, istart, hs, hr, hb)
             touch = np.zeros(pi.shape[0], dtype=np.int8)
             slide = np.zeros(pi.shape[0], dtype=np.int8)
             fnk = np.zeros(pi.shape[0])
-            mbuf = 0 if fused else pi.shape[0]
-            fp = np.empty((mbuf, 3))
-            ti = np.empty((mbuf, 3))
-            tj = np.empty((mbuf, 3))
             tk = np.empty(pi.shape[0], dtype=np.int64)
             pos_ref[:, :] = pos
             must_rebuild = False
             rebuilds += 1
-        if fused:
-            omax, kmax = _pairs_fused(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt,
-                                      force, torque, touch, slide, fnk, ovi, kvi, tk)
-        else:
-            omax, kmax = _pairs_store(pi, pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt,
-                                      fp, ti, tj, touch, slide, fnk, nchunk, tk)
+        omax, kmax = _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, fbuf, tbuf,
+                            touch, slide, fnk, ovi, kvi, tk)
         if omax > worst:
             worst = omax
         if omax > overlap_limit:
-            return (step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, order, jstart, hs, hr, hb,
-                    touch, slide, fnk)
-        f, k, c, d2max, bad = _particles(not fused, istart, order, jstart, fp, ti, tj, pos, vel, angvel, radius,
-                                         mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
-                                         damping, dt, pos_ref, nchunk)
+            return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hs, hr, hb, touch, slide, fnk
+        f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
+                                         wpos, dim, lp, li, gravity, damping, dt, pos_ref, nchunk)
         if bad >= 0:
-            return (step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, order, jstart, hs, hr, hb,
-                    touch, slide, fnk)
+            return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hs, hr, hb, touch, slide, fnk
         wforce[:] = f
         wstiff[:] = k
         wncont[:] = c
@@ -320,4 +261,4 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
             wpos[w] += wvel[w] * dt
         if d2max > half_skin2:
             must_rebuild = True
-    return (nsteps, OK, -1, worst, rebuilds, pi, pj, istart, order, jstart, hs, hr, hb, touch, slide, fnk)
+    return nsteps, OK, -1, worst, rebuilds, pi, pj, istart, hs, hr, hb, touch, slide, fnk

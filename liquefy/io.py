@@ -25,7 +25,7 @@ from .walls import Walls
 
 _PARTICLE = ("pos", "vel", "angvel", "radius", "fixed")
 _WALL = ("pos", "vel", "mode", "target", "max_vel", "shift", "force", "stiffness", "contacts")
-_SIM = ("force", "torque", "_pos_ref", "pi", "pj", "istart", "order", "jstart", "hs", "hr", "hb", "touch", "slide", "fnk")
+_SIM = ("force", "torque", "_pos_ref", "pi", "pj", "istart", "hs", "hr", "hb", "touch", "slide", "fnk")
 
 
 def save_state(sim: Simulation, path) -> Path:

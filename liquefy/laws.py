@@ -359,18 +359,20 @@ def pair_force(k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, h
         sx *= scale
         sy *= scale
         sz *= scale
-        # twist: turn about n by the mean spin (YADE ScGeom::rotate)
-        th = 0.5 * dt * ((angvel[i, 0] + angvel[j, 0]) * nx + (angvel[i, 1] + angvel[j, 1]) * ny
-                         + (angvel[i, 2] + angvel[j, 2]) * nz)
-        tx = th * nx
-        ty = th * ny
-        tz = th * nz
-        cx = sy * tz - sz * ty
-        cy = sz * tx - sx * tz
-        cz = sx * ty - sy * tx
-        sx -= cx
-        sy -= cy
-        sz -= cz
+        # twist: turn about n by the mean spin (YADE ScGeom::rotate); none in 2D, where n lies in
+        # the plane and the spins are normal to it
+        if lp[LP_DIM] == 3.0:
+            th = 0.5 * dt * ((angvel[i, 0] + angvel[j, 0]) * nx + (angvel[i, 1] + angvel[j, 1]) * ny
+                             + (angvel[i, 2] + angvel[j, 2]) * nz)
+            tx = th * nx
+            ty = th * ny
+            tz = th * nz
+            cx = sy * tz - sz * ty
+            cy = sz * tx - sx * tz
+            cz = sx * ty - sy * tx
+            sx -= cx
+            sy -= cy
+            sz -= cz
     sx += kt * vtx * dt
     sy += kt * vty * dt
     sz += kt * vtz * dt

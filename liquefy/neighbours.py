@@ -147,24 +147,6 @@ def build_pairs(pos, radius, dim, skin):
     return pi, pj, istart
 
 
-@numba.njit(**KERNEL)
-def by_second(pj, n):
-    """Pairs grouped by their second particle: (order (M,), jstart (N+1,)) so that
-    order[jstart[j]:jstart[j+1]] are the pairs whose second particle is j."""
-    m = pj.shape[0]
-    count = np.zeros(n + 1, dtype=np.int64)
-    for k in range(m):
-        count[pj[k] + 1] += 1
-    jstart = np.cumsum(count)
-    fill = jstart[:-1].copy()
-    order = np.empty(m, dtype=np.int64)
-    for k in range(m):
-        j = pj[k]
-        order[fill[j]] = k
-        fill[j] += 1
-    return order, jstart
-
-
 @numba.njit(**KERNEL, parallel=True)
 def carry_history(pi, pj, opj, oistart, ohs, ohr, ohb):
     """History of the new pairs (pi, pj) taken from the old list (sorted by (i, j)).

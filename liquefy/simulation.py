@@ -65,8 +65,6 @@ class Simulation:
         self.pi = np.zeros(0, dtype=np.int32)
         self.pj = np.zeros(0, dtype=np.int32)
         self.istart = np.zeros(n + 1, dtype=np.int64)
-        self.order = np.zeros(0, dtype=np.int64)
-        self.jstart = np.zeros(n + 1, dtype=np.int64)
         self.hs = np.zeros((0, 3))
         self.hr = np.zeros((0, 3))
         self.hb = np.zeros(0, dtype=np.int8)
@@ -122,14 +120,14 @@ class Simulation:
     def _advance(self, nsteps, p, w):
         return engine.advance(
             nsteps, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia, p.fixed, self.force, self.torque,
-            self._pos_ref, self.pi, self.pj, self.istart, self.order, self.jstart, self.hs, self.hr, self.hb,
+            self._pos_ref, self.pi, self.pj, self.istart, self.hs, self.hr, self.hb,
             self.touch, self.slide, self.fnk, w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.force, w.stiffness,
             w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity, self.damping, self.dt,
             self.skin, self._must_rebuild, self.overlap_limit, numba.get_num_threads())
 
     def _finish(self, res):
         done, status, who, worst, rebuilds = res[:5]
-        (self.pi, self.pj, self.istart, self.order, self.jstart, self.hs, self.hr, self.hb, self.touch,
+        (self.pi, self.pj, self.istart, self.hs, self.hr, self.hb, self.touch,
          self.slide, self.fnk) = res[5:]
         self._must_rebuild = False
         self.rebuilds += rebuilds

@@ -43,9 +43,10 @@ import numba
 from liquefy.gsd import KFS, sample_radii
 from liquefy.history import read_history
 from liquefy.laws import ContactModel
-from liquefy.prepare import VoidRatioLimits, limit_void_ratio_curve
+from liquefy.prepare import VoidRatioLimits, compaction_model, limit_void_ratio_curve
+from liquefy.sample import prepare_sample
 from src3d import kfs
-from src3d.triaxial import compaction_model, drained_triaxial, plot_triaxial, prepare_sample
+from src3d.triaxial import drained_triaxial, plot_triaxial
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -144,7 +145,7 @@ def main(argv=None):
             print(f"{t}: sigma3 = {s3 / 1e3:.1f} kPa, ID0 = {entry.ID0:.3f} -> e0 = {lim.void_ratio(entry.ID0):.4f} "
                   f"(DEM e_min {lim.e_min:.4f}, e_max {lim.e_max:.4f})", flush=True)
             sim, info = prepare_sample(
-                n, s3, model, seed=f["seed"], scale=f["scale"], by=f["by"], density=f["density"], damping=damping,
+                3, n, s3, model, log=print, seed=f["seed"], scale=f["scale"], by=f["by"], density=f["density"], damping=damping,
                 method=f["method"], ID0=entry.ID0, limits=lim, friction_start_deg=f["friction_start_deg"],
                 cache=cache / (f"sample_{t}_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}"
                                f"_f{f['friction_start_deg']:g}.npz"))

@@ -136,7 +136,6 @@ def main(argv=None):
         w = csv.DictWriter(f, fieldnames=FIELDS)
         if new:
             w.writeheader()
-        cache = {}
         for study, n, seed, phi in jobs:
             k = key(study, n, seed, phi)
             if k in done:

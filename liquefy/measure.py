@@ -101,7 +101,7 @@ def stress_tensor(sim, include_walls: bool = True) -> np.ndarray:
             arm = np.zeros((ids.size, 3))
             for k in range(2 * sim.dim):
                 sel = walls == k
-                a, sign = k // 2, (1.0 if k % 2 == 0 else -1.0)
+                a = k // 2
                 arm[sel, a] = sim.walls.pos[k] - p.pos[ids[sel], a]
             # force by the particle on the wall is -f, branch from particle to wall is arm
             s += np.einsum("ka,kb->ab", -f[:, : sim.dim], arm[:, : sim.dim])

@@ -389,6 +389,12 @@ def with_friction(model: ContactModel, friction_deg: float) -> ContactModel:
     return ContactModel.from_dict(d)
 
 
+def compaction_model(model: ContactModel, friction_deg: float, rolling: bool = False) -> ContactModel:
+    """The test law with friction ``friction_deg`` and (unless ``rolling``) no rolling resistance."""
+    m = model if rolling or model.rolling == "none" else model.with_effect("rolling", "none")
+    return with_friction(m, friction_deg)
+
+
 def limit_void_ratio_curve(radii, dim: int, pressures, *, seed: int = 1, model: ContactModel | None = None,
                            friction_min_deg: float = 0.0, friction_max_deg: float = 60.0,
                            method: str = "servo", damping: float = 0.2, density: float = 2660.0,

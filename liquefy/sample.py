@@ -1,48 +1,113 @@
 """A prepared sample in one call: KFS-graded radii -> random cloud -> isotropic compression.
 
-Contact friction during compression sets the density (0 deg: densest); the loading friction is
-restored afterwards. Prepared samples can be cached to a file and reloaded (the report's
-Omega.save / Omega.load), so a parametric study runs on one fabric.
+Density is set in one of three ways: the contact friction during compression (0 deg: densest), a
+target porosity, or a target relative density ID0 against e_min / e_max of the same cloud (both by
+the REFD friction lowering of :func:`liquefy.prepare.compress_to_porosity`). The test law is set
+afterwards. Prepared samples can be cached to a file and reloaded (the report's Omega.save /
+Omega.load), so a parametric study runs on one fabric.
 """
 from __future__ import annotations
 
+import math
+import time
 from pathlib import Path
 
-from . import io
+from . import io, measure
 from .gsd import DEFAULT_SCALE, KFS, sample_radii
 from .laws import ContactModel
-from .packing import random_cloud
-from .prepare import isotropic_compression
+from .prepare import (VoidRatioLimits, cloud_simulation, compaction_model, compress_to_porosity,
+                      isotropic_compression, limit_void_ratio_curve)
 from .simulation import Simulation
-from .state import Particles
-from .walls import Walls
+
+
+def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = None, *, seed: int = 1,
+                   scale: float = DEFAULT_SCALE, by: str = "mass", density: float = 2660.0, damping: float = 0.2,
+                   method: str = "servo", ID0: float | None = None, porosity: float | None = None,
+                   limits: VoidRatioLimits | None = None, compaction_friction_deg: float = 0.0,
+                   friction_start_deg: float = 30.0, friction_min_deg: float = 0.0, friction_max_deg: float = 60.0,
+                   compaction_rolling: bool = False, settle: bool = True, aspect=None, cache=None,
+                   limits_cache=None, progress=None, log=None) -> tuple[Simulation, dict]:
+    """``n`` particles (discs for dim 2, spheres for 3) of the KFS curve up-scaled by ``scale``, at p0 [Pa].
+
+    model: the test law (default ContactModel()). Density control: ``ID0`` (needs e_min / e_max:
+    ``limits``, else loaded from ``limits_cache``, else computed by
+    :func:`liquefy.prepare.limit_void_ratio_curve` at p0 with friction ``friction_min_deg`` /
+    ``friction_max_deg`` and saved there), or a target ``porosity`` (both by REFD from
+    ``friction_start_deg``), or plain compression at ``compaction_friction_deg``. The compaction law
+    is ``model`` with that friction and, unless ``compaction_rolling``, no rolling resistance.
+    method: 'servo' walls or 'growth' of the radii. settle: after compaction, set the test law and
+    re-equilibrate at p0 (else only set it: the state is the compacted one). cache: .npz loaded if
+    it exists, written otherwise. progress: passed to the compressions (a tqdm bar); log: a
+    callable for one-line messages (None: silent).
+
+    Returns (sim, info); info: e, porosity, ID (NaN without limits), compaction_friction_deg at the
+    end of compaction, limits (dict or None), loaded_from_cache, cache, prepare_wallclock_s.
+    Raises RuntimeError if a compression does not reach a quasi-static state.
+    """
+    model = model or ContactModel()
+    say = log or (lambda msg: None)
+    cache = Path(cache) if cache is not None else None
+    if ID0 is not None and limits is None:
+        if limits_cache is not None and Path(limits_cache).exists():
+            limits = VoidRatioLimits.load(limits_cache)
+            if abs(limits.pressure / p0 - 1.0) > 1e-6 or limits.n != n:
+                say(f"limits in {limits_cache} are for {limits.n} particles at {limits.pressure:g} Pa: recomputing")
+                limits = None
+        if limits is None:
+            say(f"e_min / e_max of {n} particles at {p0 / 1e3:g} kPa (friction {friction_min_deg:g} and "
+                f"{friction_max_deg:g} deg) ...")
+            t = time.perf_counter()
+            r = sample_radii(KFS, n, seed, scale=scale, by=by, dim=dim)
+            limits = limit_void_ratio_curve(r, dim, [p0], seed=seed, model=compaction_model(model, 0.0),
+                                            friction_min_deg=friction_min_deg, friction_max_deg=friction_max_deg,
+                                            method=method, damping=damping, density=density)[0]
+            limits.extra["wallclock_s"] = time.perf_counter() - t
+            if limits_cache is not None:
+                limits.save(limits_cache)
+            say(f"  e_min = {limits.e_min:.4f}, e_max = {limits.e_max:.4f} ({time.perf_counter() - t:.0f} s)")
+    if cache is not None and cache.exists():
+        sim = io.load_state(cache)
+        sim.model = model
+        e = measure.void_ratio(sim)
+        return sim, {"e": e, "porosity": measure.porosity(sim),
+                     "ID": limits.relative_density(e) if limits is not None else math.nan,
+                     "limits": limits.to_dict() if limits is not None else None, "loaded_from_cache": True,
+                     "cache": str(cache)}
+    r = sample_radii(KFS, n, seed, scale=scale, by=by, dim=dim)
+    t = time.perf_counter()
+    start = friction_start_deg if (ID0 is not None or porosity is not None) else compaction_friction_deg
+    sim = cloud_simulation(r, dim, seed, compaction_model(model, start, compaction_rolling), damping=damping,
+                           density=density, aspect=aspect, for_growth=method == "growth")
+    if ID0 is not None or porosity is not None:
+        target_n = float(limits.porosity(ID0)) if ID0 is not None else float(porosity)
+        say(f"compressing {n} particles to {p0 / 1e3:g} kPa and porosity {target_n:.4f} (REFD from {start:g} deg) ...")
+        res = compress_to_porosity(sim, p0, target_n, method=method, limits=limits, progress=progress)
+    else:
+        say(f"compressing {n} particles to {p0 / 1e3:g} kPa at friction {start:g} deg ...")
+        res = isotropic_compression(sim, p0, method=method, limits=limits, progress=progress)
+    if not res.converged:
+        raise RuntimeError(f"sample preparation did not reach its target: {res}")
+    friction_end = res.friction_deg
+    sim.model = model
+    if settle:
+        res = isotropic_compression(sim, p0, limits=limits, progress=progress)
+        if not res.converged:
+            raise RuntimeError(f"the sample did not settle at p0 = {p0:g} Pa with the test law: {res}")
+    say(f"  prepared in {time.perf_counter() - t:.0f} s: e = {res.void_ratio:.4f}, porosity = {res.porosity:.4f}, "
+        f"ID = {res.ID:.3f}, compaction friction {friction_end:.3g} deg, Z = {res.coordination:.2f}")
+    if cache is not None:
+        io.save_state(sim, cache)
+    return sim, {"e": res.void_ratio, "porosity": res.porosity, "ID": res.ID, "compaction_friction_deg": friction_end,
+                 "limits": limits.to_dict() if limits is not None else None, "loaded_from_cache": False,
+                 "prepare_wallclock_s": time.perf_counter() - t, "cache": str(cache) if cache else None}
 
 
 def make_sample(dim: int, n: int, p0: float, seed: int = 1, model: ContactModel | None = None,
                 compaction_friction_deg: float = 0.0, method: str = "servo", scale: float = DEFAULT_SCALE,
                 by: str = "mass", density: float = 2660.0, damping: float = 0.2, aspect=None,
                 cache=None, progress=None) -> Simulation:
-    """Prepare n particles (KFS curve up-scaled by ``scale``) isotropically at p0 [Pa].
-
-    model: the contact law used afterwards (default ContactModel()); compaction uses the same law
-    with friction ``compaction_friction_deg``; method: 'servo' or 'growth'; cache: optional .npz
-    path: loaded if it exists, written otherwise. Raises RuntimeError if compression does not
-    reach a quasi-static state.
-    """
-    model = model or ContactModel()
-    if cache is not None and Path(cache).exists():
-        sim = io.load_state(cache)
-        sim.model = model
-        return sim
-    r = sample_radii(KFS, n, seed, scale=scale, by=by, dim=dim)
-    x, r, lo, hi = random_cloud(r, dim, seed=seed, aspect=aspect)
-    d = model.to_dict()
-    d["params"]["friction_deg"] = compaction_friction_deg
-    sim = Simulation(Particles.create(x, r, density), Walls.box(lo, hi), ContactModel.from_dict(d), damping=damping)
-    res = isotropic_compression(sim, p0, method=method, progress=progress)
-    if not res.converged:
-        raise RuntimeError(f"isotropic compression to {p0} Pa did not converge: {res}")
-    sim.model = model
-    if cache is not None:
-        io.save_state(sim, cache)
-    return sim
+    """The simple form of :func:`prepare_sample`: compression at ``compaction_friction_deg`` with the
+    test law ``model`` (rolling included), which is then set without re-settling; returns the Simulation."""
+    return prepare_sample(dim, n, p0, model, seed=seed, scale=scale, by=by, density=density, damping=damping,
+                          method=method, compaction_friction_deg=compaction_friction_deg, compaction_rolling=True,
+                          settle=False, aspect=aspect, cache=cache, progress=progress)[0]

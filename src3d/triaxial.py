@@ -82,11 +82,11 @@ import numpy as np
 
 from liquefy import io, measure
 from liquefy.errors import check_range
-from liquefy.gsd import DEFAULT_SCALE, KFS, sample_radii
+from liquefy.gsd import DEFAULT_SCALE
 from liquefy.history import RunOutput
 from liquefy.laws import ContactModel
-from liquefy.prepare import (VoidRatioLimits, cloud_simulation, compress_to_porosity, isotropic_compression,
-                             limit_void_ratio_curve)
+from liquefy.prepare import VoidRatioLimits, isotropic_compression
+from liquefy.sample import prepare_sample
 
 COLUMNS = ("step", "time", "eps_a", "eps_v", "eps_lat", "s_a", "s_lat1", "s_lat2", "q", "p", "eta",
            "sigma3_error", "e", "porosity", "Z", "Zm", "unbalanced", "I", "rate")
@@ -335,88 +335,6 @@ def drained_triaxial(sim, sigma3: float, *, axis: int = 2, max_strain: float = 0
 
 
 # ------------------------------------------------------------------------------------ sample preparation
-def compaction_model(model: ContactModel, friction_deg: float, rolling: bool = False) -> ContactModel:
-    """The test law with friction ``friction_deg`` and (unless ``rolling``) no rolling resistance."""
-    m = model if rolling or model.rolling == "none" else model.with_effect("rolling", "none")
-    d = m.to_dict()
-    d["params"]["friction_deg"] = float(friction_deg)
-    return ContactModel.from_dict(d)
-
-
-def prepare_sample(n: int, sigma3: float, model: ContactModel, *, seed: int = 1, scale: float = DEFAULT_SCALE,
-                   by: str = "mass", density: float = 2660.0, damping: float = 0.2, method: str = "servo",
-                   ID0: float | None = None, porosity: float | None = None, limits: VoidRatioLimits | None = None,
-                   compaction_friction_deg: float = 0.0, friction_start_deg: float = 30.0,
-                   friction_min_deg: float = 0.0, friction_max_deg: float = 60.0, compaction_rolling: bool = False,
-                   cache=None, limits_cache=None, log=print):
-    """A sample of ``n`` KFS-graded spheres at sigma3 [Pa], ready for :func:`drained_triaxial`.
-
-    Density control: ``ID0`` (needs e_min/e_max: ``limits``, else loaded from ``limits_cache``, else
-    computed by :func:`liquefy.prepare.limit_void_ratios` at sigma3 and saved there), or a target
-    ``porosity`` (both via REFD from ``friction_start_deg``), or plain compression at
-    ``compaction_friction_deg``. The compaction law is ``model`` with that friction and, unless
-    ``compaction_rolling``, without rolling resistance. After compaction the test law ``model`` is
-    set and the sample re-equilibrated at sigma3. ``cache``: .npz loaded if it exists, else written.
-    Returns (sim, info) with info: e, porosity, ID (NaN without limits), friction at the end of
-    compaction, limits (dict or None), loaded_from_cache.
-    """
-    cache = Path(cache) if cache is not None else None
-    if ID0 is not None and limits is None:
-        if limits_cache is not None and Path(limits_cache).exists():
-            limits = VoidRatioLimits.load(limits_cache)
-            if abs(limits.pressure / sigma3 - 1.0) > 1e-6 or limits.n != n:
-                log(f"limits in {limits_cache} are for {limits.n} particles at {limits.pressure:g} Pa: recomputing")
-                limits = None
-        if limits is None:
-            log(f"e_min / e_max of {n} spheres at {sigma3 / 1e3:g} kPa (friction {friction_min_deg:g} and "
-                f"{friction_max_deg:g} deg) ...")
-            t = time.perf_counter()
-            r = sample_radii(KFS, n, seed, scale=scale, by=by, dim=3)
-            limits = limit_void_ratio_curve(r, 3, [sigma3], seed=seed, model=compaction_model(model, 0.0),
-                                            friction_min_deg=friction_min_deg, friction_max_deg=friction_max_deg,
-                                            method=method, damping=damping, density=density)[0]
-            limits.extra["wallclock_s"] = time.perf_counter() - t
-            if limits_cache is not None:
-                limits.save(limits_cache)
-            log(f"  e_min = {limits.e_min:.4f}, e_max = {limits.e_max:.4f} ({time.perf_counter() - t:.0f} s)")
-    if cache is not None and cache.exists():
-        sim = io.load_state(cache)
-        sim.model = model
-        e = measure.void_ratio(sim)
-        return sim, {"e": e, "porosity": measure.porosity(sim),
-                     "ID": limits.relative_density(e) if limits is not None else math.nan,
-                     "limits": limits.to_dict() if limits is not None else None, "loaded_from_cache": True,
-                     "cache": str(cache)}
-    r = sample_radii(KFS, n, seed, scale=scale, by=by, dim=3)
-    t = time.perf_counter()
-    if ID0 is not None or porosity is not None:
-        target_n = float(limits.porosity(ID0)) if ID0 is not None else float(porosity)
-        sim = cloud_simulation(r, 3, seed, compaction_model(model, friction_start_deg, compaction_rolling),
-                               damping=damping, density=density, for_growth=method == "growth")
-        log(f"compressing {n} spheres to {sigma3 / 1e3:g} kPa and porosity {target_n:.4f} (REFD from "
-            f"{friction_start_deg:g} deg) ...")
-        res = compress_to_porosity(sim, sigma3, target_n, method=method, limits=limits)
-    else:
-        sim = cloud_simulation(r, 3, seed, compaction_model(model, compaction_friction_deg, compaction_rolling),
-                               damping=damping, density=density, for_growth=method == "growth")
-        log(f"compressing {n} spheres to {sigma3 / 1e3:g} kPa at friction {compaction_friction_deg:g} deg ...")
-        res = isotropic_compression(sim, sigma3, method=method, limits=limits)
-    if not res.converged:
-        raise RuntimeError(f"sample preparation did not reach its target: {res}")
-    friction_end = res.friction_deg
-    sim.model = model
-    res2 = isotropic_compression(sim, sigma3, limits=limits)
-    if not res2.converged:
-        raise RuntimeError(f"the sample did not settle at sigma3 = {sigma3:g} Pa with the test law: {res2}")
-    log(f"  prepared in {time.perf_counter() - t:.0f} s: e = {res2.void_ratio:.4f}, porosity = {res2.porosity:.4f}, "
-        f"ID = {res2.ID:.3f}, compaction friction {friction_end:.3g} deg, Z = {res2.coordination:.2f}")
-    if cache is not None:
-        io.save_state(sim, cache)
-    return sim, {"e": res2.void_ratio, "porosity": res2.porosity, "ID": res2.ID, "compaction_friction_deg": friction_end,
-                 "limits": limits.to_dict() if limits is not None else None, "loaded_from_cache": False,
-                 "prepare_wallclock_s": time.perf_counter() - t, "cache": str(cache) if cache else None}
-
-
 # ------------------------------------------------------------------------------------ plots
 def plot_triaxial(curves: dict, path, labs: dict | None = None, title: str | None = None) -> Path:
     """q - eps_a and eps_v - eps_a side by side (PNG).
@@ -500,7 +418,7 @@ def run_triaxial_config(cfg: dict, outdir) -> TriaxialResult:
             raise ValueError("[sample] needs both e_min and e_max, or neither")
         limits = VoidRatioLimits(float(s["e_min"]), float(s["e_max"]), sigma3, n)
     sim, info = prepare_sample(
-        n, sigma3, model, seed=int(s.get("seed", 1)), scale=float(s.get("scale", DEFAULT_SCALE)),
+        3, n, sigma3, model, log=print, seed=int(s.get("seed", 1)), scale=float(s.get("scale", DEFAULT_SCALE)),
         by=s.get("by", "mass"), density=float(s.get("density", 2660.0)), damping=float(eng.get("damping", 0.2)),
         method=s.get("method", "servo"), ID0=s.get("ID0"), porosity=s.get("porosity"), limits=limits,
         compaction_friction_deg=float(s.get("compaction_friction_deg", 0.0)),

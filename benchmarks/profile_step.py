@@ -47,13 +47,10 @@ def main():
     half_skin2 = 0.25 * sim.skin ** 2
     t = {"pairs": 0.0, "particles": 0.0, "servo": 0.0, "rebuild": 0.0}
     rebuilds = 0
-    tk = np.empty(0, dtype=np.int64)
     for _ in range(a.steps):
-        if tk.size != sim.pi.size:
-            tk = np.empty(sim.pi.size, dtype=np.int64)
         c0 = clock()
         engine._pairs(sim.pj, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, sim._li,
-                      sim.hs, sim.hr, sim.hb, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, ovi, kvi, tk)
+                      sim.hs, sim.hr, sim.hb, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, ovi, kvi)
         c1 = clock()
         f, k, _, d2max, _ = engine._particles(fbuf, tbuf, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia,
                                               p.fixed, sim.force, sim.torque, w.pos, dim, sim._lp, sim._li,

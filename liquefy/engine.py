@@ -15,7 +15,7 @@ from .kernel import KERNEL
 import numpy as np
 
 from .integrate import damped
-from .laws import LI_DAMPING, LI_NORMAL, LI_ROLLING, LP_DAMP, pair_force
+from .laws import LI_DAMPING, LI_NORMAL, LP_DAMP, pair_force
 from .neighbours import build_pairs, carry_history
 from .walls import servo, wall_contact
 
@@ -23,39 +23,9 @@ from .walls import servo, wall_contact
 OK, BLOWUP_OVERLAP, BLOWUP_NONFINITE = 0, 1, 2
 
 
-@numba.njit(**KERNEL, inline="always")
-def _select(k0, k1, pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, tk):
-    """Write to tk[k0:] the pairs k in [k0, k1) that need the contact law (overlapping or bonded)
-    and return how many. The others get zero history, force and flags, all without a branch:
-    which pairs touch is close to random, so a branch per pair would be mispredicted often, and
-    the law then runs on a list of pairs that all touch."""
-    cnt = 0
-    for k in range(k0, k1):
-        j = pj[k]
-        dx = pos[j, 0] - pos[i, 0]
-        dy = pos[j, 1] - pos[i, 1]
-        dz = pos[j, 2] - pos[i, 2]
-        rs = radius[i] + radius[j]
-        t = (dx * dx + dy * dy + dz * dz < rs * rs) | (hb[k] != 0)
-        keep = 1.0 if t else 0.0
-        hs[k, 0] *= keep
-        hs[k, 1] *= keep
-        hs[k, 2] *= keep
-        if rolling:
-            hr[k, 0] *= keep
-            hr[k, 1] *= keep
-            hr[k, 2] *= keep
-        touch[k] = 0
-        slide[k] = 0
-        fnk[k] = 0.0
-        tk[k0 + cnt] = k
-        cnt += t
-    return cnt
-
-
 @numba.njit(**KERNEL, parallel=True)
 def _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, fbuf, tbuf, touch, slide, fnk,
-           ovi, kvi, tk):
+           ovi, kvi):
     """Contact forces and torques of every pair, summed per particle into fbuf, tbuf (C, N, 3).
 
     The particles are cut into C = fbuf.shape[0] ranges, one per thread, and chunk c adds the
@@ -64,13 +34,11 @@ def _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb
     are sorted by i, so the force and torque of i are summed in registers over its segment and
     written once. Written as a prange also for C = 1: numba's parallel pass compiles the loop body
     with no-alias array access, which makes it ~2.8x faster than the same plain loop.
-    ovi, kvi: (N,) scratch for the largest overlap ratio per particle and its pair; tk: (M,)
-    scratch for the touching pairs of each segment (see _select).
+    ovi, kvi: (N,) scratch for the largest overlap ratio per particle and its pair.
     Returns (largest overlap ratio delta/min(R1, R2), its pair).
     """
     n = radius.shape[0]
     nchunk = fbuf.shape[0]
-    rolling = li[LI_ROLLING] == 1
     for c in numba.prange(nchunk):
         force = fbuf[c]
         torque = tbuf[c]
@@ -86,15 +54,15 @@ def _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb
             om = 0.0
             km = -1
             k0 = istart[i]
-            cnt = _select(k0, istart[i + 1], pj, i, pos, radius, hs, hr, hb, rolling, touch, slide, fnk, tk)
-            for q in range(k0, k0 + cnt):
-                k = tk[q]
+            for k in range(k0, istart[i + 1]):
                 j = pj[k]
                 fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
                     k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt)
                 touch[k] = t
                 slide[k] = s
                 fnk[k] = fnv
+                if not t:
+                    continue
                 fxi += fx
                 fyi += fy
                 fzi += fz
@@ -229,7 +197,6 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
         tbuf = np.zeros((nthreads, n, 3))
     half_skin2 = 0.25 * skin * skin
     rebuilds = 0
-    tk = np.empty(pi.shape[0], dtype=np.int64)
     worst = 0.0
     ovi = np.zeros(n)
     kvi = np.zeros(n, dtype=np.int64)
@@ -239,12 +206,11 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
             touch = np.zeros(pi.shape[0], dtype=np.int8)
             slide = np.zeros(pi.shape[0], dtype=np.int8)
             fnk = np.zeros(pi.shape[0])
-            tk = np.empty(pi.shape[0], dtype=np.int64)
             pos_ref[:, :] = pos
             must_rebuild = False
             rebuilds += 1
         omax, kmax = _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt, fbuf, tbuf,
-                            touch, slide, fnk, ovi, kvi, tk)
+                            touch, slide, fnk, ovi, kvi)
         if omax > worst:
             worst = omax
         if omax > overlap_limit:

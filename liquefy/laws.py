@@ -247,6 +247,27 @@ def _hertz_damping_coefficient(e: float) -> float:
 
 
 @numba.njit(**KERNEL, inline="always")
+def _onto_plane(x, y, z, nx, ny, nz):
+    """The spring vector (x, y, z) carried into the plane normal to the unit vector n, length kept.
+
+    The normal component c is removed and the rest rescaled by |old|/|new| = sqrt(1 + c^2/|new|^2),
+    taken to second order in the (per-step tiny) rotation angle, which saves two square roots per
+    contact and step. A zero vector stays zero.
+    """
+    c = x * nx + y * ny + z * nz
+    x -= c * nx
+    y -= c * ny
+    z -= c * nz
+    m2 = x * x + y * y + z * z
+    if m2 > 0.0:
+        scale = 1.0 + 0.5 * c * c / m2
+        x *= scale
+        y *= scale
+        z *= scale
+    return x, y, z
+
+
+@numba.njit(**KERNEL, inline="always")
 def pair_force(k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, hb, dt):
     """Force on particle i and torques on i and j from their contact (stateless but for history).
 
@@ -344,35 +365,21 @@ def pair_force(k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, h
             mstar = mass[i] * mass[j] / (mass[i] + mass[j])
         fd = lp[LP_DAMP] * math.sqrt(mstar * ksec) * vn
     # --- tangential spring: rotate history into the current tangent plane, then increment
-    sx = hs[k, 0]
-    sy = hs[k, 1]
-    sz = hs[k, 2]
-    sn = sx * nx + sy * ny + sz * nz
-    sx -= sn * nx
-    sy -= sn * ny
-    sz -= sn * nz
-    new2 = sx * sx + sy * sy + sz * sz
-    if new2 > 0.0:
-        # keep the magnitude: scale = |old|/|new| = sqrt(1 + sn^2/new^2), to second order in the
-        # (per-step tiny) rotation angle, which saves two square roots per contact and step
-        scale = 1.0 + 0.5 * sn * sn / new2
-        sx *= scale
-        sy *= scale
-        sz *= scale
-        # twist: turn about n by the mean spin (YADE ScGeom::rotate); none in 2D, where n lies in
-        # the plane and the spins are normal to it
-        if lp[LP_DIM] == 3.0:
-            th = 0.5 * dt * ((angvel[i, 0] + angvel[j, 0]) * nx + (angvel[i, 1] + angvel[j, 1]) * ny
-                             + (angvel[i, 2] + angvel[j, 2]) * nz)
-            tx = th * nx
-            ty = th * ny
-            tz = th * nz
-            cx = sy * tz - sz * ty
-            cy = sz * tx - sx * tz
-            cz = sx * ty - sy * tx
-            sx -= cx
-            sy -= cy
-            sz -= cz
+    sx, sy, sz = _onto_plane(hs[k, 0], hs[k, 1], hs[k, 2], nx, ny, nz)
+    # twist: turn about n by the mean spin (YADE ScGeom::rotate); none in 2D, where n lies in
+    # the plane and the spins are normal to it
+    if lp[LP_DIM] == 3.0:
+        th = 0.5 * dt * ((angvel[i, 0] + angvel[j, 0]) * nx + (angvel[i, 1] + angvel[j, 1]) * ny
+                         + (angvel[i, 2] + angvel[j, 2]) * nz)
+        tx = th * nx
+        ty = th * ny
+        tz = th * nz
+        cx = sy * tz - sz * ty
+        cy = sz * tx - sx * tz
+        cz = sx * ty - sy * tx
+        sx -= cx
+        sy -= cy
+        sz -= cz
     sx += kt * vtx * dt
     sy += kt * vty * dt
     sz += kt * vtz * dt
@@ -413,19 +420,7 @@ def pair_force(k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, h
     tjz = aj * cz
     # --- rolling resistance (moment on j; -moment on i)
     if li[LI_ROLLING] == 1:
-        mx = hr[k, 0]
-        my = hr[k, 1]
-        mz = hr[k, 2]
-        mn = mx * nx + my * ny + mz * nz
-        mx -= mn * nx
-        my -= mn * ny
-        mz -= mn * nz
-        mnew2 = mx * mx + my * my + mz * mz
-        if mnew2 > 0.0:
-            scale = 1.0 + 0.5 * mn * mn / mnew2
-            mx *= scale
-            my *= scale
-            mz *= scale
+        mx, my, mz = _onto_plane(hr[k, 0], hr[k, 1], hr[k, 2], nx, ny, nz)
         ox = angvel[j, 0] - angvel[i, 0]
         oy = angvel[j, 1] - angvel[i, 1]
         oz = angvel[j, 2] - angvel[i, 2]

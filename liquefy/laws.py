@@ -289,9 +289,10 @@ def pair_force(k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hs, hr, h
         hs[k, 0] = 0.0
         hs[k, 1] = 0.0
         hs[k, 2] = 0.0
-        hr[k, 0] = 0.0
-        hr[k, 1] = 0.0
-        hr[k, 2] = 0.0
+        if li[LI_ROLLING] == 1:
+            hr[k, 0] = 0.0
+            hr[k, 1] = 0.0
+            hr[k, 2] = 0.0
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0
     dist = math.sqrt(d2)
     inv = 1.0 / dist

@@ -68,8 +68,8 @@ rm -rf "$CACHE_TMP"
 
 if [ -z "${SKIP_1E6:-}" ]; then
     # 1e6 spheres: 4^3 mirror images of a compacted 15625-sphere packing (compacting 1e6 from a cloud takes hours)
-    bench 3d_1e6_t1 $PY -m liquefy.bench --dim 3 -n 1000000 --tile 4 --relax 200 --warmup 20 --steps 100 --threads 1
-    bench 3d_1e6_t2 $PY -m liquefy.bench --dim 3 -n 1000000 --tile 4 --relax 200 --warmup 20 --steps 100 --threads 2
+    bench 3d_1e6_t1 $LIQ bench --dim 3 -n 1000000 --tile 4 --relax 200 --warmup 20 --steps 100 --threads 1
+    bench 3d_1e6_t2 $LIQ bench --dim 3 -n 1000000 --tile 4 --relax 200 --warmup 20 --steps 100 --threads 2
 fi
 
 if [ -z "${SKIP_YADE:-}" ]; then

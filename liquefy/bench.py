@@ -217,22 +217,13 @@ def run(dim: int, n: int, steps: int, threads: int, warmup: int = 200, seed: int
 
 
 def main(args) -> int:
-    out = run(args.dim, args.n, args.steps, args.threads, seed=args.seed, tile=getattr(args, "tile", 1) or 1,
-              warmup=getattr(args, "warmup", 200), relax=getattr(args, "relax", 500))
+    out = run(args.dim, args.n, args.steps, args.threads, seed=args.seed, tile=args.tile, warmup=args.warmup,
+              relax=args.relax)
     print(json.dumps(out))
     return 0
 
 
-if __name__ == "__main__":  # python -m liquefy.bench ... (also takes --tile K --relax R --warmup W)
-    import argparse
+if __name__ == "__main__":  # python -m liquefy.bench takes the arguments of liquefy bench
+    from .cli import main as cli_main
 
-    ap = argparse.ArgumentParser(prog="python -m liquefy.bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--dim", type=int, choices=(2, 3), default=3)
-    ap.add_argument("-n", type=int, default=8000)
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--tile", type=int, default=1, help="K: the packing is K^dim mirror images of one of N/K^dim")
-    ap.add_argument("--relax", type=int, default=500, help="steps to settle a tiled packing")
-    ap.add_argument("--warmup", type=int, default=200)
-    sys.exit(main(ap.parse_args()))
+    sys.exit(cli_main(["bench", *sys.argv[1:]]))

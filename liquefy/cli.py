@@ -24,6 +24,10 @@ def main(argv=None) -> int:
     b.add_argument("--steps", type=_positive(int), default=2000)
     b.add_argument("--threads", type=_positive(int), default=1)
     b.add_argument("--seed", type=int, default=1)
+    b.add_argument("--tile", type=_positive(int), default=1,
+                   help="K: build the packing from K^dim mirror images of a compacted one of N/K^dim (for 10^6)")
+    b.add_argument("--relax", type=_positive(int), default=500, help="steps to settle a tiled packing")
+    b.add_argument("--warmup", type=_positive(int), default=200, help="untimed steps before the timed ones")
 
     r = sub.add_parser("run", help="run a laboratory test from a TOML config")
     r.add_argument("config")

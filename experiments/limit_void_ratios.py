@@ -64,8 +64,8 @@ def key(study, n, seed, friction):
 
 
 def plot(rows, st, path):
-    import matplotlib
-    matplotlib.use("Agg")
+    from liquefy.plots import save_figure  # first: it selects the Agg backend
+
     import matplotlib.pyplot as plt
     import matplotlib.ticker
 
@@ -96,12 +96,8 @@ def plot(rows, st, path):
     a2.set_title(f"limit void ratios at p = {float(st.get('pressure', 1e5)) / 1e3:g} kPa")
     a2.grid(alpha=0.3, which="both")
     a2.legend()
-    fig.suptitle(f"KFS x{float(st.get('scale', 10.0)):g}, isotropic compression ({st.get('method', 'servo')})")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, f"KFS x{float(st.get('scale', 10.0)):g}, isotropic compression "
+                                  f"({st.get('method', 'servo')})", dpi=130)
 
 
 def main(argv=None):

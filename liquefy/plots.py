@@ -41,11 +41,16 @@ def cyclic_figure(hist: dict, path, title: str = "", p0: float | None = None,
         ax[2].legend(loc="upper right", fontsize=8)
     for a in ax:
         a.grid(alpha=0.3)
+    return save_figure(fig, path, title, dpi=120)
+
+
+def save_figure(fig, path, title: str | None = None, dpi: int = 120) -> Path:
+    """Give ``fig`` its title, lay it out, write it as a PNG to ``path`` (folders made) and close it."""
     if title:
         fig.suptitle(title)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path

@@ -343,8 +343,8 @@ def plot_triaxial(curves: dict, path, labs: dict | None = None, title: str | Non
     labs: {label: lab curve} drawn as dashed lines in the same colour order; axes in % and kPa,
     eps_v > 0 contraction.
     """
-    import matplotlib
-    matplotlib.use("Agg")
+    from liquefy.plots import save_figure  # first: it selects the Agg backend
+
     import matplotlib.pyplot as plt
 
     def get(c, k):
@@ -369,14 +369,7 @@ def plot_triaxial(curves: dict, path, labs: dict | None = None, title: str | Non
         a.grid(alpha=0.3)
         a.set_xlim(left=0)
     a1.legend(fontsize=7, ncol=2)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title, dpi=130)
 
 
 # ------------------------------------------------------------------------------------ TOML runner

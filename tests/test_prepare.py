@@ -15,12 +15,7 @@ P = 1e5
 MODEL = ContactModel(params={"young": 5e8, "stiffness_ratio": 0.1, "friction_deg": 30.0})
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def radii(n=N, seed=3):

@@ -17,12 +17,7 @@ TEST_LAW = ContactModel(rolling="rolling", params={"young": 5e8, "stiffness_rati
                                                    "rolling_stiffness": 0.15, "rolling_coefficient": 0.5})
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

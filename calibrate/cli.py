@@ -25,6 +25,8 @@ def _parser(cmd: str) -> argparse.ArgumentParser:
         g = ap.add_mutually_exclusive_group(required=True)
         g.add_argument("--add", metavar="EFFECT", help="the effect to add (a registered sub-model name)")
         g.add_argument("--auto", action="store_true", help="diagnose -> add -> fit until adequate or nothing helps")
+        ap.add_argument("--max-effects", type=int, default=3,
+                        help="--auto adds at most this many effects (default 3)")
     return ap
 
 
@@ -44,7 +46,11 @@ def main(cmd: str, argv) -> int:
         elif cmd == "diagnose":
             loop.diagnose(args.model, args.measurements, args.out, **kw)
         else:
-            loop.calibrate(args.model, args.measurements, args.out, add=args.add, auto=args.auto, **kw)
+            if args.max_effects < 1:
+                print(f"liquefy calibrate: --max-effects = {args.max_effects} must be >= 1", file=sys.stderr)
+                return 2
+            loop.calibrate(args.model, args.measurements, args.out, add=args.add, auto=args.auto,
+                           max_versions=args.max_effects, **kw)
     except (MeasurementError, ValueError, FileNotFoundError) as exc:
         print(f"liquefy {cmd}: {exc}", file=sys.stderr)
         return 2

@@ -613,6 +613,10 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
               max_versions: int = 3, fit_iterations: int = 20, refit_iterations: int = 8, **kw) -> dict:
     """Add an effect (``add``) or let the diagnosis choose (``auto``), re-fit, and watch the error fall.
 
+    ``auto`` adds at most ``max_versions`` effects; each added effect's fit starts from the
+    diagnosis's confirming re-fit of it (`calibrate.diagnose`), ``add`` from the best of a small
+    Latin hypercube (`_design_start`).
+
     Writes model.toml (the calibrated model), error_history.png (error against fit iteration, one
     line per version), before/after overlays, the validation tests' prediction errors and
     summary.json {"versions": [{"added", "model", "error_total", "validation_error",
@@ -634,6 +638,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
     todo = [add] if add else []
     diagnoses = []
+    refit_start = None
     while True:
         if auto:
             if adeq["adequate"] or len(versions) > max_versions:
@@ -643,14 +648,23 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
             if d["missing"] == "none":
                 break
             todo = [d["missing"]]
+            # the diagnosis confirmed its choice by a real re-fit from a design of starts: the
+            # calibration goes on from there instead of starting a design of its own again
+            confirmed = next(e for e in d["ranking"] if e["effect"] == d["missing"])
+            refit_start = confirmed.get("fit_params")
         if not todo:
             break
         name = todo.pop()
         ext = loop.extend(fitted, name)
         loop.log(f"adding {name}: fitting {[p.name for p in ext.free]} ...")
         was_free = {q.name for q in fitted.free}
-        start = {p.name: (fitted.params[p.name] if p.name in was_free else _on_value(p)) for p in ext.free}
-        start = _design_start(loop, ext, start)
+        if refit_start and all(p.name in refit_start for p in ext.free):
+            start = {p.name: refit_start[p.name] for p in ext.free}
+            loop.log(f"  start from the diagnosis's re-fit of {name} (error_total {confirmed['achieved_error']:.4g})")
+        else:
+            start = {p.name: (fitted.params[p.name] if p.name in was_free else _on_value(p)) for p in ext.free}
+            start = _design_start(loop, ext, start)
+        refit_start = None
         fitted, res, runs = _fit_version(loop, ext, start, max_iter=fit_iterations)
         label = f"+ {name}" if len(versions) == 1 else f"{label} + {name}"
         verr, _ = _validation(loop, fitted, label)

@@ -76,7 +76,7 @@ REQUIRED_COLUMNS = {
     "undrained_triaxial": ("axial_strain", "q", "p"),
 }
 _STRESS_COLUMNS = {"p", "q", "sigma1", "sigma3", "u", "pore_pressure"}
-_TEST_KEYS = {"name", "kind", "role", "curve", "columns", "units", "noise", "kfs",
+_TEST_KEYS = {"name", "kind", "role", "curve", "columns", "units", "noise", "kfs", "kfs_density",
               "e0", "ID0", "compaction_friction_deg", "sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction"}
 #: Keys of a test that become its ``conditions`` (SI: Pa, fractions, degrees).
 CONDITION_KEYS = ("sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction", "e0", "ID0", "compaction_friction_deg")
@@ -296,7 +296,7 @@ def _kfs_kind(name) -> str:
 def _kfs_default(name: str):
     """(conditions, curve) of a KFS test, read with `src3d.kfs` (imported lazily).
 
-    Drained (TMDk): sigma3 and e0 from the test programme, the q and eps_v curves. Undrained
+    Drained (TMDk): sigma3, e0 and ID0 from the test programme, the q and eps_v curves. Undrained
     (TMUk, TMU-MTk, TMU-APk): p0 (the mean effective stress of the first point) and the loading
     direction from the file, the q and p' curves and the excess pore pressure u - u0; the files
     carry no void ratio, so the test must give its density (e0, ID0 or compaction_friction_deg)."""
@@ -308,7 +308,7 @@ def _kfs_default(name: str):
         return cond, {"axial_strain": t.eps1, "q": t.q, "p": t.p, "pore_pressure": t.u - t.u[0]}
     t = kfs.read_drained(name)
     prog = kfs.test_programme()[t.name]
-    cond = {"sigma3": prog.sigma3_0, "e0": prog.e0}
+    cond = {"sigma3": prog.sigma3_0, "e0": prog.e0, "ID0": prog.ID0}
     curve = {"axial_strain": t.eps1, "q": t.q, "volumetric_strain": t.epsv}
     return cond, curve
 
@@ -381,6 +381,21 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
             kcond, curve = reader(str(d["kfs"]))
         except (FileNotFoundError, ValueError, KeyError) as exc:
             _fail(path, name, "kfs", f"cannot load {d['kfs']!r}: {exc}")
+        if kind == "undrained_triaxial" and "kfs_density" in d:
+            _fail(path, name, "kfs_density", "the KFS undrained files carry no void ratio: give e0, ID0 or "
+                                             "compaction_friction_deg instead")
+        # A drained KFS test's sample is built at the lab's void ratio (kfs_density = "e0", the
+        # default) or at the lab's relative density measured against the DEM cloud's own
+        # e_min / e_max ("ID0"): spheres of the KFS grading pack only within e ~ 0.62-0.80, so the
+        # loose and medium tests (e0 0.82-1.0) have no DEM sample at their e0.
+        basis = d.get("kfs_density", "e0")
+        if basis not in ("e0", "ID0"):
+            _fail(path, name, "kfs_density", f"= {basis!r}: must be 'e0' (the lab void ratio) or 'ID0' (the lab "
+                                             "relative density, against the DEM cloud's e_min / e_max)")
+        if kind != "undrained_triaxial":
+            if basis not in kcond:
+                _fail(path, name, "kfs_density", f"= {basis!r}: the KFS reader gives no {basis} for {d['kfs']!r}")
+            kcond = {k: v for k, v in kcond.items() if k not in _DENSITY_KEYS or k == basis}
         cond.update(kcond)
         curve = {k: np.asarray(v, dtype=float) for k, v in curve.items()}
         source = f"kfs:{d['kfs']}"

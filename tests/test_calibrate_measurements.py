@@ -243,3 +243,17 @@ def test_specs_are_read_only_and_picklable(tmp_path):
     from liquefy.laws import ContactModel
 
     assert ContactModel.from_dict(s.model).params["young"] == 5e8
+
+
+def test_kfs_density_chooses_the_lab_state(tmp_path):
+    def reader(name):
+        return ({"sigma3": 100.2e3, "e0": 0.9753, "ID0": 0.209},
+                {"axial_strain": [0, 0.01], "q": [0, 1e5], "volumetric_strain": [0, 0]})
+
+    text = '[material]\ngsd = "kfs"\n[[tests]]\nname = "TMD2"\nkfs = "TMD2"\n'
+    by_e0 = read_measurements(write(tmp_path, text), kfs_reader=reader).tests[0].conditions
+    assert by_e0["e0"] == 0.9753 and "ID0" not in by_e0
+    by_id = read_measurements(write(tmp_path, text + 'kfs_density = "ID0"\n'), kfs_reader=reader).tests[0].conditions
+    assert by_id["ID0"] == 0.209 and "e0" not in by_id and by_id["sigma3"] == 100.2e3
+    _expect(tmp_path, text + 'kfs_density = "Dr"\n', "TMD2", "kfs_density", "'Dr'", kfs_reader=reader)
+    _expect(tmp_path, text + 'kfs_density = "ID0"\nID0 = 0.5\n', "TMD2", "ID0", kfs_reader=reader)

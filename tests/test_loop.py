@@ -97,6 +97,14 @@ def test_hidden_rolling_resistance_is_named_and_its_addition_halves_the_error(wo
     summary = json.loads((work / "rolling_diagnose" / "summary.json").read_text())
     assert {"adequate", "missing", "error_total", "ranking"} <= set(summary)
     assert {"effect", "params", "predicted_error", "achieved_error", "delta_bic", "fixes"} <= set(summary["ranking"][0])
+    # --auto names the effect itself and goes on from the diagnosis's confirming re-fit
+    a = loop.calibrate(work / "MODEL.toml", work / "rolling" / "MEASUREMENTS.toml", work / "rolling_auto",
+                       auto=True, max_versions=1, cache=work / "cache", **FAST)
+    assert [v["added"] for v in a["versions"]] == [None, "rolling"], a["versions"]
+    assert a["diagnoses"][0]["missing"] == "rolling"
+    confirmed = a["diagnoses"][0]["ranking"][0]
+    assert confirmed["effect"] == "rolling" and confirmed["confirmed"]
+    assert a["versions"][1]["error_total"] <= min(confirmed["achieved_error"], 0.5 * a["versions"][0]["error_total"])
 
 
 def test_hidden_cohesion_bonds_are_named_and_their_addition_halves_the_error(work):

@@ -211,9 +211,38 @@ def try_prepare(material: dict, kind: str, conditions: dict, n: int, seed: int, 
         return {"ok": False, "error": str(exc)}
 
 
-def _thin(h: dict, keys) -> dict:
+def load_consolidated(path, model: dict, damping: float, stress: float, what: str):
+    """The prepared sample at ``path`` made ready for a test with the contact law ``model``
+    (ContactModel dict): the law and ``damping`` set, the time step re-estimated for the law (the
+    sample was saved with the compaction law's step; a stiffer law, a higher modulus or Hertz,
+    needs its own, or the run's start check refuses it), re-consolidated isotropically at
+    ``stress`` [Pa] with the law (a stiffer or softer law is not in equilibrium on the compaction
+    law's overlaps; with that law it is a no-op within the 1 % tolerance), and the step after
+    consolidation of every effect that declares one (cohesion bonds). Raises `RunFailed`
+    (naming ``what``) when the consolidation does not converge. Shared by the loop and studies."""
+    from liquefy import effects, io
+    from liquefy.laws import ContactModel
+    from liquefy.prepare import isotropic_compression
+
+    sim = io.load_state(path)
+    sim.damping = float(damping)
+    law = ContactModel.from_dict(model)
+    sim.model = law
+    sim.dt = sim.estimate_timestep()
+    res = isotropic_compression(sim, stress)
+    if not res.converged:
+        raise RunFailed(f"{what} did not consolidate at {stress:g} Pa with the model {law.to_dict()}: {res}")
+    for slot, name in law.names().items():
+        hook = getattr(effects.get(slot, name).module, "after_consolidation", None)
+        if hook is not None:
+            hook(sim)
+    return sim
+
+
+def thin(h: dict, keys, n_max: int = MAX_CURVE_POINTS) -> dict:
+    """At most ``n_max`` evenly spaced rows of the history columns ``keys``, as lists."""
     n = len(h[keys[0]])
-    idx = np.unique(np.linspace(0, n - 1, min(n, MAX_CURVE_POINTS)).round().astype(int)) if n else np.zeros(0, int)
+    idx = np.unique(np.linspace(0, n - 1, min(n, n_max)).round().astype(int)) if n else np.zeros(0, int)
     return {k: np.asarray(h[k], float)[idx].tolist() for k in keys}
 
 
@@ -228,36 +257,21 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
     """
     import numba
 
-    from liquefy import effects, io, measure, protocols
-    from liquefy.laws import ContactModel
+    from liquefy import measure, protocols
     from liquefy.prepare import isotropic_compression
 
     if engine.get("threads"):
         numba.set_num_threads(int(engine["threads"]))
     damping = float(engine.get("damping", 0.2))
     path, info = prepared_sample(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir)
-    sim = io.load_state(path)
-    sim.damping = damping
-    law = ContactModel.from_dict(model)
-    sim.model = law
-    # the sample was saved with the compaction law's step; a stiffer law (a higher modulus, Hertz)
-    # needs its own, or the run's start check refuses it
-    sim.dt = sim.estimate_timestep()
     stress = stress_of(kind, conditions)
-    res = isotropic_compression(sim, stress)
-    if not res.converged:
-        raise RunFailed(f"the {kind} sample (seed {seed}) did not consolidate at {stress:g} Pa with the model "
-                        f"{law.to_dict()}: {res}")
-    for slot, name in law.names().items():
-        hook = getattr(effects.get(slot, name).module, "after_consolidation", None)
-        if hook is not None:
-            hook(sim)
+    sim = load_consolidated(path, model, damping, stress, f"the {kind} sample (seed {seed})")
     spec = protocols.get(kind)
     if kind in ("drained_triaxial", "drained_biaxial"):
         ld = {k: loading[k] for k in ("inertial_number", "strain_rate", "max_strain") if loading.get(k) is not None}
         h = spec.history(sim, {**ld, "sigma3": stress, "consolidate": False, "snapshot_every": 0.0})
         dim = sim.dim
-        curves = _thin(h, ["eps_a", "q", "eps_v", "p"])
+        curves = thin(h, ["eps_a", "q", "eps_v", "p"])
         curves = {"axial_strain": curves["eps_a"], "q": curves["q"], "volumetric_strain": curves["eps_v"],
                   "p": curves["p"]}
     elif kind == "undrained_triaxial":
@@ -268,7 +282,7 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
         h = spec.history(sim, {**ld, "p0": stress, "direction": conditions.get("direction", "compression"),
                                "consolidate": False, "snapshot_every": 0.0,
                                "record_every": ld["max_strain"] / MAX_CURVE_POINTS})
-        c = _thin(h, ["eps_a", "q", "p", "u"])
+        c = thin(h, ["eps_a", "q", "p", "u"])
         curves = {"axial_strain": c["eps_a"], "q": c["q"], "p": c["p"], "pore_pressure": c["u"]}
         dim = sim.dim
     elif kind == "cyclic_biaxial":
@@ -278,7 +292,7 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
             if k in conditions:
                 ld[k] = conditions[k]
         h = spec.history(sim, ld)
-        c = _thin(h, ["cycle", "p", "q", "gamma"])
+        c = thin(h, ["cycle", "p", "q", "gamma"])
         curves = {"cycle": c["cycle"], "p": c["p"], "q": c["q"], "shear_strain": c["gamma"]}
         dim = 2
     elif kind == "isotropic_compression":

@@ -200,7 +200,7 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
              candidates: Sequence[Candidate], *, noise_dof: float = math.inf, alpha: float = ALPHA,
              step: float = FD_STEP, n_confirm: int = 2, refit_iter: int = 8,
              refit_when_adequate: bool = False, noise: float | Mapping[str, float] = 0.0,
-             n_design: int | None = None,
+             n_design: int | None = None, confirm_all: bool = False,
              batch: Callable[[list[tuple[str, dict]]], list[Mapping[str, float]]] | None = None) -> dict:
     """Rank the candidates (see the module doc). measured, sigma : the keys of the base fit.
 
@@ -213,7 +213,9 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     ...}], plus "adequacy", "identifiability", "residual", "evaluations", "notes"}.
     ``achieved_error`` is None for candidates not re-fitted; their delta_bic uses the predicted
     error and "confirmed" is False. noise : evaluation-noise variance of each residual, passed to
-    the re-fits (`calibrate.fit.fit`). n_design : Latin-hypercube starts tried per re-fit beside
+    the re-fits (`calibrate.fit.fit`). confirm_all : re-fit the best ``n_confirm`` candidates even
+    when the base is adequate or their predicted error is no lower (``calibrate --add``: the user
+    chose the effect). n_design : Latin-hypercube starts tried per re-fit beside
     the linearised optimum (default p + 1 for p free parameters of the extended model). "dropped": [{"effect", "reason"}] for candidates whose on
     point could not be evaluated.
     """
@@ -295,9 +297,9 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
         })
 
     by_pred = sorted(entries, key=lambda e: e["predicted_error"])
-    if not adeq["adequate"] or refit_when_adequate:
+    if not adeq["adequate"] or refit_when_adequate or confirm_all:
         cmap = {c.name: c for c in candidates}
-        chosen = [e for e in by_pred if e["predicted_error"] < e0][:n_confirm]
+        chosen = [e for e in by_pred if e["predicted_error"] < e0 or confirm_all][:n_confirm]
         # starts of the re-fits: the linearised optimum and a small Latin hypercube over the
         # extended model's free parameters, all candidates' points in one batch; the best is kept,
         # so a base parameter that stood in for the missing effect can come back down

@@ -278,7 +278,6 @@ class Loop:
         return error_rows({k: self.measured[k] for k in keys}, features, self.sigma)
 
     def start_version(self) -> Version:
-        names = {k: v for k, v in self.spec.model.items() if k != "params"}
         from liquefy.laws import ContactModel
         cm = ContactModel.from_dict(dict(self.spec.model))
         free = tuple(self.spec.free)
@@ -520,11 +519,14 @@ def _start(loop: Loop) -> Version:
     return v
 
 
-def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8) -> dict:
+def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=None,
+              confirm_all: bool = False) -> dict:
+    """`calibrate.diagnose.diagnose` of the candidates ``names`` (default: the model's candidates)
+    around the fitted ``base`` (its FitResult ``res``)."""
     keys = loop.keys("calibration")
     tests = loop.measurements.by_role("calibration")
     cands = []
-    for name in loop.candidates(base):
+    for name in (loop.candidates(base) if names is None else names):
         try:
             ext = loop.extend(base, name)
         except ValueError as exc:      # e.g. an effect that needs another sub-model first
@@ -545,7 +547,7 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8) -> dict
         return [loop.mean_or_failed(f, keys) for f in feats]
     return rank_candidates(res, {k: loop.measured[k] for k in keys}, {k: loop.sigma[k] for k in keys}, cands,
                            noise_dof=loop.noise_dof, batch=batch, refit_iter=refit_iterations,
-                           noise={k: loop.eval_noise[k] for k in keys})
+                           noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all)
 
 
 def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, refit_iterations: int = 8,
@@ -613,9 +615,11 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
               max_versions: int = 3, fit_iterations: int = 20, refit_iterations: int = 8, **kw) -> dict:
     """Add an effect (``add``) or let the diagnosis choose (``auto``), re-fit, and watch the error fall.
 
-    ``auto`` adds at most ``max_versions`` effects; each added effect's fit starts from the
-    diagnosis's confirming re-fit of it (`calibrate.diagnose`), ``add`` from the best of a small
-    Latin hypercube (`_design_start`).
+    ``auto`` adds at most ``max_versions`` effects. Each added effect's fit goes on from the
+    diagnosis's confirming re-fit of it (`calibrate.diagnose`: from the best of the linearised
+    optimum and a small Latin hypercube); ``add`` runs that re-fit for its one effect, so after a
+    ``diagnose`` with the same cache it costs no new runs. The error history of an added version
+    is the re-fit's followed by the fit's.
 
     Writes model.toml (the calibrated model), error_history.png (error against fit iteration, one
     line per version), before/after overlays, the validation tests' prediction errors and
@@ -638,7 +642,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
     todo = [add] if add else []
     diagnoses = []
-    refit_start = None
+    confirmed: dict = {}
     while True:
         if auto:
             if adeq["adequate"] or len(versions) > max_versions:
@@ -648,24 +652,34 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
             if d["missing"] == "none":
                 break
             todo = [d["missing"]]
-            # the diagnosis confirmed its choice by a real re-fit from a design of starts: the
-            # calibration goes on from there instead of starting a design of its own again
             confirmed = next(e for e in d["ranking"] if e["effect"] == d["missing"])
-            refit_start = confirmed.get("fit_params")
         if not todo:
             break
         name = todo.pop()
+        runs0 = loop.dem_runs
+        if not auto:
+            # the diagnosis's confirming re-fit of this one effect (screening, a design of starts,
+            # a short re-fit): after a `diagnose` with the same cache every run of it is a cache hit
+            loop.log(f"adding {name}: its confirming re-fit, as the diagnosis does it ...")
+            d = _diagnose(loop, fitted, res, refit_iterations, names=[name], confirm_all=True)
+            confirmed = next((e for e in d["ranking"] if e["effect"] == name), {})
         ext = loop.extend(fitted, name)
         loop.log(f"adding {name}: fitting {[p.name for p in ext.free]} ...")
         was_free = {q.name for q in fitted.free}
-        if refit_start and all(p.name in refit_start for p in ext.free):
-            start = {p.name: refit_start[p.name] for p in ext.free}
-            loop.log(f"  start from the diagnosis's re-fit of {name} (error_total {confirmed['achieved_error']:.4g})")
+        # the re-fit started from a design of starts, so a base parameter that stood in for the
+        # missing effect could come back down; the calibration goes on from where it ended
+        refit = confirmed.get("fit_params") if confirmed.get("confirmed") else None
+        pre = []
+        if refit and all(p.name in refit for p in ext.free):
+            start = {p.name: refit[p.name] for p in ext.free}
+            pre = list(confirmed.get("history") or [])[:-1]
+            loop.log(f"  start from the confirming re-fit of {name} (error_total {confirmed['achieved_error']:.4g})")
         else:
             start = {p.name: (fitted.params[p.name] if p.name in was_free else _on_value(p)) for p in ext.free}
             start = _design_start(loop, ext, start)
-        refit_start = None
-        fitted, res, runs = _fit_version(loop, ext, start, max_iter=fit_iterations)
+        fitted, res, _ = _fit_version(loop, ext, start, max_iter=fit_iterations)
+        runs = loop.dem_runs - runs0
+        res = dataclasses.replace(res, history=pre + list(res.history))
         label = f"+ {name}" if len(versions) == 1 else f"{label} + {name}"
         verr, _ = _validation(loop, fitted, label)
         versions.append({"added": name, "model": fitted.model(), "error_total": res.error_total,

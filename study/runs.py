@@ -38,8 +38,7 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
-
+from calibrate.dem import thin
 from calibrate.executor import canonical_json
 
 #: kinds tested on a prepared sample: kind -> dimension of the sample
@@ -154,12 +153,6 @@ def prepare_job(plan: dict, sample_dir: str) -> dict:
     return ensure_sample(plan, sample_dir)[1]
 
 
-def _thin(h: dict, keys) -> dict:
-    n = len(h[keys[0]])
-    idx = np.unique(np.linspace(0, n - 1, min(n, MAX_CURVE_POINTS)).round().astype(int)) if n else np.zeros(0, int)
-    return {k: np.asarray(h[k], float)[idx].tolist() for k in keys}
-
-
 def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     """One run of a study (module docstring). cfg: the run's `liquefy run` config; plan: its
     :func:`sample_plan` (None for the cloud kinds); sample_dir: folder of the prepared samples.
@@ -170,9 +163,9 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     """
     import numba
 
-    from liquefy import effects, io, measure, protocols
+    from calibrate.dem import load_consolidated
+    from liquefy import measure, protocols
     from liquefy.laws import ContactModel
-    from liquefy.prepare import isotropic_compression
 
     spec = protocols.get(cfg["test"]["kind"])
     kind = spec.kind
@@ -189,18 +182,8 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
         sim = _cloud(kind, sec, model)
         e0 = math.nan
     else:
-        sim = io.load_state(path)
-        sim.damping = eng.damping
-        sim.model = model
-        sim.dt = sim.estimate_timestep()   # the saved step is the compaction law's: a stiffer law needs a smaller one
-        res = isotropic_compression(sim, plan["stress"])
-        if not res.converged:
-            raise RuntimeError(f"the {kind} sample (seed {plan['seed']}) did not consolidate at {plan['stress']:g} Pa "
-                               f"with the model {model.to_dict()}: {res}")
-        for slot, name in model.names().items():
-            hook = getattr(effects.get(slot, name).module, "after_consolidation", None)
-            if hook is not None:
-                hook(sim)
+        sim = load_consolidated(path, model.to_dict(), eng.damping, plan["stress"],
+                                f"the {kind} sample (seed {plan['seed']})")
         e0 = measure.void_ratio(sim)
     loading = sec["loading"]
     if kind == "limit_void_ratios" and loading.seed is None:
@@ -234,19 +217,19 @@ def features(kind: str, sec: dict, result, e0: float) -> tuple[dict, dict]:
     h = getattr(result, "history", {}) or {}
     nan = math.nan
     if kind in ("drained_triaxial", "drained_biaxial"):
-        curves = _thin(h, ["eps_a", "q", "eps_v", "p"])
+        curves = thin(h, ["eps_a", "q", "eps_v", "p"], MAX_CURVE_POINTS)
         f = dem.test_features("", kind, {"sigma3": sec["loading"].sigma3},
                               {"axial_strain": h["eps_a"], "q": h["q"], "volumetric_strain": h["eps_v"]})
         out = {"e0": e0, **{k: f.get(f"/{k}", nan) for k in DRAINED}}
     elif kind == "cyclic_biaxial":
-        curves = _thin(h, ["cycle", "p", "q", "gamma"])
+        curves = thin(h, ["cycle", "p", "q", "gamma"], MAX_CURVE_POINTS)
         p0 = float(getattr(result, "p0", h["p"][0]))
         f = ft.cyclic_features(h["cycle"], h["p"], h["q"], h["gamma"], ratio=sec["loading"].liquefaction_ratio, p0=p0)
         out = {"e0": e0, "N_liq": f["cycles_to_liquefaction"], "liquefied": float(f["liquefied"]),
                "cycles_done": f["cycles_done"], "ru_max": f["ru_max"],
                "strain_amplitude_after": f["strain_amplitude_after_mean"]}
     elif kind == "isotropic_compression":
-        curves = _thin(h, ["step", "p", "e"]) if h else {}
+        curves = thin(h, ["step", "p", "e"], MAX_CURVE_POINTS) if h else {}
         out = {"e0": nan, "e": result.void_ratio, "porosity": result.porosity, "Z": result.coordination,
                "p": result.p, "converged": float(result.converged)}
     elif kind == "limit_void_ratios":

@@ -6,11 +6,16 @@ tests with 1000-sphere samples, two seeds, two free parameters and four candidat
 
 The data are liquefy's own (rolling resistance on, seed 101: a packing the model never uses), so
 the diagnosis has a right answer to find; the cache folder is emptied first, so every run counts.
+Besides the wall clock it prints the CPU seconds of the DEM runs each step computed (every cached
+result records its own, `calibrate.dem.run_test`) and that sum divided by the workers: the wall clock
+the same work takes on an idle machine, which is what to quote when the machine is shared.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import pickle
 import shutil
 import time
 from pathlib import Path
@@ -43,6 +48,20 @@ HIDDEN = {"normal": "linear", "rolling": "rolling",
           "params": {"friction_deg": 25.0, "rolling_stiffness": 0.5, "rolling_coefficient": 0.3}}
 
 
+def _cpu_seconds(cache: Path, skip: set) -> tuple[float, set]:
+    """CPU seconds recorded by the cached results not in ``skip``, and every result file seen."""
+    files = set(cache.glob("runs/**/*.pkl"))
+    cpu = 0.0
+    for f in files - skip:
+        try:
+            r = pickle.loads(f.read_bytes())
+        except (OSError, pickle.UnpicklingError, EOFError):
+            continue
+        if isinstance(r, dict):
+            cpu += float(r.get("cpu_s", 0.0))
+    return cpu, files
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000)
@@ -61,16 +80,23 @@ def main() -> None:
     t_data = time.perf_counter() - t
     kw = {"workers": a.workers, "cache": out / "cache", "progress": False}
     t = time.perf_counter()
+    workers = a.workers or os.cpu_count()
+    _, seen = _cpu_seconds(out / "cache", set())
     d = loop.diagnose(out / "MODEL.toml", meas, out / "diagnose", **kw)
     t_diag = time.perf_counter() - t
+    cpu_diag, seen_d = _cpu_seconds(out / "cache", seen)
     print(json.dumps({"diagnose_min": t_diag / 60, "diagnose_dem_runs": d["dem_runs"], "missing": d["missing"],
+                      "diagnose_cpu_min": cpu_diag / 60, "diagnose_idle_min": cpu_diag / 60 / workers,
                       "data_min": t_data / 60}), flush=True)
     t = time.perf_counter()
     c = loop.calibrate(out / "MODEL.toml", meas, out / "calibrate", add=d["missing"] if d["missing"] != "none"
                        else "rolling", **kw)
     t_cal = time.perf_counter() - t
-    res = {"n": a.n, "data_min": t_data / 60, "diagnose_min": t_diag / 60, "diagnose_dem_runs": d["dem_runs"],
+    cpu_cal, _ = _cpu_seconds(out / "cache", seen_d)
+    res = {"n": a.n, "workers": workers, "data_min": t_data / 60, "diagnose_min": t_diag / 60,
+           "diagnose_dem_runs": d["dem_runs"], "diagnose_idle_min": cpu_diag / 60 / workers,
            "missing": d["missing"], "calibrate_min": t_cal / 60, "calibrate_dem_runs": c["dem_runs"],
+           "calibrate_idle_min": cpu_cal / 60 / workers,
            "errors": [v["error_total"] for v in c["versions"]]}
     print(json.dumps(res))
 

@@ -203,12 +203,16 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
 
 def try_prepare(material: dict, kind: str, conditions: dict, n: int, seed: int, damping: float, sample_dir) -> dict:
     """:func:`prepared_sample` as a job that reports instead of raising when the test's initial state
-    cannot be reached: {"ok": True, "sample": info} or {"ok": False, "error": message}."""
+    cannot be reached: {"ok": True, "sample": info} or {"ok": False, "error": message}, each with
+    "cpu_s", the CPU time of the call [s]."""
+    import time
+    c0 = time.process_time()
     try:
-        return {"ok": True, "sample": prepared_sample(material, kind, conditions, n, seed, damping=damping,
-                                                      sample_dir=sample_dir)[1]}
+        out = {"ok": True, "sample": prepared_sample(material, kind, conditions, n, seed, damping=damping,
+                                                     sample_dir=sample_dir)[1]}
     except RuntimeError as exc:
-        return {"ok": False, "error": str(exc)}
+        out = {"ok": False, "error": str(exc)}
+    return {**out, "cpu_s": time.process_time() - c0}
 
 
 def load_consolidated(path, model: dict, damping: float, stress: float, what: str):
@@ -249,17 +253,21 @@ def thin(h: dict, keys, n_max: int = MAX_CURVE_POINTS) -> dict:
 def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, seed: int, engine: dict,
              loading: dict, sample_dir) -> dict:
     """One DEM test on one seed (see the module doc). Returns {"curves": {column: list},
-    "sample": info of the prepared sample, "steps": int}.
+    "sample": info of the prepared sample, "dim": 2 | 3, "wall_s", "cpu_s": wall clock and CPU
+    time of this call [s] (a sample prepared on first use included)}.
 
     model: ContactModel dict; conditions: the test's (SI); loading: the MODEL.toml [loading]
     keys (inertial_number, strain_rate, max_strain, max_cycles, post_cycles, liquefaction_ratio,
     gamma_limit) plus the test's own; engine: damping, threads.
     """
+    import time
+
     import numba
 
     from liquefy import measure, protocols
     from liquefy.prepare import isotropic_compression
 
+    t0, c0 = time.perf_counter(), time.process_time()
     if engine.get("threads"):
         numba.set_num_threads(int(engine["threads"]))
     damping = float(engine.get("damping", 0.2))
@@ -310,7 +318,8 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
         dim = sim.dim
     else:
         raise ValueError(f"test kind {kind!r} has no DEM evaluation in the loop; kinds: {sorted(KIND_DIM)}")
-    return {"curves": curves, "sample": info, "dim": dim}
+    return {"curves": curves, "sample": info, "dim": dim,
+            "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
 
 
 def run_job(model: dict, kind: str, conditions: dict, material: dict, n: int, seed: int, engine: dict,

@@ -236,12 +236,28 @@ def plot_where_it_fails(path, rows: Sequence[Mapping], conditions: Mapping[str, 
     return save_figure(fig, path, title)
 
 
+MAX_SIGNATURE_BARS = 40  #: residual keys above which `plot_signatures` shows one bar per feature
+
+
 def plot_signatures(path, residual: Mapping[str, float], ranking: Sequence[Mapping], *,
                     n_candidates: int = 4, title: str = "") -> Path:
     """Bars per residual key: what the model must change (-r0, noise units) beside each
-    candidate's signature g_k (the change it makes when switched on)."""
+    candidate's signature g_k (the change it makes when switched on). With more than
+    ``MAX_SIGNATURE_BARS`` keys (many tests) the bars are per feature (q_peak, the q curve points,
+    ...), each the mean over the tests of its keys, so the figure stays readable."""
     keys = list(residual)
     ents = [e for e in ranking if e.get("signature")][:n_candidates]
+    grouped = len(keys) > MAX_SIGNATURE_BARS
+    if grouped:
+        groups = defaultdict(list)
+        for k in keys:
+            groups[_group(k)].append(k)
+
+        def mean_of(values: Mapping[str, float]) -> dict:
+            return {g: float(np.mean([values.get(k, 0.0) for k in ks])) for g, ks in groups.items()}
+        residual = mean_of(residual)
+        ents = [{**e, "signature": mean_of(e["signature"])} for e in ents]
+        keys = list(groups)
     n = 1 + len(ents)
     w = 0.8 / n
     x = np.arange(len(keys))
@@ -252,7 +268,7 @@ def plot_signatures(path, residual: Mapping[str, float], ranking: Sequence[Mappi
                label=f"{e['effect']} (cos = {e.get('cos', 0.0):.2f})")
     ax.axhline(0, color="k", lw=0.6)
     ax.set_xticks(x, keys, rotation=70, ha="right", fontsize=7)
-    ax.set_ylabel("change in noise units")
+    ax.set_ylabel("change in noise units" + (" (mean over the tests)" if grouped else ""))
     ax.legend(fontsize=8)
     return save_figure(fig, path, title)
 

@@ -75,3 +75,25 @@ def test_summary_report_and_figures(tmp_path):
     assert R.why(d["ranking"][0]) in md and "explains" in md
     assert "![signatures](signatures.png)" in md and R.CAVEAT in md
     assert md.count("| s100 |") == len(S.FEATURES)
+
+
+def test_signatures_of_many_tests_are_shown_per_feature(tmp_path):
+    from calibrate.report import MAX_SIGNATURE_BARS, plot_signatures
+    keys = [f"t{i}/{f}" for i in range(MAX_SIGNATURE_BARS) for f in ("q_peak", "E50")]
+    residual = {k: (-2.0 if k.endswith("q_peak") else 1.0) for k in keys}
+    ranking = [{"effect": "rolling", "cos": 0.9, "signature": {k: 2.0 for k in keys if k.endswith("q_peak")}}]
+    import matplotlib.pyplot as plt
+    seen = {}
+    orig = plt.Axes.bar
+
+    def spy(self, x, height, *a, **kw):
+        seen.setdefault(kw.get("label"), list(height))
+        return orig(self, x, height, *a, **kw)
+    plt.Axes.bar = spy
+    try:
+        plot_signatures(tmp_path / "s.png", residual, ranking)
+    finally:
+        plt.Axes.bar = orig
+    assert seen["needed: -residual"] == [2.0, -1.0]          # one bar per feature: the mean of -r over tests
+    assert seen["rolling (cos = 0.90)"] == [2.0, 0.0]
+    assert (tmp_path / "s.png").exists()

@@ -1,12 +1,13 @@
-"""The lateral servo's lag against the time step: a 300-disc drained biaxial test on one sample.
+"""The lateral servo's stress error against the time step: a 300-disc drained biaxial test on one sample.
 
     python benchmarks/servo_lag.py
 
 The sample (300 KFS discs, seed 2, compacted frictionless at 100 kPa, then friction 30 deg; as the
 disc sample of tests/test_protocols.py) is prepared under each rule, and the test (sigma3 = 100 kPa,
-6 % axial strain, I = 1e-3) runs on it with each rule's step, forced by monkeypatching the drained
-test's step choice. The servo lags a wall moving at v by a force error 0.2 k v dt / (1 - wall_damping),
-so the lateral stress error grows with dt: this is why drained tests keep the "bound" step.
+6 % axial strain, I = 1e-3) runs on it with each rule's step, with YADE's servo alone
+(``servo_follow = false``) and with the feed-forward of the walls' motion (the default). YADE's servo
+lags a wall moving at v by a force error 0.2 k v dt / (1 - wall_damping), so without the feed-forward
+the lateral stress error grows with dt; with it, it should not (``liquefy/walls.py``).
 """
 import sys
 from pathlib import Path
@@ -21,12 +22,10 @@ from liquefy import ContactModel, io, protocols  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
 from liquefy.prepare import cloud_simulation, isotropic_compression, with_friction  # noqa: E402
 from liquefy.simulation import Simulation  # noqa: E402
-from src3d.triaxial import DrainedTriaxialTest  # noqa: E402
 
 
 def main():
     numba.set_num_threads(1)
-    keep = DrainedTriaxialTest._timestep
     with tempfile.TemporaryDirectory() as tmp:
         for prep in ("bound", "per_axis"):
             Simulation.default_timestep_rule = prep
@@ -35,15 +34,17 @@ def main():
             sim.model = ContactModel(params={"friction_deg": 30.0})
             isotropic_compression(sim, 1e5)
             io.save_state(sim, Path(tmp) / "disc.npz")
-            for rule in ("bound", "per_axis"):
-                DrainedTriaxialTest._timestep = staticmethod(lambda s, rule=rule: s.estimate_timestep(rule=rule))
-                s = io.load_state(Path(tmp) / "disc.npz")
-                h = protocols.get("drained_biaxial").run_on_sample(s, {"sigma3": 1e5, "max_strain": 0.06},
-                                                                  outdir=None).history
-                err = np.abs(h["s_lat1"] / 1e5 - 1.0)
-                print(f"sample prepared with {prep:8s} test step {rule:8s} (dt {s.dt:.3g} s): lateral stress error "
-                      f"max {err.max():.4f} mean {err.mean():.4f}; q_peak {h['q'].max():.4g} Pa", flush=True)
-    DrainedTriaxialTest._timestep = keep
+            for follow in (False, True):
+                for rule in ("bound", "per_axis"):
+                    s = io.load_state(Path(tmp) / "disc.npz")
+                    s.timestep_rule, s.timestep_safety = rule, Simulation.TIMESTEP_SAFETY[rule]
+                    s.dt = s.estimate_timestep()
+                    h = protocols.get("drained_biaxial").run_on_sample(
+                        s, {"sigma3": 1e5, "max_strain": 0.06, "servo_follow": follow}, outdir=None).history
+                    err = np.abs(h["s_lat1"] / 1e5 - 1.0)
+                    print(f"sample prepared with {prep:8s} servo {'+ feed-forward' if follow else 'YADE alone   '} "
+                          f"test step {rule:8s} (dt {s.dt:.3g} s): lateral stress error max {err.max():.4f} "
+                          f"mean {err.mean():.4f}; q_peak {h['q'].max():.4g} Pa", flush=True)
 
 
 if __name__ == "__main__":

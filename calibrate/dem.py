@@ -23,6 +23,11 @@ A laboratory test becomes a DEM job in two steps.
    set is an infeasible point of a fit, not the end of a diagnosis; any other exception (a
    programming error) is raised. Failures are cached per :func:`code_version`.
 
+Both steps run under one time-step rule (:class:`liquefy.Simulation`: ``engine["timestep_rule"]``,
+default ``Simulation.default_timestep_rule``), and the rule is part of what a sample file and a job
+are keyed by (:func:`liquefy.simulation.timestep_rule_inputs`: named unless it is the rule every cache
+made before the option was made with, so those caches are reused only when that rule is asked for).
+
 Features of a curve (:func:`test_features`) are computed by the same function for the
 measurement and for the model, so a difference is never a difference of definitions:
 
@@ -117,12 +122,16 @@ def _curve(material: dict):
     return KFS
 
 
-def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damping: float) -> dict:
-    """What a prepared sample depends on (and nothing else): its cache key."""
+def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damping: float,
+                  timestep_rule: str | None = None) -> dict:
+    """What a prepared sample depends on (and nothing else): its cache key. timestep_rule: the rule
+    it is prepared under (None: the default; :func:`liquefy.simulation.timestep_rule_inputs`)."""
+    from liquefy.simulation import timestep_rule_inputs
     density_keys = {k: conditions[k] for k in ("e0", "ID0", "compaction_friction_deg") if k in conditions}
     return {"dim": dim_of(kind, conditions), "stress": stress_of(kind, conditions), "n": int(n), "seed": int(seed),
             "material": {k: v for k, v in material.items() if v is not None}, "density": density_keys,
-            "damping": float(damping), "compaction_model": COMPACTION_MODEL}
+            "damping": float(damping), "compaction_model": COMPACTION_MODEL,
+            **timestep_rule_inputs(timestep_rule)}
 
 
 def _hash(obj) -> str:
@@ -130,16 +139,17 @@ def _hash(obj) -> str:
 
 
 def limits_path(material: dict, kind: str, conditions, n: int, seed: int, *, damping: float = 0.2,
-                sample_dir) -> Path:
+                sample_dir, timestep_rule: str | None = None) -> Path:
     """Where :func:`prepared_sample` keeps e_min / e_max of a test's cloud (JSON of
     ``liquefy.prepare.VoidRatioLimits``; written when the test's density is an ID0)."""
-    inputs = sample_inputs(material, kind, conditions, n, seed, damping)
+    inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule)
     return Path(sample_dir) / f"limits-{_hash({**inputs, 'density': {}})}.json"
 
 
 def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *, damping: float = 0.2,
-                    sample_dir) -> tuple[Path, dict]:
-    """Path of the prepared sample (.npz) and its info, preparing it on first use.
+                    sample_dir, timestep_rule: str | None = None) -> tuple[Path, dict]:
+    """Path of the prepared sample (.npz) and its info, preparing it on first use under
+    ``timestep_rule`` (None: the default rule).
 
     The file name is a hash of :func:`sample_inputs`; it is written atomically (temporary file,
     then rename), so concurrent workers preparing the same sample do not corrupt it.
@@ -148,8 +158,10 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
     from liquefy import io
     from liquefy.laws import ContactModel
     from liquefy.sample import prepare_sample
+    from liquefy.simulation import resolved_timestep_rule, using_timestep_rule
 
-    inputs = sample_inputs(material, kind, conditions, n, seed, damping)
+    timestep_rule = resolved_timestep_rule(timestep_rule)
+    inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule)
     key = _hash(inputs)
     sample_dir = Path(sample_dir)
     path = sample_dir / f"sample-{key}.npz"
@@ -166,7 +178,8 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
         kw["porosity"] = float(c["e0"]) / (1.0 + float(c["e0"]))
     elif "ID0" in c:
         kw["ID0"] = float(c["ID0"])
-        kw["limits_cache"] = limits_path(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir)
+        kw["limits_cache"] = limits_path(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir,
+                                         timestep_rule=timestep_rule)
     else:
         kw["compaction_friction_deg"] = float(c.get("compaction_friction_deg", 0.0))
     scale = material.get("scale") if material.get("diameters") is None else 1.0
@@ -176,7 +189,7 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
     starts = (REFD_START_DEG, REFD_LOOSE_START_DEG) if "ID0" in kw else (REFD_START_DEG,)
     for k, start in enumerate(starts):
         try:
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), using_timestep_rule(timestep_rule):
                 if k < len(starts) - 1:  # "start from a higher friction": that is what the next try does
                     warnings.simplefilter("ignore")
                 sim, info = prepare_sample(inputs["dim"], inputs["n"], inputs["stress"],
@@ -201,12 +214,13 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
     return path, info
 
 
-def try_prepare(material: dict, kind: str, conditions: dict, n: int, seed: int, damping: float, sample_dir) -> dict:
+def try_prepare(material: dict, kind: str, conditions: dict, n: int, seed: int, damping: float, sample_dir,
+                timestep_rule: str | None = None) -> dict:
     """:func:`prepared_sample` as a job that reports instead of raising when the test's initial state
     cannot be reached: {"ok": True, "sample": info} or {"ok": False, "error": message}."""
     try:
         return {"ok": True, "sample": prepared_sample(material, kind, conditions, n, seed, damping=damping,
-                                                      sample_dir=sample_dir)[1]}
+                                                      sample_dir=sample_dir, timestep_rule=timestep_rule)[1]}
     except RuntimeError as exc:
         return {"ok": False, "error": str(exc)}
 
@@ -224,19 +238,24 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
 
     model: ContactModel dict; conditions: the test's (SI); loading: the MODEL.toml [loading]
     keys (inertial_number, strain_rate, max_strain, max_cycles, post_cycles, liquefaction_ratio,
-    gamma_limit) plus the test's own; engine: damping, threads.
+    gamma_limit) plus the test's own; engine: damping, threads, timestep_rule (None or absent: the
+    default rule; the sample is prepared and the test run under it).
     """
     import numba
 
     from liquefy import effects, io, measure, protocols
     from liquefy.laws import ContactModel
     from liquefy.prepare import isotropic_compression
+    from liquefy.simulation import Simulation, resolved_timestep_rule
 
     if engine.get("threads"):
         numba.set_num_threads(int(engine["threads"]))
     damping = float(engine.get("damping", 0.2))
-    path, info = prepared_sample(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir)
+    rule = resolved_timestep_rule(engine.get("timestep_rule"))
+    path, info = prepared_sample(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir,
+                                 timestep_rule=rule)
     sim = io.load_state(path)
+    sim.timestep_rule, sim.timestep_safety = rule, Simulation.TIMESTEP_SAFETY[rule]
     sim.damping = damping
     law = ContactModel.from_dict(model)
     sim.model = law

@@ -40,6 +40,8 @@ from typing import Callable
 
 import numpy as np
 
+from liquefy.simulation import timestep_rule_inputs
+
 from . import dem
 from .diagnose import Candidate, diagnose as rank_candidates
 from .executor import Executor, Failed, Job
@@ -138,8 +140,9 @@ class Loop:
             for s in seeds:
                 kw = {"material": self._material(), "kind": t.kind, "conditions": dict(t.conditions), "n": n,
                       "seed": int(s), "damping": damping}
-                jobs.append(Job(dem.try_prepare, kwargs={**kw, "sample_dir": str(self.sample_dir)},
-                                inputs={"prepare": kw}))
+                jobs.append(Job(dem.try_prepare, kwargs={**kw, "sample_dir": str(self.sample_dir),
+                                                         "timestep_rule": self.timestep_rule},
+                                inputs={"prepare": {**kw, **timestep_rule_inputs(self.timestep_rule)}}))
         res = self.executor.run(jobs)
         bad, i = {}, 0
         for t in self.measurements.tests:
@@ -158,6 +161,12 @@ class Loop:
             self.measured = {k: v for k, v in self.measured.items() if k.split("/", 1)[0] not in bad}
 
     # --- the DEM jobs ------------------------------------------------------------------------
+    @property
+    def timestep_rule(self) -> str:
+        """The time-step rule of every sample and run: [engine] timestep_rule, else the default."""
+        from liquefy.simulation import resolved_timestep_rule
+        return resolved_timestep_rule(self.spec.engine.get("timestep_rule"))
+
     def _x_max(self, test) -> float | None:
         if test.kind == "cyclic_biaxial":
             return self.spec.loading.get("max_cycles")
@@ -184,9 +193,13 @@ class Loop:
         out = []
         for t in tests:
             for s in seeds:
+                engine = {k: v for k, v in self.spec.engine.items() if k != "timestep_rule"}
                 kw = {"model": model, "kind": t.kind, "conditions": dict(t.conditions), "material": self._material(),
-                      "n": n, "seed": int(s), "engine": dict(self.spec.engine), "loading": self._loading(t)}
-                out.append(Job(dem.run_job, kwargs={**kw, "sample_dir": str(self.sample_dir)}, inputs=kw))
+                      "n": n, "seed": int(s), "engine": engine, "loading": self._loading(t)}
+                # the job runs under the loop's rule; its key names the rule unless it is the old one
+                run = {**kw, "engine": {**engine, "timestep_rule": self.timestep_rule}}
+                key = {**kw, "engine": {**engine, **timestep_rule_inputs(self.timestep_rule)}}
+                out.append(Job(dem.run_job, kwargs={**run, "sample_dir": str(self.sample_dir)}, inputs=key))
         return out
 
     def evaluate(self, models: list[dict], tests, label: str | None = None) -> list[list[dict] | Failed]:

@@ -84,7 +84,7 @@ _DENSITY_KEYS = ("e0", "ID0", "compaction_friction_deg")
 _MATERIAL_KEYS = {"density", "gsd", "scale", "diameters", "passing", "by"}
 _MODEL_SECTIONS = {"model", "free", "sample", "engine", "loading", "diagnose"}
 _SAMPLE_KEYS = {"n", "seeds"}
-_ENGINE_KEYS = {"damping", "threads"}
+_ENGINE_KEYS = {"damping", "threads", "timestep_rule"}
 _LOADING_KEYS = {"inertial_number", "strain_rate", "max_strain", "max_cycles", "post_cycles",
                  "liquefaction_ratio", "gamma_limit"}
 _DIAGNOSE_KEYS = {"candidates"}
@@ -560,6 +560,9 @@ def read_model(path, *, check_model: bool = True) -> ModelSpec:
             or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):
         _fail(path, None, "sample.seeds", f"must be a list of distinct integers, got {seeds!r}")
     sample["seeds"] = tuple(seeds)
+    rule = sections["engine"].get("timestep_rule")
+    if rule is not None and rule not in ("per_axis", "bound"):
+        _fail(path, None, "engine.timestep_rule", f"must be 'per_axis' or 'bound', got {rule!r}")
     cands = sections["diagnose"].get("candidates")
     if cands is not None and not (isinstance(cands, list) and all(isinstance(c, str) for c in cands)):
         _fail(path, None, "diagnose.candidates", "must be a list of effect names")

@@ -174,7 +174,7 @@ def rebuild(pos, radius, dim, skin, pi, pj, istart, hist):
 
 def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, pos_ref,
             pi, pj, istart, hist, touch, slide, fnk,
-            wpos, wvel, wmode, wtarget, wmaxvel, wshift, wforce, wstiff, wncont, wall_damping,
+            wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, wncont, wall_damping,
             dim, lp, li, gravity, damping, dt, skin, must_rebuild, overlap_limit, nthreads):
     """Run up to ``nsteps`` steps. Array arguments are updated in place, except the neighbour
     list and history, which are returned because a rebuild replaces them.
@@ -222,7 +222,7 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
         wforce[:] = f
         wstiff[:] = k
         wncont[:] = c
-        servo(wpos, wvel, wmode, wtarget, wmaxvel, wshift, wforce, wstiff, dim, dt, wall_damping)
+        servo(wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, dim, dt, wall_damping)
         for w in range(2 * dim):
             wpos[w] += wvel[w] * dt
         if d2max > half_skin2:

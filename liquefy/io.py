@@ -25,7 +25,7 @@ from .state import Particles
 from .walls import Walls
 
 _PARTICLE = ("pos", "vel", "angvel", "radius", "fixed")
-_WALL = ("pos", "vel", "mode", "target", "max_vel", "shift", "force", "stiffness", "contacts")
+_WALL = ("pos", "vel", "mode", "target", "max_vel", "shift", "feed", "force", "stiffness", "contacts")
 _SIM = ("force", "torque", "_pos_ref", "pi", "pj", "istart", "history", "touch", "slide", "fnk")
 # states of format 1 kept the history in three arrays, one per slot: (array, slot, columns)
 _OLD_HISTORY = (("hs", "tangential", 3), ("hr", "rolling", 3), ("hb", "cohesion", 1))
@@ -65,7 +65,9 @@ def load_state(path) -> Simulation:
         particles.pos[:] = pos
         particles.vel[:] = z["particle_vel"]
         particles.angvel[:] = z["particle_angvel"]
-        walls = Walls(dim, *(np.array(z[f"wall_{k}"]) for k in _WALL), meta["wall_damping"])
+        # states saved before the servo's feed-forward velocity existed: none (YADE's servo)
+        walls = Walls(dim, *(np.array(z[f"wall_{k}"]) if f"wall_{k}" in z.files else np.zeros(2 * dim)
+                             for k in _WALL), meta["wall_damping"])
         sim = Simulation(particles, walls, ContactModel.from_dict(meta["model"]), damping=meta["damping"],
                          dt=meta["dt"], gravity=meta["gravity"][:dim], skin=meta["skin"],
                          timestep_safety=meta["timestep_safety"], overlap_limit=meta["overlap_limit"],

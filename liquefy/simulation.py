@@ -11,6 +11,8 @@ loop) -> walls and servo (controller) -> damped leapfrog (NewtonIntegrator); see
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
 
 import numba
@@ -33,17 +35,20 @@ class Simulation:
     :meth:`estimate_timestep` with ``timestep_rule`` and ``timestep_safety``); gravity: (dim,) [m/s^2];
     skin: Verlet skin [m] (None: 0.2 x mean radius); overlap_limit: largest allowed
     overlap / min(R1, R2) before the run is declared blown up.
-    timestep_rule: None (the class's ``default_timestep_rule``), "per_axis" (YADE's
+    timestep_rule: None (the rule of :func:`using_timestep_rule` if one is in force in this thread,
+    else the class's ``default_timestep_rule``, "per_axis"), "per_axis" (YADE's
     GlobalStiffnessTimeStepper: per-particle, per-axis diagonal stiffness, default safety 0.8) or
-    "bound" (the scalar sum of the normal stiffnesses on every axis, default safety 0.5; about
-    2.4x smaller steps); see :meth:`estimate_timestep`;
+    "bound" (the rule before: the scalar sum of the normal stiffnesses on every axis, default
+    safety 0.5; about 2.4x smaller steps); see :meth:`estimate_timestep`;
     timestep_safety: fraction of the critical step taken (None: the rule's default).
     """
 
     #: default safety factor of each time-step rule (YADE's timestepSafetyCoefficient is 0.8)
     TIMESTEP_SAFETY = {"per_axis": 0.8, "bound": 0.5}
     #: the rule of a Simulation made without ``timestep_rule`` (set it on the class to switch a whole run)
-    default_timestep_rule = "bound"
+    default_timestep_rule = "per_axis"
+    #: the rule of every state and cached result made before the rule was an option
+    LEGACY_TIMESTEP_RULE = "bound"
 
     parallel_min_particles = 10_000  #: below this many particles a run uses one thread
     #: how the sample was made (:class:`liquefy.sample.SampleInfo`: e0, porosity, ID), set by
@@ -71,7 +76,7 @@ class Simulation:
         self.skin = float(skin) if skin is not None else 0.2 * float(np.mean(particles.radius))
         check_range("skin", self.skin, 0.0, np.inf, low_open=True)
         if timestep_rule is None:
-            timestep_rule = self.default_timestep_rule
+            timestep_rule = resolved_timestep_rule()
         if timestep_rule not in self.TIMESTEP_SAFETY:
             raise ValueError(f"timestep_rule = {timestep_rule!r} must be one of {list(self.TIMESTEP_SAFETY)}")
         self.timestep_rule = timestep_rule
@@ -187,8 +192,8 @@ class Simulation:
         return engine.kernels().advance(
             nsteps, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia, p.fixed, self.force, self.torque,
             self._pos_ref, self.pi, self.pj, self.istart, self.history,
-            self.touch, self.slide, self.fnk, w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.force, w.stiffness,
-            w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity, self.damping, self.dt,
+            self.touch, self.slide, self.fnk, w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.feed, w.force,
+            w.stiffness, w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity, self.damping, self.dt,
             self.skin, self._must_rebuild, self.overlap_limit, numba.get_num_threads())
 
     def _finish(self, res):
@@ -214,19 +219,18 @@ class Simulation:
         """timestep_safety x the critical step of the leapfrog scheme from the current contacts.
 
         rule: None (the Simulation's ``timestep_rule`` and ``timestep_safety``) or a rule name, taken
-        with that rule's default safety (e.g. "bound" for the drained tests, whose stress-controlled
-        walls lag by an error proportional to v dt; see ``src3d.triaxial``).
+        with that rule's default safety.
 
         Both rules are YADE's GlobalStiffnessTimeStepper (``findTimeStepFromBody``):
         dt = safety sqrt(2) min over free particles of sqrt(m / max_a K_a) and sqrt(I / K_rot,a),
         the eigen-period of each particle on its own contact springs, with its neighbours held.
 
-        ``per_axis`` (safety 0.8 as YADE; an option, see README "time step"): ``computeStiffnesses``' diagonal stiffness per
-        axis a, summed over the particle's contacts of normal n:
+        ``per_axis`` (default, safety 0.8 as YADE; README "time step"): ``computeStiffnesses``' diagonal
+        stiffness per axis a, summed over the particle's contacts of normal n:
             K_a = sum kn n_a^2 + kt (1 - n_a^2),
             K_rot,a = sum kt r^2 (1 - n_a^2) + k_roll + k_twist
         (the rolling and twisting springs counted on every axis, a bound YADE leaves out).
-        ``bound`` (default, safety 0.5): every axis gets the whole sum of kn (and of
+        ``bound`` (the default before, safety 0.5): every axis gets the whole sum of kn (and of
         kt r^2 + k_roll + k_twist); about 2.4x smaller than ``per_axis`` in a packing.
         The stiffnesses are the effects' own (``stiffness`` of the normal, tangential, rolling
         and twisting modules, by the registry). Either rule takes, particle by particle, at least
@@ -321,3 +325,36 @@ class Simulation:
         effect.module.form(column)
         self.history[mask, h] = column
         return int(mask.sum())
+
+
+_RULE = contextvars.ContextVar("timestep_rule", default=None)
+
+
+def resolved_timestep_rule(rule: str | None = None) -> str:
+    """``rule``, or the rule a Simulation made now without one takes: that of the innermost
+    :func:`using_timestep_rule` of this thread, else ``Simulation.default_timestep_rule``.
+    Raises ValueError for an unknown rule name."""
+    rule = rule if rule is not None else (_RULE.get() or Simulation.default_timestep_rule)
+    if rule not in Simulation.TIMESTEP_SAFETY:
+        raise ValueError(f"timestep_rule = {rule!r} must be one of {list(Simulation.TIMESTEP_SAFETY)}")
+    return rule
+
+
+@contextlib.contextmanager
+def using_timestep_rule(rule: str | None):
+    """Within the block, Simulations made without a ``timestep_rule`` (by sample preparation, a
+    cloud) take ``rule`` (None: the default), in this thread only (a context variable, so jobs run
+    side by side in threads do not see each other's rule)."""
+    token = _RULE.set(resolved_timestep_rule(rule))
+    try:
+        yield
+    finally:
+        _RULE.reset(token)
+
+
+def timestep_rule_inputs(rule: str) -> dict:
+    """The time-step rule as a cache key's inputs: {} for the rule every result cached before the
+    rule was an option was made with (``LEGACY_TIMESTEP_RULE``, so those results stay found, and
+    only for that rule), {"timestep_rule": rule} otherwise."""
+    rule = resolved_timestep_rule(rule)
+    return {} if rule == Simulation.LEGACY_TIMESTEP_RULE else {"timestep_rule": rule}

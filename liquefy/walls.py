@@ -6,12 +6,23 @@ the grain law with the wall as a flat body (each normal effect's ``wall_force`` 
 ``liquefy/effects/``; the generated ``wall_contact`` adds the model's dashpot with m* = m).
 
 Each wall is either velocity-controlled (mode 0) or stress-controlled (mode 1) by the servo of
-YADE's TriaxialStressController::controlExternalStress:
+YADE's TriaxialStressController::controlExternalStress (Chareyre; checked against
+``pkg/dem/TriaxialStressController.cpp``, YADE 2023: translation, stressDamping = 0.25 and the 0.8 memory
+as below), with one addition, a feed-forward velocity v_ff:
     translation = (F_wall - sigma_target A) / K_wall,  K_wall = sum of contact stiffnesses on it,
     |translation| <= max_vel dt,
-    shift = (1 - wall_damping) translation + 0.8 shift_previous,   v_wall = shift / dt
+    shift = (1 - wall_damping) translation + 0.8 shift_previous,   v_wall = v_ff + shift / dt
 (wall_damping = 0.25 as in YADE); the wall moves outwards when it carries more than its target.
 A (face area) is the product of the box lengths along the other axes (times 1 m in 2D).
+
+Why the feed-forward: YADE's servo is a proportional controller per step with a leaky memory, so a
+wall that must keep moving at v (a dilating sample) does so only while it carries a steady force error
+    F_err = K v dt (1 - 0.8) / (1 - wall_damping) = 0.27 K v dt,
+proportional to dt: with a 2.4x larger step the lateral stress of a drained test strays 2.4x further
+from its target. With v_ff = v (the wall's expected motion, :meth:`Walls.follow` sets it from the
+wall's mean velocity over the last block of steps) the servo only corrects the residual v - v_ff, and
+the error no longer depends on the step. v_ff = 0 (the default, and after :meth:`Walls.set_velocity`)
+is YADE's servo exactly.
 """
 from __future__ import annotations
 
@@ -33,8 +44,9 @@ class Walls:
 
     pos (W,) [m] wall coordinate along its axis; vel (W,) [m/s]; mode (W,) int 0/1;
     target (W,) [Pa] stress target of stress-controlled walls; max_vel (W,) [m/s] servo cap;
-    shift (W,) [m] servo memory; force (W,) [N] compressive normal force the particles exert
-    (after the last step); stiffness (W,) [N/m]; contacts (W,) int.
+    shift (W,) [m] servo memory; feed (W,) [m/s] feed-forward velocity of stress-controlled walls
+    (along +axis); force (W,) [N] compressive normal force the particles exert (after the last
+    step); stiffness (W,) [N/m]; contacts (W,) int.
     """
 
     dim: int
@@ -44,6 +56,7 @@ class Walls:
     target: np.ndarray
     max_vel: np.ndarray
     shift: np.ndarray
+    feed: np.ndarray
     force: np.ndarray
     stiffness: np.ndarray
     contacts: np.ndarray
@@ -65,7 +78,7 @@ class Walls:
         pos[1::2] = hi
         z = np.zeros(w)
         return cls(dim, pos, z.copy(), np.zeros(w, dtype=np.int64), z.copy(), np.full(w, np.inf), z.copy(),
-                   z.copy(), z.copy(), np.zeros(w, dtype=np.int64))
+                   z.copy(), z.copy(), z.copy(), np.zeros(w, dtype=np.int64))
 
     @property
     def lo(self) -> np.ndarray:
@@ -97,6 +110,7 @@ class Walls:
     def set_velocity(self, k: int, v: float) -> None:
         self.mode[k] = VELOCITY
         self.vel[k] = v
+        self.feed[k] = 0.0
 
     def set_stress(self, k: int, sigma: float, max_vel: float) -> None:
         """Servo-control wall k to the stress sigma [Pa] with a velocity cap max_vel [m/s]."""
@@ -107,11 +121,30 @@ class Walls:
         self.mode[k] = STRESS
         self.target[k] = sigma
         self.max_vel[k] = max_vel
+        self.feed[k] = float(np.clip(self.feed[k], -max_vel, max_vel))
+
+    def follow(self, k: int, displacement: float, steps: int, dt: float, settle_steps: int = 50) -> None:
+        """Update the feed-forward velocity of stress-controlled wall k from its motion over the last
+        block: it moved ``displacement`` [m] (along +axis) in ``steps`` steps of ``dt`` [s].
+
+        v_ff moves towards the block's mean velocity by the fraction min(1, steps / settle_steps): a
+        block long against the servo's own settling (its 0.8 memory decays by e in 4.5 steps) gives its
+        mean velocity, the velocity the wall needs, in full; a short one only part of it, so that the
+        update, an integral action, stays slower than the proportional servo it feeds. |v_ff| is kept
+        within the wall's max_vel. Raises ValueError if wall k is not stress-controlled."""
+        if self.mode[k] != STRESS:
+            raise ValueError(f"wall {k} is velocity-controlled: only a stress-controlled wall follows its motion")
+        if not (steps >= 1 and dt > 0):
+            raise ValueError(f"steps = {steps} must be >= 1 and dt = {dt} > 0 s")
+        v = displacement / (steps * dt)
+        f = self.feed[k]
+        f += min(1.0, steps / settle_steps) * (v - f)
+        self.feed[k] = float(np.clip(f, -self.max_vel[k], self.max_vel[k]))
 
     def copy(self) -> "Walls":
         return Walls(self.dim, *(np.array(getattr(self, f)) for f in
-                                 ("pos", "vel", "mode", "target", "max_vel", "shift", "force", "stiffness",
-                                  "contacts")), self.wall_damping)
+                                 ("pos", "vel", "mode", "target", "max_vel", "shift", "feed", "force",
+                                  "stiffness", "contacts")), self.wall_damping)
 
 
 @numba.njit(**KERNEL)
@@ -129,8 +162,9 @@ def face_areas(wpos, dim):
 
 
 @numba.njit(**KERNEL)
-def servo(wpos, wvel, mode, target, max_vel, shift, force, stiff, dim, dt, wall_damping):
-    """Update the velocity of stress-controlled walls (YADE TriaxialStressController), in place."""
+def servo(wpos, wvel, mode, target, max_vel, shift, feed, force, stiff, dim, dt, wall_damping):
+    """Update the velocity of stress-controlled walls (YADE TriaxialStressController plus the
+    feed-forward velocity ``feed``, module docstring), in place."""
     areas = face_areas(wpos, dim)
     for k in range(2 * dim):
         if mode[k] != 1:
@@ -149,4 +183,4 @@ def servo(wpos, wvel, mode, target, max_vel, shift, force, stiff, dim, dt, wall_
             tr = 0.0
         outward = -1.0 if k % 2 == 0 else 1.0
         shift[k] = (1.0 - wall_damping) * tr * outward + 0.8 * shift[k]
-        wvel[k] = shift[k] / dt
+        wvel[k] = feed[k] + shift[k] / dt

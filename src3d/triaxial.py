@@ -4,7 +4,8 @@ protocol on a cheap disc sample for quick studies).
 
 Protocol (:class:`DrainedTriaxialTest`, entry point :func:`drained_triaxial`)
     The lateral walls hold sigma3 by the servo of :mod:`liquefy.walls` (YADE's
-    TriaxialStressController); the two walls normal to the loading axis (z in 3D, y in 2D by
+    TriaxialStressController, with a feed-forward of each wall's mean velocity over the last block
+    of steps, so that the stress error of a moving wall does not grow with the time step); the two walls normal to the loading axis (z in 3D, y in 2D by
     default) move towards each other at equal speed, in velocity mode. Before every block of steps
     their speed is set from the current height H so that over the block
 
@@ -68,7 +69,8 @@ dataclasses below give every default and range
              or strain_rate [1/s]; rate_mode ("true"|"engineering"); axis (last axis);
              record_every (5e-4); snapshot_every (0.05); servo_cap (10): lateral wall speed cap as
              a multiple of the axial strain rate times the wall's box length; max_block (1000);
-             consolidate (true)
+             consolidate (true); servo_follow (true): the lateral servo's feed-forward of each
+             wall's motion (false: YADE's servo exactly)
   [compare]  (3D only) lab: name of a KFS drained test (e.g. "TMD17"): overlay it on the plots and
              write ``OUTDIR/errors.md`` with ``calibrate.features.error_table``
 
@@ -125,6 +127,8 @@ class DrainedTriaxial(Options):
     snapshot_every: float = option(0.05, low=0.0, high=1.0, unit="-", doc="axial strain between snapshots (0: none)")
     servo_cap: float = option(10.0, **_POS, doc="lateral wall speed cap / (rate x box length)")
     max_block: int = option(1000, low=1, high=10**9, doc="most steps between wall-speed updates")
+    servo_follow: bool = option(True, doc="feed the lateral walls' mean velocity of the last block forward into "
+                                          "their servo (false: YADE's servo exactly, whose stress error grows with dt)")
     consolidate: bool = option(True, doc="first bring the sample to a quasi-static isotropic state at sigma3")
 
 
@@ -287,7 +291,7 @@ class DrainedTriaxialTest(Protocol):
                 res = isotropic_compression(sim, sigma3)
                 if not res.converged:
                     raise RuntimeError(f"could not consolidate the sample at sigma3 = {sigma3:g} Pa: {res}")
-        sim.dt = self._timestep(sim)
+        sim.dt = sim.estimate_timestep()
         w = sim.walls
         self.l0 = w.lengths.copy()
         self.h0 = float(self.l0[axis])
@@ -311,17 +315,6 @@ class DrainedTriaxialTest(Protocol):
             snaps.append({"eps_a": 0.0, "q": row["q"], "p": row["p"]})
             self.next_snap = c.snapshot_every
         return Outcome(rows=[row], snapshots=snaps, meta=info)
-
-    @staticmethod
-    def _timestep(sim) -> float:
-        """The test's step: never above the "bound" rule's. The lateral walls' servo (YADE's
-        TriaxialStressController form) lags a wall that must move at v by a force error of
-        0.2 k v dt / (1 - wall_damping), proportional to dt: with the per-axis step (2.4x) the
-        lateral stress of a 300-disc biaxial test strayed 4.6 % from sigma3 on average instead of
-        2.2 %, and q_peak rose 5 % on the same sample. Until the servo's lag is made independent
-        of dt, a drained test keeps the smaller step (preparation and constant-volume tests,
-        whose walls are at rest or kinematic, take the larger one)."""
-        return min(sim.estimate_timestep(), sim.estimate_timestep(rule="bound"))
 
     def _set_lateral(self, sim):
         lengths = sim.walls.lengths
@@ -349,10 +342,14 @@ class DrainedTriaxialTest(Protocol):
         v = 0.5 * (h - h_new) / T
         w.set_velocity(2 * axis, v)
         w.set_velocity(2 * axis + 1, -v)
+        self.block_start = w.pos.copy()
         return nb
 
     def after_block(self, sim, nb: int) -> Outcome:
         c, w = self.c, sim.walls
+        if c.servo_follow:  # the lateral servo's feed-forward: each wall's mean velocity over this block
+            for k in self.lat_walls:
+                w.follow(k, float(w.pos[k] - self.block_start[k]), nb, sim.dt)
         self.since_record += nb
         self.eps_a = eps_a = (self.h0 - float(w.lengths[self.axis])) / self.h0
         out = Outcome()
@@ -372,7 +369,7 @@ class DrainedTriaxialTest(Protocol):
             # keep the servo cap proportional to the current box and the time step current
             self._set_lateral(sim)
             if self.nrows % 50 == 0:
-                sim.dt = self._timestep(sim)
+                sim.dt = sim.estimate_timestep()
                 self.steps_per_record = max(1, int(math.ceil(c.record_every / (self.rate * sim.dt))))
                 self.block = min(self.steps_per_record, int(c.max_block))
         if done:
@@ -386,6 +383,8 @@ class DrainedTriaxialTest(Protocol):
             out.snapshots.append({"eps_a": self.eps_a, "q": self.last["q"], "p": self.last["p"]})
         for k in (2 * self.axis, 2 * self.axis + 1):
             sim.walls.set_velocity(k, 0.0)
+        for k in self.lat_walls:  # a plain servo again (the sample is left at rest)
+            sim.walls.feed[k] = 0.0
         return out
 
     def result(self, run: RunRecord) -> TriaxialResult:

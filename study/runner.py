@@ -35,18 +35,19 @@ from pathlib import Path
 import numpy as np
 
 from calibrate.executor import Executor, Job
+from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs
 
 from . import design, plots, runs, sensitivity, tables
 from .spec import Study, read_study
 
 
-def run_job(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
+def run_job(cfg: dict, plan: dict | None, sample_dir: str, timestep_rule: str | None = None) -> dict:
     """:func:`study.runs.run_point`, with a failure of the run returned as {"error": message} so that
     one bad corner of a design does not stop the others: a RuntimeError (a blow-up, a sample that
     does not consolidate) or a ValueError raised on the way (the configs were checked before any run,
     so it is the physics: e.g. :mod:`liquefy.checks` refusing a state)."""
     try:
-        return runs.run_point(cfg, plan, sample_dir)
+        return runs.run_point(cfg, plan, sample_dir, timestep_rule)
     except (RuntimeError, ValueError) as exc:
         return {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
 
@@ -145,7 +146,8 @@ def run_study(path, out, *, workers: int | None = None, scheduler=None, cache=No
         base_rows.append(row)
     _write_csv(out / "design.csv", base_rows)
     base_model = ContactModel.from_dict(check_model_table(st.base.get("model"))).to_dict()
-    plans = [runs.sample_plan(st.kind, cfg, base_model) for cfg in cfgs]
+    rule = resolved_timestep_rule()   # one rule for the whole study: samples and runs
+    plans = [runs.sample_plan(st.kind, cfg, base_model, rule) for cfg in cfgs]
     uniq = {}
     for p in plans:
         if p is not None:
@@ -180,8 +182,9 @@ def run_study(path, out, *, workers: int | None = None, scheduler=None, cache=No
         sample_infos = ex.run(prep) if prep else []
         prep_hits, prep_computed = ex.hits, ex.computed
         t_prep = time.perf_counter() - t_prep
-        jobs = [Job(run_job, kwargs={"cfg": cfg, "plan": p, "sample_dir": str(sample_dir)},
-                    inputs={"run": cfg, "sample": p, "version": runs.RUN_VERSION}) for cfg, p in zip(cfgs, plans)]
+        jobs = [Job(run_job, kwargs={"cfg": cfg, "plan": p, "sample_dir": str(sample_dir), "timestep_rule": rule},
+                    inputs={"run": cfg, "sample": p, "version": runs.RUN_VERSION, **timestep_rule_inputs(rule)})
+                for cfg, p in zip(cfgs, plans)]
         t_runs = time.perf_counter()
         results = ex.run(jobs, on_result=on_result)
         t_runs = time.perf_counter() - t_runs

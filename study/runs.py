@@ -19,6 +19,11 @@ and runs the test in-process (:meth:`liquefy.protocols.ProtocolSpec.run_on_sampl
 that make their own sample from a cloud (``isotropic_compression``, ``limit_void_ratios``) run on a
 fresh cloud of the run's seed with the run's law: there the compaction is the test.
 
+**Time step.** Samples and runs are made under one rule (:class:`liquefy.Simulation`, the default
+rule when the study is planned); the plan and every run's cache key name it unless it is the rule
+every cache made before the option was made with (:func:`liquefy.simulation.timestep_rule_inputs`),
+so an old cache is reused only when that rule is asked for.
+
 **Features** (:func:`features`), by the functions of :mod:`calibrate.features` (the same ones the
 calibration loop uses): drained triaxial / biaxial E50 [Pa], q_peak [Pa], phi_peak_deg,
 eps_a_peak [-], dilatancy_max [-], eps_v_max [-], phi_end_deg (2D friction angles from the
@@ -75,11 +80,13 @@ def _hash(obj) -> str:
     return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:20]
 
 
-def sample_plan(kind: str, cfg: dict, base_model: dict) -> dict | None:
+def sample_plan(kind: str, cfg: dict, base_model: dict, timestep_rule: str | None = None) -> dict | None:
     """What the prepared sample of a run depends on (plain data, its hash names the file), or None
     for the kinds that make their own sample. cfg: the run's config; base_model: the base
-    config's [model] (the compaction law)."""
+    config's [model] (the compaction law); timestep_rule: the rule it is prepared under (None:
+    the default), named in the plan unless it is the legacy rule."""
     from liquefy import protocols
+    from liquefy.simulation import timestep_rule_inputs
 
     spec = protocols.get(kind)
     kind = spec.kind
@@ -98,7 +105,14 @@ def sample_plan(kind: str, cfg: dict, base_model: dict) -> dict | None:
         stress = float(sec["loading"].sigma3)
         prepare = {**s, "settle": True}
     return {"kind": kind, "dim": SAMPLE_KINDS[kind], "n": n, "seed": seed, "stress": stress,
-            "damping": float(sec["engine"].damping), "model": base_model, "prepare": prepare}
+            "damping": float(sec["engine"].damping), "model": base_model, "prepare": prepare,
+            **timestep_rule_inputs(timestep_rule)}
+
+
+def plan_rule(plan: dict) -> str:
+    """The time-step rule a :func:`sample_plan` was made under (a plan that names none: the legacy rule)."""
+    from liquefy.simulation import Simulation
+    return plan.get("timestep_rule", Simulation.LEGACY_TIMESTEP_RULE)
 
 
 def sample_path(plan: dict, sample_dir) -> Path:
@@ -113,6 +127,7 @@ def ensure_sample(plan: dict, sample_dir) -> tuple[Path, dict]:
     from liquefy.laws import ContactModel
     from liquefy.prepare import VoidRatioLimits
     from liquefy.sample import prepare_sample
+    from liquefy.simulation import using_timestep_rule
 
     path = sample_path(plan, sample_dir)
     info_path = path.with_suffix(".json")
@@ -132,9 +147,10 @@ def ensure_sample(plan: dict, sample_dir) -> tuple[Path, dict]:
                                                  "settle")}}
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        sim, info = prepare_sample(plan["dim"], plan["n"], plan["stress"], ContactModel.from_dict(plan["model"]),
-                                   seed=plan["seed"], damping=plan["damping"], limits=limits,
-                                   limits_cache=Path(sample_dir) / f"limits-{_hash(lim_plan)}.json", **kw)
+        with using_timestep_rule(plan_rule(plan)):
+            sim, info = prepare_sample(plan["dim"], plan["n"], plan["stress"], ContactModel.from_dict(plan["model"]),
+                                       seed=plan["seed"], damping=plan["damping"], limits=limits,
+                                       limits_cache=Path(sample_dir) / f"limits-{_hash(lim_plan)}.json", **kw)
     except RuntimeError as exc:
         raise RuntimeError(f"the sample (n = {plan['n']}, seed = {plan['seed']}, {plan['prepare']}) at "
                            f"{plan['stress']:g} Pa could not be prepared: {exc}") from None
@@ -160,9 +176,10 @@ def _thin(h: dict, keys) -> dict:
     return {k: np.asarray(h[k], float)[idx].tolist() for k in keys}
 
 
-def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
+def run_point(cfg: dict, plan: dict | None, sample_dir: str, timestep_rule: str | None = None) -> dict:
     """One run of a study (module docstring). cfg: the run's `liquefy run` config; plan: its
-    :func:`sample_plan` (None for the cloud kinds); sample_dir: folder of the prepared samples.
+    :func:`sample_plan` (None for the cloud kinds); sample_dir: folder of the prepared samples;
+    timestep_rule: the run's rule (None: the plan's, or for the cloud kinds the default).
 
     Returns {"features": {name: float}, "curves": {column: list} (thinned), "sample": info,
     "stopped_because": str, "steps": int, "wall_s", "cpu_s": of this run [s] (the sample's
@@ -173,7 +190,9 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     from liquefy import effects, io, measure, protocols
     from liquefy.laws import ContactModel
     from liquefy.prepare import isotropic_compression
+    from liquefy.simulation import Simulation, resolved_timestep_rule, using_timestep_rule
 
+    rule = resolved_timestep_rule(timestep_rule if timestep_rule is not None or plan is None else plan_rule(plan))
     spec = protocols.get(cfg["test"]["kind"])
     kind = spec.kind
     sec = spec.parse(cfg)
@@ -186,10 +205,12 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
         path, info = ensure_sample(plan, sample_dir)
     t0, c0 = time.perf_counter(), time.process_time()
     if plan is None:
-        sim = _cloud(kind, sec, model)
+        with using_timestep_rule(rule):
+            sim = _cloud(kind, sec, model)
         e0 = math.nan
     else:
         sim = io.load_state(path)
+        sim.timestep_rule, sim.timestep_safety = rule, Simulation.TIMESTEP_SAFETY[rule]
         sim.damping = eng.damping
         sim.model = model
         sim.dt = sim.estimate_timestep()   # the saved step is the compaction law's: a stiffer law needs a smaller one

@@ -139,7 +139,7 @@ def test_drained_triaxial_with_rolling_and_twisting_agrees_with_yade(tmp_path):
     in drained triaxial compression with linear + Coulomb (30 deg) + rolling + twisting resistance by
     both codes (YADE: CohFrictMat + Law2_ScGeom6D_CohFrictPhys_CohesionMoment, incremental form):
     q_peak must agree within 5 %."""
-    from src3d.triaxial import DrainedTriaxialTest, drained_triaxial
+    from src3d.triaxial import drained_triaxial
 
     rng = np.random.default_rng(SEED)
     x, r, lo, hi = random_cloud(rng.uniform(0.8e-3, 1.2e-3, N_TRIAX), 3, seed=SEED)
@@ -161,7 +161,7 @@ def test_drained_triaxial_with_rolling_and_twisting_agrees_with_yade(tmp_path):
         for k in range(6):
             sim.walls.set_stress(k, SIGMA3, 1.0)
         sim.run(1)
-        dt = DrainedTriaxialTest._timestep(sim)  # what drained_triaxial will take
+        dt = sim.estimate_timestep()  # what drained_triaxial will take
         params = {"spheres": str(tmp_path / "spheres.txt"), "output": str(tmp_path / "yade_triax.json"),
                   "box_lo": [float(v) for v in lo], "box_hi": [float(v) for v in hi], "young": YOUNG,
                   "poisson": KSKN, "friction_deg": FRICTION_DEG, "density": DENSITY, "damping": DAMPING,

@@ -5,14 +5,15 @@
 The sample (KFS curve, up-scaling 10, seed 1, compacted frictionless at 100 kPa, then settled
 with the report's law: linear + Coulomb 30 deg + rolling 0.15 / 0.5) is prepared once and saved
 at ``--sample`` (default $TMPDIR/drained_wallclock_N.npz); every later run loads the same file, so
-runs of different code versions (run the script from each checkout's root with that checkout on
-PYTHONPATH) time the same test on the same fabric. The test (sigma3 = 100 kPa, I = 1e-3, one
+runs of different code versions (the script imports the checkout it lies in: copy it into another
+checkout to time that one) time the same test on the same fabric. The test (sigma3 = 100 kPa, I = 1e-3, one
 thread) takes the step the code's default rule gives a drained test. Prints one JSON line: dt,
 steps, wall clock and CPU time of the test, q_peak and the mean |lateral stress error|.
 """
 import argparse
 import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -20,9 +21,12 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from liquefy import ContactModel, io
-from liquefy.sample import prepare_sample
-from liquefy.simulation import Simulation
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import liquefy  # noqa: E402
+from liquefy import ContactModel, io  # noqa: E402
+from liquefy.sample import prepare_sample  # noqa: E402
+from liquefy.simulation import Simulation  # noqa: E402
 
 LAW = ContactModel(rolling="rolling", params={"young": 5e8, "stiffness_ratio": 0.1, "friction_deg": 30.0,
                                               "rolling_stiffness": 0.15, "rolling_coefficient": 0.5})
@@ -51,7 +55,7 @@ def main(argv=None):
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     h = res.history
     err = np.abs(0.5 * (h["s_lat1"] + h["s_lat2"]) / 1e5 - 1.0)
-    print(json.dumps({"code": os.getcwd(), "n": a.n, "dt": sim.dt, "rule": sim.timestep_rule, "steps": res.steps, "wall_s": round(wall, 1),
+    print(json.dumps({"code": str(Path(liquefy.__file__).parents[1]), "n": a.n, "dt": sim.dt, "rule": sim.timestep_rule, "steps": res.steps, "wall_s": round(wall, 1),
                       "cpu_s": round(cpu, 1), "q_peak": float(h["q"].max()), "lateral_error_mean": float(err.mean()),
                       "load": os.getloadavg()[0]}))
 

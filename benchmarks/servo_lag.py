@@ -7,7 +7,9 @@ disc sample of tests/test_protocols.py) is prepared under each rule, and the tes
 6 % axial strain, I = 1e-3) runs on it with each rule's step, with YADE's servo alone
 (``servo_follow = false``) and with the feed-forward of the walls' motion (the default). YADE's servo
 lags a wall moving at v by a force error 0.2 k v dt / (1 - wall_damping), so without the feed-forward
-the lateral stress error grows with dt; with it, it should not (``liquefy/walls.py``).
+the lateral stress strays from sigma3 (signed mean: the lag) in proportion to dt; with it the lag is
+gone at either step (``liquefy/walls.py``), and what is left is the scatter of the instantaneous wall
+force about sigma3 (std), which a servo that corrects within a few steps lets grow with the step.
 """
 import sys
 from pathlib import Path
@@ -41,10 +43,11 @@ def main():
                     s.dt = s.estimate_timestep()
                     h = protocols.get("drained_biaxial").run_on_sample(
                         s, {"sigma3": 1e5, "max_strain": 0.06, "servo_follow": follow}, outdir=None).history
-                    err = np.abs(h["s_lat1"] / 1e5 - 1.0)
+                    e = h["s_lat1"] / 1e5 - 1.0
+                    err = np.abs(e)
                     print(f"sample prepared with {prep:8s} servo {'+ feed-forward' if follow else 'YADE alone   '} "
                           f"test step {rule:8s} (dt {s.dt:.3g} s): lateral stress error max {err.max():.4f} "
-                          f"mean {err.mean():.4f}; q_peak {h['q'].max():.4g} Pa", flush=True)
+                          f"mean {err.mean():.4f} (signed mean {e.mean():+.4f}, std {e.std():.4f}); q_peak {h['q'].max():.4g} Pa", flush=True)
 
 
 if __name__ == "__main__":

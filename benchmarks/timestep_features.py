@@ -16,6 +16,10 @@ test-step: the control that separates the test's step from the preparation's: on
 prepared with ``bound``, then the drained test on it twice, with each rule's step (the per-axis
 step is 2.37x the bound one on these packings).
 
+The drained test takes the rule's step itself (its lateral servo follows the walls' motion, so its
+lag no longer grows with dt: ``benchmarks/servo_lag.py``); the logs in benchmarks/results/ named
+``*_seeds1-10`` and ``*_seeds11-24`` were made before that, with every drained test at the bound step.
+
 drained: n spheres (default 400) of the KFS curve, compacted frictionless (dense) at 100 kPa,
 settled with the test law (linear + Coulomb 30 deg + rolling 0.15/0.5), drained triaxial at I = 1e-3
 to 8 % axial strain. cyclic: 100 discs compacted at 10 deg (dense), stress cycles q_amp = 10 kPa at

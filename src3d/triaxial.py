@@ -25,7 +25,7 @@ Loading rate
     mean stress of a compression test, so the inertial number stays at or below the target
     throughout. Default I = 1e-3 (the usual quasi-static bound; the history records I as the test
     runs). For the up-scaled KFS sample (d50 1.1 mm) at 100 kPa this is a strain rate of ~5 1/s,
-    25 % strain in ~0.05 s of simulated time, ~1e5 time steps. A strain rate (``strain_rate``
+    25 % strain in ~0.05 s of simulated time, ~5e4 time steps. A strain rate (``strain_rate``
     [1/s], e.g. the report's) can be given instead.
 
 History (written row by row to ``OUTDIR/history.csv`` while the test runs; one row every

@@ -1,0 +1,63 @@
+"""The time-step rule in the cache keys of the loop (samples, runs) and of studies (issue 12).
+
+A result cached before the rule was an option was made with the bound rule and keyed without a rule:
+a key names the rule unless it is that one, so an old cache is found when, and only when, the bound
+rule is asked for, and a run under the (new default) per-axis rule never reuses it.
+"""
+import types
+
+import pytest
+
+from calibrate import dem
+from calibrate.executor import job_key
+from calibrate.loop import Loop
+from calibrate.measurements import Material, MeasurementError
+from study import runs
+
+CONDITIONS = {"sigma3": 1e5, "compaction_friction_deg": 10.0}
+
+
+def test_sample_keys_name_the_rule_unless_it_is_the_old_one():
+    default = dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2)
+    assert default["timestep_rule"] == "per_axis"   # the default now
+    bound = dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2, "bound")
+    assert "timestep_rule" not in bound
+    assert {k: v for k, v in default.items() if k != "timestep_rule"} == bound
+    cfg = {"test": {"kind": "drained_biaxial"}, "sample": {"n": 60}, "loading": {"sigma3": 1e5}}
+    assert runs.sample_plan("drained_biaxial", cfg, {}, "per_axis")["timestep_rule"] == "per_axis"
+    plan = runs.sample_plan("drained_biaxial", cfg, {}, "bound")
+    assert "timestep_rule" not in plan and runs.plan_rule(plan) == "bound"
+
+
+def _loop(engine: dict) -> Loop:
+    spec = types.SimpleNamespace(sample={"n": 100, "seeds": (1,)}, engine=engine,
+                                 loading={"inertial_number": 3e-3, "max_strain": 0.05})
+    test = types.SimpleNamespace(name="s50", kind="drained_biaxial", conditions=CONDITIONS,
+                                 curve={"axial_strain": [0.0, 0.05]})
+    meas = types.SimpleNamespace(material=Material(), tests=(test,))
+    return Loop(meas, spec, None, None, None)
+
+
+def test_a_loop_run_is_keyed_by_its_rule_and_runs_under_it():
+    engine = {"damping": 0.2, "threads": 1}
+    model = {"normal": "linear", "params": {"friction_deg": 30.0}}
+    lp = _loop(engine)
+    test = lp.measurements.tests[0]
+    # the key a run had before the rule was an option: the spec's engine as it stood
+    kw = {"model": model, "kind": test.kind, "conditions": dict(test.conditions),
+          "material": lp._material(), "n": 100, "seed": 1, "engine": engine, "loading": lp._loading(test)}
+    before = job_key({"fn": "calibrate.dem.run_job", "inputs": kw})
+    new, = lp.jobs(model, [test])
+    assert new.kwargs["engine"]["timestep_rule"] == "per_axis" and new.key != before
+    old, = _loop({**engine, "timestep_rule": "bound"}).jobs(model, [test])
+    assert old.kwargs["engine"]["timestep_rule"] == "bound" and old.key == before
+
+
+def test_the_loop_reads_the_rule_from_model_toml(tmp_path):
+    from calibrate.measurements import read_model
+    p = tmp_path / "MODEL.toml"
+    p.write_text('[model]\nnormal = "linear"\n[engine]\ntimestep_rule = "bound"\n')
+    assert read_model(p).engine["timestep_rule"] == "bound"
+    p.write_text('[model]\nnormal = "linear"\n[engine]\ntimestep_rule = "small"\n')
+    with pytest.raises(MeasurementError, match="timestep_rule.*small"):
+        read_model(p)

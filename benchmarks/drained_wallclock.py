@@ -55,7 +55,8 @@ def main(argv=None):
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     h = res.history
     err = np.abs(0.5 * (h["s_lat1"] + h["s_lat2"]) / 1e5 - 1.0)
-    print(json.dumps({"code": str(Path(liquefy.__file__).parents[1]), "n": a.n, "dt": sim.dt, "rule": sim.timestep_rule, "steps": res.steps, "wall_s": round(wall, 1),
+    print(json.dumps({"code": str(Path(liquefy.__file__).parents[1]), "n": a.n, "dt": sim.dt,
+                      "rule": sim.timestep_rule, "steps": res.steps, "wall_s": round(wall, 1),
                       "cpu_s": round(cpu, 1), "q_peak": float(h["q"].max()), "lateral_error_mean": float(err.mean()),
                       "load": os.getloadavg()[0]}))
 

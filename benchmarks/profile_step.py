@@ -60,7 +60,8 @@ def main():
         c2 = clock()
         w.force[:] = f
         w.stiffness[:] = k
-        servo(w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.feed, w.force, w.stiffness, dim, sim.dt, w.wall_damping)
+        servo(w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.feed, w.force, w.stiffness, dim, sim.dt,
+              w.wall_damping)
         w.pos[:] += w.vel * sim.dt
         c3 = clock()
         if d2max > half_skin2:

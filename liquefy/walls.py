@@ -6,9 +6,9 @@ the grain law with the wall as a flat body (each normal effect's ``wall_force`` 
 ``liquefy/effects/``; the generated ``wall_contact`` adds the model's dashpot with m* = m).
 
 Each wall is either velocity-controlled (mode 0) or stress-controlled (mode 1) by the servo of
-YADE's TriaxialStressController::controlExternalStress (Chareyre; checked against
-``pkg/dem/TriaxialStressController.cpp``, YADE 2023: translation, stressDamping = 0.25 and the 0.8 memory
-as below), with one addition, a feed-forward velocity v_ff:
+YADE's TriaxialStressController::controlExternalStress (B. Chareyre; checked against YADE's
+``pkg/dem/TriaxialStressController.cpp``: translation, stressDamping = 0.25 and the 0.8 memory as below),
+with one addition, a feed-forward velocity v_ff:
     translation = (F_wall - sigma_target A) / K_wall,  K_wall = sum of contact stiffnesses on it,
     |translation| <= max_vel dt,
     shift = (1 - wall_damping) translation + 0.8 shift_previous,   v_wall = v_ff + shift / dt
@@ -21,8 +21,9 @@ wall that must keep moving at v (a dilating sample) does so only while it carrie
 proportional to dt: with a 2.4x larger step the lateral stress of a drained test strays 2.4x further
 from its target. With v_ff = v (the wall's expected motion, :meth:`Walls.follow` sets it from the
 wall's mean velocity over the last block of steps) the servo only corrects the residual v - v_ff, and
-the error no longer depends on the step. v_ff = 0 (the default, and after :meth:`Walls.set_velocity`)
-is YADE's servo exactly.
+the lag no longer depends on the step (the scatter of the instantaneous wall force about its target,
+which the servo corrects within a few steps, still grows with it: ``benchmarks/servo_lag.py``).
+v_ff = 0 (the default, and after :meth:`Walls.set_velocity`) is YADE's servo exactly.
 """
 from __future__ import annotations
 

@@ -5,9 +5,10 @@ protocol on a cheap disc sample for quick studies).
 Protocol (:class:`DrainedTriaxialTest`, entry point :func:`drained_triaxial`)
     The lateral walls hold sigma3 by the servo of :mod:`liquefy.walls` (YADE's
     TriaxialStressController, with a feed-forward of each wall's mean velocity over the last block
-    of steps, so that the stress error of a moving wall does not grow with the time step); the two walls normal to the loading axis (z in 3D, y in 2D by
-    default) move towards each other at equal speed, in velocity mode. Before every block of steps
-    their speed is set from the current height H so that over the block
+    of steps, so that the lag of a moving wall does not grow with the time step); the two walls
+    normal to the loading axis (z in 3D, y in 2D by default) move towards each other at equal
+    speed, in velocity mode. Before every block of steps their speed is set from the current
+    height H so that over the block
 
       * ``rate_mode = "true"`` (default, as YADE's TriaxialStressController, whose wall speed is
         strainRate x current height): H_new = H exp(-rate T), i.e. a constant true (logarithmic)

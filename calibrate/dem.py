@@ -26,7 +26,8 @@ A laboratory test becomes a DEM job in two steps.
 Both steps run under one time-step rule (:class:`liquefy.Simulation`: ``engine["timestep_rule"]``,
 default ``Simulation.default_timestep_rule``), and the rule is part of what a sample file and a job
 are keyed by (:func:`liquefy.simulation.timestep_rule_inputs`: named unless it is the rule every cache
-made before the option was made with, so those caches are reused only when that rule is asked for).
+made before the option was made with, so those caches are reused only when that rule is asked for); a
+drained test's key also names its lateral servo (:func:`servo_inputs`).
 
 Features of a curve (:func:`test_features`) are computed by the same function for the
 measurement and for the model, so a difference is never a difference of definitions:
@@ -132,6 +133,17 @@ def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damp
             "material": {k: v for k, v in material.items() if v is not None}, "density": density_keys,
             "damping": float(damping), "compaction_model": COMPACTION_MODEL,
             **timestep_rule_inputs(timestep_rule)}
+
+
+def servo_inputs(kind: str, servo_follow: bool | None = None) -> dict:
+    """The lateral servo of a drained test as a cache key's inputs: {"servo_follow": bool} (None:
+    the protocol's default) for the drained kinds, whose results changed with the servo's
+    feed-forward at either time-step rule, so that no result cached before it is reused; {} for the
+    other kinds, whose walls have no servo during the test."""
+    if kind not in ("drained_triaxial", "drained_biaxial", "triaxial"):
+        return {}
+    from src3d.triaxial import DrainedTriaxial
+    return {"servo_follow": bool(DrainedTriaxial.servo_follow if servo_follow is None else servo_follow)}
 
 
 def _hash(obj) -> str:

@@ -196,9 +196,11 @@ class Loop:
                 engine = {k: v for k, v in self.spec.engine.items() if k != "timestep_rule"}
                 kw = {"model": model, "kind": t.kind, "conditions": dict(t.conditions), "material": self._material(),
                       "n": n, "seed": int(s), "engine": engine, "loading": self._loading(t)}
-                # the job runs under the loop's rule; its key names the rule unless it is the old one
+                # the job runs under the loop's rule; its key names the rule unless it is the old one,
+                # and for a drained test the lateral servo (its feed-forward is newer than any old cache)
                 run = {**kw, "engine": {**engine, "timestep_rule": self.timestep_rule}}
-                key = {**kw, "engine": {**engine, **timestep_rule_inputs(self.timestep_rule)}}
+                key = {**kw, "engine": {**engine, **timestep_rule_inputs(self.timestep_rule)},
+                       "loading": {**kw["loading"], **dem.servo_inputs(t.kind)}}
                 out.append(Job(dem.run_job, kwargs={**run, "sample_dir": str(self.sample_dir)}, inputs=key))
         return out
 

@@ -183,7 +183,8 @@ def run_study(path, out, *, workers: int | None = None, scheduler=None, cache=No
         prep_hits, prep_computed = ex.hits, ex.computed
         t_prep = time.perf_counter() - t_prep
         jobs = [Job(run_job, kwargs={"cfg": cfg, "plan": p, "sample_dir": str(sample_dir), "timestep_rule": rule},
-                    inputs={"run": cfg, "sample": p, "version": runs.RUN_VERSION, **timestep_rule_inputs(rule)})
+                    inputs={"run": cfg, "sample": p, "version": runs.RUN_VERSION, **timestep_rule_inputs(rule),
+                            **runs.servo_key(cfg)})
                 for cfg, p in zip(cfgs, plans)]
         t_runs = time.perf_counter()
         results = ex.run(jobs, on_result=on_result)

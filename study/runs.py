@@ -22,7 +22,8 @@ fresh cloud of the run's seed with the run's law: there the compaction is the te
 **Time step.** Samples and runs are made under one rule (:class:`liquefy.Simulation`, the default
 rule when the study is planned); the plan and every run's cache key name it unless it is the rule
 every cache made before the option was made with (:func:`liquefy.simulation.timestep_rule_inputs`),
-so an old cache is reused only when that rule is asked for.
+so an old cache is reused only when that rule is asked for; a drained run's key also names its lateral
+servo (:func:`calibrate.dem.servo_inputs`), whose feed-forward is newer than any old cache.
 
 **Features** (:func:`features`), by the functions of :mod:`calibrate.features` (the same ones the
 calibration loop uses): drained triaxial / biaxial E50 [Pa], q_peak [Pa], phi_peak_deg,
@@ -107,6 +108,15 @@ def sample_plan(kind: str, cfg: dict, base_model: dict, timestep_rule: str | Non
     return {"kind": kind, "dim": SAMPLE_KINDS[kind], "n": n, "seed": seed, "stress": stress,
             "damping": float(sec["engine"].damping), "model": base_model, "prepare": prepare,
             **timestep_rule_inputs(timestep_rule)}
+
+
+def servo_key(cfg: dict) -> dict:
+    """The lateral servo of a run as its cache key's inputs (:func:`calibrate.dem.servo_inputs`)."""
+    from calibrate.dem import servo_inputs
+    from liquefy import protocols
+    spec = protocols.get(cfg["test"]["kind"])
+    loading = spec.parse(cfg)["loading"]
+    return servo_inputs(spec.kind, getattr(loading, "servo_follow", None))
 
 
 def plan_rule(plan: dict) -> str:

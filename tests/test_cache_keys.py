@@ -2,7 +2,9 @@
 
 A result cached before the rule was an option was made with the bound rule and keyed without a rule:
 a key names the rule unless it is that one, so an old cache is found when, and only when, the bound
-rule is asked for, and a run under the (new default) per-axis rule never reuses it.
+rule is asked for, and a run under the (new default) per-axis rule never reuses it. A drained test's
+key also names its lateral servo, whose feed-forward changed its results at either rule: no drained
+result cached before is reused.
 """
 import types
 
@@ -29,28 +31,37 @@ def test_sample_keys_name_the_rule_unless_it_is_the_old_one():
     assert "timestep_rule" not in plan and runs.plan_rule(plan) == "bound"
 
 
-def _loop(engine: dict) -> Loop:
+CYCLIC = {"p0": 30e3, "q_amp": 10e3, "mode": "stress", "compaction_friction_deg": 10.0}
+
+
+def _loop(engine: dict, kind="drained_biaxial", conditions=CONDITIONS) -> Loop:
     spec = types.SimpleNamespace(sample={"n": 100, "seeds": (1,)}, engine=engine,
                                  loading={"inertial_number": 3e-3, "max_strain": 0.05})
-    test = types.SimpleNamespace(name="s50", kind="drained_biaxial", conditions=CONDITIONS,
-                                 curve={"axial_strain": [0.0, 0.05]})
+    test = types.SimpleNamespace(name="t", kind=kind, conditions=conditions, curve={"axial_strain": [0.0, 0.05]})
     meas = types.SimpleNamespace(material=Material(), tests=(test,))
     return Loop(meas, spec, None, None, None)
 
 
-def test_a_loop_run_is_keyed_by_its_rule_and_runs_under_it():
-    engine = {"damping": 0.2, "threads": 1}
-    model = {"normal": "linear", "params": {"friction_deg": 30.0}}
-    lp = _loop(engine)
+def _key_before(lp: Loop, model: dict, engine: dict) -> str:
+    """The key a run had before the rule was an option: the spec's engine as it stood."""
     test = lp.measurements.tests[0]
-    # the key a run had before the rule was an option: the spec's engine as it stood
     kw = {"model": model, "kind": test.kind, "conditions": dict(test.conditions),
           "material": lp._material(), "n": 100, "seed": 1, "engine": engine, "loading": lp._loading(test)}
-    before = job_key({"fn": "calibrate.dem.run_job", "inputs": kw})
-    new, = lp.jobs(model, [test])
+    return job_key({"fn": "calibrate.dem.run_job", "inputs": kw})
+
+
+@pytest.mark.parametrize("kind, conditions", [("cyclic_biaxial", CYCLIC), ("drained_biaxial", CONDITIONS)])
+def test_a_loop_run_is_keyed_by_its_rule_and_runs_under_it(kind, conditions):
+    engine = {"damping": 0.2, "threads": 1}
+    model = {"normal": "linear", "params": {"friction_deg": 30.0}}
+    lp = _loop(engine, kind, conditions)
+    before = _key_before(lp, model, engine)
+    new, = lp.jobs(model, lp.measurements.tests)
     assert new.kwargs["engine"]["timestep_rule"] == "per_axis" and new.key != before
-    old, = _loop({**engine, "timestep_rule": "bound"}).jobs(model, [test])
-    assert old.kwargs["engine"]["timestep_rule"] == "bound" and old.key == before
+    old, = _loop({**engine, "timestep_rule": "bound"}, kind, conditions).jobs(model, lp.measurements.tests)
+    assert old.kwargs["engine"]["timestep_rule"] == "bound"
+    # an old cache serves the bound rule, except a drained test's, whose servo is new
+    assert (old.key == before) == (kind == "cyclic_biaxial")
 
 
 def test_the_loop_reads_the_rule_from_model_toml(tmp_path):

@@ -51,9 +51,18 @@ def test_contact_stress_equals_wall_stress(packed):
 
 def test_wall_contact_forces_name_their_walls(packed):
     sim = packed
-    ids, walls, f = measure.wall_contact_forces(sim)
+    # a step records each wall's force at the positions it starts from, then moves them (by a
+    # displacement that grows with dt): measure at those positions, where the two must agree exactly
+    x, wx = sim.particles.pos.copy(), sim.walls.pos.copy()
+    sim.run(1)
+    x1, wx1 = sim.particles.pos.copy(), sim.walls.pos.copy()
+    sim.particles.pos[:], sim.walls.pos[:] = x, wx
+    try:
+        ids, walls, f = measure.wall_contact_forces(sim)
+    finally:
+        sim.particles.pos[:], sim.walls.pos[:] = x1, wx1
     assert ids.size > 0 and set(np.unique(walls)) <= set(range(2 * sim.dim))
     for k in range(2 * sim.dim):
         total = f[walls == k, k // 2].sum()
         # the elastic force on the particles of wall k balances what the wall records (no dashpot here)
-        assert abs(total) == pytest.approx(sim.walls.force[k], rel=1e-3)  # positions moved one step since
+        assert abs(total) == pytest.approx(sim.walls.force[k], rel=1e-9)

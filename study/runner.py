@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from calibrate.executor import Executor, Job
-from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs
+from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
 
 from . import design, plots, runs, sensitivity, tables
 from .spec import Study, read_study
@@ -47,7 +47,8 @@ def run_job(cfg: dict, plan: dict | None, sample_dir: str, timestep_rule: str | 
     does not consolidate) or a ValueError raised on the way (the configs were checked before any run,
     so it is the physics: e.g. :mod:`liquefy.checks` refusing a state)."""
     try:
-        return runs.run_point(cfg, plan, sample_dir, timestep_rule)
+        with using_timestep_rule(timestep_rule):   # the study's rule, in this worker's thread
+            return runs.run_point(cfg, plan, sample_dir)
     except (RuntimeError, ValueError) as exc:
         return {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
 

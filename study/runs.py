@@ -186,10 +186,11 @@ def _thin(h: dict, keys) -> dict:
     return {k: np.asarray(h[k], float)[idx].tolist() for k in keys}
 
 
-def run_point(cfg: dict, plan: dict | None, sample_dir: str, timestep_rule: str | None = None) -> dict:
+def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     """One run of a study (module docstring). cfg: the run's `liquefy run` config; plan: its
-    :func:`sample_plan` (None for the cloud kinds); sample_dir: folder of the prepared samples;
-    timestep_rule: the run's rule (None: the plan's, or for the cloud kinds the default).
+    :func:`sample_plan` (None for the cloud kinds); sample_dir: folder of the prepared samples.
+    The run takes the plan's time-step rule (the cloud kinds: the rule in force,
+    :func:`liquefy.simulation.resolved_timestep_rule`).
 
     Returns {"features": {name: float}, "curves": {column: list} (thinned), "sample": info,
     "stopped_because": str, "steps": int, "wall_s", "cpu_s": of this run [s] (the sample's
@@ -202,7 +203,7 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str, timestep_rule: str 
     from liquefy.prepare import isotropic_compression
     from liquefy.simulation import Simulation, resolved_timestep_rule, using_timestep_rule
 
-    rule = resolved_timestep_rule(timestep_rule if timestep_rule is not None or plan is None else plan_rule(plan))
+    rule = resolved_timestep_rule() if plan is None else plan_rule(plan)
     spec = protocols.get(cfg["test"]["kind"])
     kind = spec.kind
     sec = spec.parse(cfg)

@@ -2,7 +2,7 @@
 
 A result cached before the rule was an option was made with the bound rule and keyed without a rule:
 a key names the rule unless it is that one, so an old cache is found when, and only when, the bound
-rule is asked for, and a run under the (new default) per-axis rule never reuses it. A drained test's
+rule (the default) is asked for, and a run under the per-axis rule never reuses it. A drained test's
 key also names its lateral servo, whose feed-forward changed its results at either rule: no drained
 result cached before is reused.
 """
@@ -21,10 +21,10 @@ CONDITIONS = {"sigma3": 1e5, "compaction_friction_deg": 10.0}
 
 def test_sample_keys_name_the_rule_unless_it_is_the_old_one():
     default = dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2)
-    assert default["timestep_rule"] == "per_axis"   # the default now
-    bound = dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2, "bound")
-    assert "timestep_rule" not in bound
-    assert {k: v for k, v in default.items() if k != "timestep_rule"} == bound
+    per_axis = dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2, "per_axis")
+    assert per_axis["timestep_rule"] == "per_axis"
+    assert "timestep_rule" not in default   # the bound rule, the default
+    assert {k: v for k, v in per_axis.items() if k != "timestep_rule"} == default
     cfg = {"test": {"kind": "drained_biaxial"}, "sample": {"n": 60}, "loading": {"sigma3": 1e5}}
     assert runs.sample_plan("drained_biaxial", cfg, {}, "per_axis")["timestep_rule"] == "per_axis"
     plan = runs.sample_plan("drained_biaxial", cfg, {}, "bound")
@@ -56,9 +56,9 @@ def test_a_loop_run_is_keyed_by_its_rule_and_runs_under_it(kind, conditions):
     model = {"normal": "linear", "params": {"friction_deg": 30.0}}
     lp = _loop(engine, kind, conditions)
     before = _key_before(lp, model, engine)
-    new, = lp.jobs(model, lp.measurements.tests)
+    new, = _loop({**engine, "timestep_rule": "per_axis"}, kind, conditions).jobs(model, lp.measurements.tests)
     assert new.kwargs["engine"]["timestep_rule"] == "per_axis" and new.key != before
-    old, = _loop({**engine, "timestep_rule": "bound"}, kind, conditions).jobs(model, lp.measurements.tests)
+    old, = lp.jobs(model, lp.measurements.tests)   # the default rule
     assert old.kwargs["engine"]["timestep_rule"] == "bound"
     # an old cache serves the bound rule, except a drained test's, whose servo is new
     assert (old.key == before) == (kind == "cyclic_biaxial")

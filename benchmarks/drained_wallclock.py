@@ -1,13 +1,13 @@
 """Wall clock and CPU time of one 1000-sphere KFS drained triaxial test, on one prepared sample.
 
-    python benchmarks/drained_wallclock.py [--n 1000] [--sample PATH] [--max-strain 0.25]
+    python benchmarks/drained_wallclock.py [--n 1000] [--sample PATH] [--max-strain 0.25] [--rule per_axis]
 
 The sample (KFS curve, up-scaling 10, seed 1, compacted frictionless at 100 kPa, then settled
 with the report's law: linear + Coulomb 30 deg + rolling 0.15 / 0.5) is prepared once and saved
 at ``--sample`` (default $TMPDIR/drained_wallclock_N.npz); every later run loads the same file, so
 runs of different code versions (the script imports the checkout it lies in: copy it into another
 checkout to time that one) time the same test on the same fabric. The test (sigma3 = 100 kPa, I = 1e-3, one
-thread) takes the step the code's default rule gives a drained test. Prints one JSON line: dt,
+thread) takes the step of ``--rule`` (default: the code's default rule). Prints one JSON line: dt,
 steps, wall clock and CPU time of the test, q_peak and the mean |lateral stress error|.
 """
 import argparse
@@ -37,6 +37,8 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--sample", default=None)
     ap.add_argument("--max-strain", type=float, default=0.25)
+    ap.add_argument("--rule", choices=sorted(Simulation.TIMESTEP_SAFETY), default=None,
+                    help="the test's time-step rule (default: the code's default rule)")
     a = ap.parse_args(argv)
     from src3d.triaxial import drained_triaxial
     numba.set_num_threads(1)
@@ -46,7 +48,7 @@ def main(argv=None):
         io.save_state(sim, path)
     sim = io.load_state(path)
     # the saved state keeps the rule it was prepared with; the test takes this code's default
-    sim.timestep_rule = Simulation.default_timestep_rule
+    sim.timestep_rule = a.rule or Simulation.default_timestep_rule
     sim.timestep_safety = Simulation.TIMESTEP_SAFETY[sim.timestep_rule]
     sim.run(1)  # compile outside the timing
     wall, cpu = time.perf_counter(), time.process_time()

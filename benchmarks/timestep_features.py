@@ -1,7 +1,7 @@
 """Same features with either time-step rule? A drained triaxial and a cyclic test, seed by seed.
 
 For each seed the whole path (preparation and test) runs twice, once with the rule before
-(``bound``, safety 0.5) and once with YADE's per-axis rule (``per_axis``, safety 0.8, the default;
+(``bound``, safety 0.5) and once with YADE's per-axis rule (``per_axis``, safety 0.8, an option;
 :meth:`liquefy.simulation.Simulation.estimate_timestep`), via ``Simulation.default_timestep_rule``.
 It prints the features (``calibrate.features.drained_features`` / ``cyclic_features``) of each run,
 then for each feature the mean difference per_axis - bound over the seeds, its standard error,
@@ -15,6 +15,10 @@ is small against the seed-to-seed spread.
 test-step: the control that separates the test's step from the preparation's: one sample per seed
 prepared with ``bound``, then the drained test on it twice, with each rule's step (the per-axis
 step is 2.37x the bound one on these packings).
+
+The drained test takes the rule's step itself (its lateral servo follows the walls' motion, so its
+lag no longer grows with dt: ``benchmarks/servo_lag.py``); the logs in benchmarks/results/ named
+``*_seeds1-10`` and ``*_seeds11-24`` were made before that, with every drained test at the bound step.
 
 drained: n spheres (default 400) of the KFS curve, compacted frictionless (dense) at 100 kPa,
 settled with the test law (linear + Coulomb 30 deg + rolling 0.15/0.5), drained triaxial at I = 1e-3

@@ -120,6 +120,9 @@ def _curve(material: dict):
 def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damping: float) -> dict:
     """What a prepared sample depends on (and nothing else): its cache key."""
     density_keys = {k: conditions[k] for k in ("e0", "ID0", "compaction_friction_deg") if k in conditions}
+    if "ID0" in density_keys:  # REFD against e_min / e_max: its friction schedule too (e0: no limits, "factor")
+        from liquefy.prepare import preparation_inputs
+        density_keys.update(preparation_inputs())
     return {"dim": dim_of(kind, conditions), "stress": stress_of(kind, conditions), "n": int(n), "seed": int(seed),
             "material": {k: v for k, v in material.items() if v is not None}, "density": density_keys,
             "damping": float(damping), "compaction_model": COMPACTION_MODEL}

@@ -18,7 +18,8 @@ and scored with ``calibrate.features.compare_drained``; the markdown error table
 Only the tests of ``kfs.TUNING`` may be used to tune anything; Fig. 4's three are among them.
 
 Caching: limit void ratios (JSON) and prepared samples (.npz, ``liquefy.io.save_state``) are kept
-in ``experiments/out/fig4_cache`` (``--cache``), keyed by N, seed, scale, method and start friction; a finished triaxial run (OUT/<test>/meta.json with the same settings) is reused,
+in ``experiments/out/fig4_cache`` (``--cache``), keyed by N, seed, scale, method, start friction and REFD
+schedule (:func:`liquefy.prepare.preparation_inputs`); a finished triaxial run (OUT/<test>/meta.json with the same settings) is reused,
 so a re-run only re-plots. ``--force`` re-runs the triaxial tests (samples stay cached).
 
     python experiments/fig4_kfs_triaxial.py --n 1000     # quick version (~2 min on 1 core)
@@ -43,7 +44,7 @@ import numba
 from liquefy.gsd import KFS, sample_radii
 from liquefy.history import read_history
 from liquefy.laws import ContactModel
-from liquefy.prepare import VoidRatioLimits, compaction_model, limit_void_ratio_curve
+from liquefy.prepare import VoidRatioLimits, compaction_model, limit_void_ratio_curve, preparation_inputs
 from liquefy.sample import prepare_sample
 from calibrate.features import compare_drained, error_table
 from src3d import kfs
@@ -120,6 +121,8 @@ def main(argv=None):
     limits = limits_for([sig3[t] for t in tests], f, model, n, cache)
 
     curves, labs, metrics, summary = {}, {}, {}, {}
+    # the REFD friction schedule is part of a sample's name (none for "factor", the old caches' one)
+    schedule_tag = "".join(f"_{v}" for v in preparation_inputs().values())
     for t in tests:
         entry = prog[t]
         s3 = sig3[t]
@@ -128,7 +131,7 @@ def main(argv=None):
         settings = {"n": n, "seed": f["seed"], "scale": f["scale"], "ID0": entry.ID0, "sigma3": s3,
                     "inertial_number": f["inertial_number"], "max_strain": f["max_strain"],
                     "rate_mode": f["rate_mode"], "model": model.to_dict(), "damping": damping,
-                    "friction_start_deg": f["friction_start_deg"], "method": f["method"]}
+                    "friction_start_deg": f["friction_start_deg"], "method": f["method"], **preparation_inputs()}
         meta_path = tdir / "meta.json"
         done = False
         if meta_path.exists() and not args.force:
@@ -149,7 +152,7 @@ def main(argv=None):
                 3, n, s3, model, log=print, seed=f["seed"], scale=f["scale"], by=f["by"], density=f["density"], damping=damping,
                 method=f["method"], ID0=entry.ID0, limits=lim, friction_start_deg=f["friction_start_deg"],
                 cache=cache / (f"sample_{t}_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}"
-                               f"_f{f['friction_start_deg']:g}.npz"))
+                               f"_f{f['friction_start_deg']:g}{schedule_tag}.npz"))
             if info.get("loaded_from_cache"):
                 print(f"  sample from cache: {info}")
             res = drained_triaxial(sim, s3, max_strain=f["max_strain"], inertial_number=f["inertial_number"],

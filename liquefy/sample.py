@@ -12,6 +12,7 @@ Simulation as ``sim.prepared`` (``make_sample(...).prepared.e0``).
 """
 from __future__ import annotations
 
+import json
 import math
 import numbers
 import time
@@ -22,7 +23,7 @@ from .errors import check_range
 from .gsd import DEFAULT_SCALE, KFS, SieveCurve, sample_radii
 from .laws import ContactModel
 from .prepare import (VoidRatioLimits, cloud_simulation, compaction_model, compress_to_porosity,
-                      isotropic_compression, limit_void_ratio_curve)
+                      isotropic_compression, limit_void_ratio_curve, preparation_inputs)
 from .simulation import Simulation
 from .units import SOIL_STRESS, to_unit
 
@@ -38,8 +39,9 @@ class SampleInfo(dict):
     e0: void ratio after preparation [-]; porosity [-]; ID: relative density
     (e_max - e0)/(e_max - e_min) [-] (NaN without e_min / e_max: :attr:`ID_text` says why);
     limits: e_min / e_max as a dict (or None); compaction_friction_deg [deg] at the end of
-    compaction (not for a sample loaded from its cache); loaded_from_cache; cache: the file (or
-    None); prepare_wallclock_s [s] (not when loaded).
+    compaction (not for a sample loaded from its cache); refd_schedule: the REFD friction schedule
+    (a sample at an ID0 or porosity); loaded_from_cache; cache: the file (or None);
+    prepare_wallclock_s [s] (not when loaded).
     """
 
     def __getattr__(self, key):
@@ -67,7 +69,8 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                    limits: VoidRatioLimits | None = None, compaction_friction_deg: float = 0.0,
                    friction_start_deg: float = 30.0, friction_min_deg: float = 0.0, friction_max_deg: float = 60.0,
                    compaction_rolling: bool = False, settle: bool = True, aspect=None, cache=None,
-                   limits_cache=None, progress=None, log=None, gsd: SieveCurve = KFS) -> tuple[Simulation, dict]:
+                   limits_cache=None, progress=None, log=None, gsd: SieveCurve = KFS,
+                   refd_schedule: str | None = None) -> tuple[Simulation, dict]:
     """``n`` particles (discs for dim 2, spheres for 3) of the sieve curve ``gsd`` (default KFS)
     up-scaled by ``scale``, at p0 [Pa] (or a string with its unit, "30 kPa"; density likewise).
 
@@ -75,15 +78,20 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     ``limits``, else loaded from ``limits_cache``, else computed by
     :func:`liquefy.prepare.limit_void_ratio_curve` at p0 with friction ``friction_min_deg`` /
     ``friction_max_deg`` and saved there), or a target ``porosity`` (both by REFD from
-    ``friction_start_deg``), or plain compression at ``compaction_friction_deg``. The compaction law
+    ``friction_start_deg``, lowering the friction by ``refd_schedule``: "secant" or "factor", None:
+    :data:`liquefy.prepare.REFD_SCHEDULE`; see :func:`liquefy.prepare.compress_to_porosity`), or
+    plain compression at ``compaction_friction_deg``. The compaction law
     is ``model`` with that friction and, unless ``compaction_rolling``, no rolling resistance.
     method: 'servo' walls or 'growth' of the radii. settle: after compaction, set the test law and
     re-equilibrate at p0 (else only set it: the state is the compacted one). cache: .npz loaded if
-    it exists, written otherwise. progress: passed to the compressions (a tqdm bar); log: a
+    it exists, written otherwise (with a REFD density, beside it ``<cache>.prep.json`` names the
+    schedule; a cache made with another schedule, or without that file, i.e. before the secant
+    schedule was the default and so by "factor", is prepared anew and overwritten). progress: passed to the compressions (a tqdm bar); log: a
     callable for one-line messages (None: silent).
 
     Returns (sim, info), info a :class:`SampleInfo` (also ``sim.prepared``): e0, porosity, ID
-    (NaN without limits), compaction_friction_deg at the end of compaction, limits (dict or None),
+    (NaN without limits), compaction_friction_deg at the end of compaction, refd_schedule (REFD
+    densities only), limits (dict or None),
     loaded_from_cache, cache, prepare_wallclock_s. ``log`` gets "sample loaded from cache (path)"
     or "sample prepared in N s" with e0, porosity and ID.
     Raises RuntimeError if a compression does not reach a quasi-static state (naming p0).
@@ -111,6 +119,16 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
             if limits_cache is not None:
                 limits.save(limits_cache)
             say(f"  e_min = {limits.e_min:.4f}, e_max = {limits.e_max:.4f} ({time.perf_counter() - t:.0f} s)")
+    refd = ID0 is not None or porosity is not None
+    if refd:  # the schedule REFD will use: without e_min / e_max (a bare porosity) it is "factor"
+        schedule = preparation_inputs(refd_schedule).get("refd_schedule", "factor") \
+            if (limits is not None or ID0 is not None) else "factor"
+    record = cache.with_name(cache.name + ".prep.json") if cache is not None else None
+    if cache is not None and cache.exists() and refd:
+        made_by = json.loads(record.read_text()).get("refd_schedule") if record.exists() else "factor"
+        if made_by != schedule:
+            say(f"the sample in {cache} was made with the {made_by!r} REFD schedule, not {schedule!r}: preparing anew")
+            cache.unlink()
     if cache is not None and cache.exists():
         sim = _load_cache(cache)
         if sim.particles.n != n or sim.dim != dim:
@@ -122,6 +140,8 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                           ID=limits.relative_density(e) if limits is not None else math.nan,
                           limits=limits.to_dict() if limits is not None else None, loaded_from_cache=True,
                           cache=str(cache))
+        if refd:
+            info["refd_schedule"] = schedule
         say(f"sample loaded from cache ({cache}): {info}")
         sim.prepared = info
         return sim, info
@@ -133,7 +153,8 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     if ID0 is not None or porosity is not None:
         target_n = float(limits.porosity(ID0)) if ID0 is not None else float(porosity)
         say(f"compressing {n} particles to {p0 / 1e3:g} kPa and porosity {target_n:.4f} (REFD from {start:g} deg) ...")
-        res = compress_to_porosity(sim, p0, target_n, method=method, limits=limits, progress=progress)
+        res = compress_to_porosity(sim, p0, target_n, method=method, limits=limits, progress=progress,
+                                   schedule=schedule)
     else:
         say(f"compressing {n} particles to {p0 / 1e3:g} kPa at friction {start:g} deg ...")
         res = isotropic_compression(sim, p0, method=method, limits=limits, progress=progress)
@@ -157,8 +178,12 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     info = SampleInfo(e0=res.void_ratio, porosity=res.porosity, ID=res.ID, compaction_friction_deg=friction_end,
                       limits=limits.to_dict() if limits is not None else None, loaded_from_cache=False,
                       prepare_wallclock_s=time.perf_counter() - t, cache=str(cache) if cache else None)
+    if refd:
+        info["refd_schedule"] = schedule
     if cache is not None:
         io.save_state(sim, cache)
+        if refd:
+            record.write_text(json.dumps({"refd_schedule": schedule}))
     say(f"sample prepared in {info.prepare_wallclock_s:.1f} s: {info}; compaction friction {friction_end:.3g} deg, "
         f"Z = {res.coordination:.2f}" + (f"; cached in {cache}" if cache is not None else ""))
     sim.prepared = info

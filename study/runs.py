@@ -90,6 +90,10 @@ def sample_plan(kind: str, cfg: dict, base_model: dict) -> dict | None:
     for k in ("cache", "limits_cache"):
         s.pop(k, None)
     n, seed = int(s.pop("n")), int(s.pop("seed"))
+    if s.get("ID0") is not None or (s.get("porosity") is not None and s.get("e_min") is not None):
+        # reached by REFD against e_min / e_max: name its friction schedule (without them it is "factor")
+        from liquefy.prepare import preparation_inputs
+        s.update(preparation_inputs())
     if kind == "cyclic_biaxial":
         stress = float(s.pop("p0"))
         # liquefy.sample.make_sample: compaction with the test law (rolling kept), no re-settling
@@ -129,7 +133,7 @@ def ensure_sample(plan: dict, sample_dir) -> tuple[Path, dict]:
     # e_min / e_max do not depend on the target density: one file for every ID0 of this cloud
     lim_plan = {**plan, "prepare": {k: v for k, v in plan["prepare"].items()
                                     if k not in ("ID0", "porosity", "compaction_friction_deg", "friction_start_deg",
-                                                 "settle")}}
+                                                 "settle", "refd_schedule")}}
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         sim, info = prepare_sample(plan["dim"], plan["n"], plan["stress"], ContactModel.from_dict(plan["model"]),

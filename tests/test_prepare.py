@@ -7,8 +7,9 @@ import pytest
 
 from liquefy import ContactModel, io, measure
 from liquefy.gsd import KFS, sample_radii
+from liquefy import prepare
 from liquefy.prepare import (VoidRatioLimits, cloud_simulation, compress_to_porosity, isotropic_compression,
-                             limit_void_ratios, relative_density, with_friction)
+                             limit_void_ratios, preparation_inputs, relative_density, with_friction)
 
 N = 200
 P = 1e5
@@ -67,34 +68,93 @@ def test_compression_reaches_target_quasi_statically(method):
         assert np.array_equal(np.sort(sim.particles.radius), np.sort(r))
 
 
-def test_compress_to_porosity_refd(limits):
-    target = float(limits.porosity(0.6))
-    sim = cloud_simulation(radii(), 3, 3, with_friction(MODEL, 30.0))
-    res = compress_to_porosity(sim, P, target, limits=limits)
+@pytest.fixture(scope="module")
+def limits500():
+    """e_min / e_max of 500 spheres (seed 3): 200 spheres collapse in jumps at low friction, so
+    neither schedule lands within 0.02 of a relative density there."""
+    numba.set_num_threads(1)
+    return limit_void_ratios(radii(500), 3, P, seed=3, model=MODEL)
+
+
+def test_compress_to_porosity_refd(limits500):
+    """The default (secant) schedule stops within ID_tol (0.01) of the target on the loose side
+    (the last drop may overshoot a little): within 0.02 of the asked-for relative density, at a
+    quasi-static state at the pressure."""
+    target = float(limits500.porosity(0.7))
+    sim = cloud_simulation(radii(500), 3, 3, with_friction(MODEL, 30.0))
+    res = compress_to_porosity(sim, P, target, limits=limits500)
     assert res.converged
-    assert res.porosity <= target
-    assert target - res.porosity < 0.01
+    assert abs(res.ID - 0.7) <= 0.02, res
     assert res.friction_deg < 30.0
-    assert res.ID == pytest.approx(limits.relative_density(res.void_ratio))
-    assert 0.55 < res.ID < 0.8
+    assert res.ID == pytest.approx(limits500.relative_density(res.void_ratio))
     assert np.all(np.abs(measure.wall_stresses(sim) / P - 1) < 0.01)
+    assert measure.unbalanced_force(sim) < 0.01
 
 
-def test_secant_friction_schedule_takes_fewer_steps(limits):
-    """REFD to ID 0.6 from 30 deg: the secant schedule (half way to the friction the line to e_min
-    points at) reaches the target in fewer steps than the 5 % steps, a little less accurately
-    (benchmarks/prepare_speed.py: 8000 spheres)."""
-    target = float(limits.porosity(0.6))
+def test_secant_friction_schedule_takes_fewer_steps(limits500):
+    """REFD to ID 0.7 from 30 deg: the secant schedule (straight drops to the interpolated
+    friction, settled each time) reaches the target in far fewer steps than the tutorial's 5 %
+    steps, at least as accurately, at the same stress with a comparable coordination."""
+    target = float(limits500.porosity(0.7))
     out = {}
     for schedule in ("factor", "secant"):
-        sim = cloud_simulation(radii(), 3, 3, with_friction(MODEL, 30.0))
-        out[schedule] = res = compress_to_porosity(sim, P, target, limits=limits, schedule=schedule)
-        assert res.converged and res.porosity <= target
-    # 200 spheres contract a lot in the final settling (to ID 0.8 both schedules overshoot to ~1).
-    # The secant schedule's larger friction drops overshoot more (here ID 0.643 against 0.612 with
-    # the default step; 1000 spheres: 0.836 against 0.800 for ID0 0.8): why it is not the default
-    assert abs(out["secant"].ID - 0.6) <= abs(out["factor"].ID - 0.6) + 0.04, out
-    assert out["secant"].steps < 0.7 * out["factor"].steps, (out["secant"].steps, out["factor"].steps)
+        sim = cloud_simulation(radii(500), 3, 3, with_friction(MODEL, 30.0))
+        out[schedule] = res = compress_to_porosity(sim, P, target, limits=limits500, schedule=schedule)
+        assert res.converged, res
+        assert np.all(np.abs(measure.wall_stresses(sim) / P - 1) < 0.01)
+    f, s = out["factor"], out["secant"]
+    assert abs(s.ID - 0.7) <= max(0.02, abs(f.ID - 0.7)), out
+    assert s.steps < 0.5 * f.steps, (s.steps, f.steps)
+    assert abs(s.coordination - f.coordination) < 0.3, out
+    assert s.unbalanced < 0.01 and f.unbalanced < 0.01
+
+
+def test_sample_cache_names_its_schedule(tmp_path, limits):
+    """A sample cached by another REFD schedule (or before the schedule was recorded: "factor") is
+    prepared anew, not reused; one made by the same schedule is loaded."""
+    from liquefy.sample import prepare_sample
+    cache = tmp_path / "s.npz"
+    kw = dict(seed=3, ID0=0.3, limits=limits, cache=cache)
+    _, info = prepare_sample(3, N, P, MODEL, refd_schedule="factor", **kw)
+    assert info.refd_schedule == "factor" and not info.loaded_from_cache
+    (tmp_path / "s.npz.prep.json").unlink()  # as a cache written before the record existed
+    _, info = prepare_sample(3, N, P, MODEL, refd_schedule="factor", **kw)
+    assert info.loaded_from_cache
+    msgs = []
+    _, info = prepare_sample(3, N, P, MODEL, refd_schedule="secant", log=msgs.append, **kw)
+    assert not info.loaded_from_cache and info.refd_schedule == "secant"
+    assert any("'factor' REFD schedule" in m for m in msgs), msgs
+    _, info = prepare_sample(3, N, P, MODEL, refd_schedule="secant", **kw)
+    assert info.loaded_from_cache
+
+
+def test_secant_schedule_in_2d():
+    """One code path: discs reach their relative density by the same schedule (400 discs: 150
+    collapse in jumps of 0.3 in ID at low friction)."""
+    r = sample_radii(KFS, 400, 4, dim=2)
+    lim = limit_void_ratios(r, 2, P, seed=4, model=MODEL)
+    sim = cloud_simulation(r, 2, 4, with_friction(MODEL, 30.0))
+    res = compress_to_porosity(sim, P, float(lim.porosity(0.5)), limits=lim, schedule="secant")
+    assert res.converged and abs(res.ID - 0.5) <= 0.02, res
+
+
+def test_refd_bad_input(limits):
+    sim = cloud_simulation(radii(), 3, 3, with_friction(MODEL, 30.0))
+    with pytest.raises(ValueError, match="schedule = 'bisect'"):
+        compress_to_porosity(sim, P, 0.4, limits=limits, schedule="bisect")
+    with pytest.raises(ValueError, match="ID_tol"):
+        compress_to_porosity(sim, P, 0.4, limits=limits, ID_tol=0.0)
+    with pytest.raises(ValueError, match="aim"):
+        compress_to_porosity(sim, P, 0.4, limits=limits, aim=1.0)
+    with pytest.raises(ValueError, match="schedule = 'x'"):
+        preparation_inputs("x")
+
+
+def test_preparation_inputs_name_the_schedule():
+    """Cache keys: the old schedule adds nothing (old caches stay valid for it), the secant one is named."""
+    assert preparation_inputs("factor") == {}
+    assert preparation_inputs("secant") == {"refd_schedule": "secant"}
+    assert preparation_inputs() == preparation_inputs(prepare.REFD_SCHEDULE)
 
 
 def test_compress_to_porosity_reports_unreachable_targets():

@@ -157,6 +157,21 @@ def test_preparation_inputs_name_the_schedule():
     assert preparation_inputs() == preparation_inputs(prepare.REFD_SCHEDULE)
 
 
+def test_loop_sample_keys_follow_the_schedule(monkeypatch):
+    """The loop's sample key (calibrate.dem.sample_inputs) changes with the schedule for an ID0
+    sample and stays as before for a compaction-friction sample; e_min / e_max keep their key."""
+    from calibrate import dem
+    cond_id, cond_phi = {"sigma3": 1e5, "ID0": 0.8}, {"sigma3": 1e5, "compaction_friction_deg": 10.0}
+    keys = {}
+    for schedule in ("factor", "secant"):
+        monkeypatch.setattr(prepare, "REFD_SCHEDULE", schedule)
+        keys[schedule] = [dem.sample_inputs({}, "drained_triaxial", c, 100, 1, 0.2) for c in (cond_id, cond_phi)]
+        keys[schedule].append(dem.limits_path({}, "drained_triaxial", cond_id, 100, 1, sample_dir="d"))
+    assert keys["factor"][0] != keys["secant"][0] and "refd_schedule" not in keys["factor"][0]["density"]
+    assert keys["factor"][1] == keys["secant"][1]
+    assert keys["factor"][2] == keys["secant"][2]
+
+
 def test_compress_to_porosity_reports_unreachable_targets():
     sim = cloud_simulation(radii(), 3, 3, with_friction(MODEL, 0.0))
     with pytest.warns(UserWarning, match="already below"):

@@ -31,10 +31,12 @@ Density control by friction
     law in ``sim.model`` (or :meth:`Simulation.set_params` ``friction_deg=...``) before compressing.
 
 :func:`compress_to_porosity`
-    reaches a target porosity by lowering the friction step by step under the confining stress:
-    the REFD method ("radius expansion with friction decrease") of YADE's triax tutorial
+    reaches a target porosity by lowering the friction under the confining stress: the REFD method
+    ("radius expansion with friction decrease") of YADE's triax tutorial
     (``examples/triax-tutorial/script-session1.py``: ``compFricDegree = 0.95 * compFricDegree;
-    setContactFriction(radians(compFricDegree)); O.run(500, 1)`` while porosity > target).
+    setContactFriction(radians(compFricDegree)); O.run(500, 1)`` while porosity > target), the
+    ``factor`` schedule, or by default in a few settled drops to the friction the settled states
+    so far point at (the ``secant`` schedule; :data:`REFD_SCHEDULE`).
 
 :func:`limit_void_ratios`
     e_min by isotropic compression with friction 0 and e_max with a high friction (the report
@@ -149,7 +151,8 @@ def relative_density(e, e_min: float, e_max: float):
 @dataclass
 class CompressionResult:
     """Outcome of a compression. converged: quasi-static at the target (and, for
-    :func:`compress_to_porosity`, porosity at or below the target); steps: time steps used;
+    :func:`compress_to_porosity`, porosity at or below the target, or with the secant schedule
+    within its ``ID_tol`` above it); steps: time steps used;
     p [Pa]; porosity, void_ratio [-]; coordination Z = 2C/N; unbalanced: YADE's ratio;
     friction_deg: contact friction at the end [deg]; ID: relative density (NaN without limits);
     target_porosity: the requested porosity (NaN if none); history: {column: (K,) array} of the

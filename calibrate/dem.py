@@ -129,6 +129,9 @@ def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damp
     it is prepared under (None: the default; :func:`liquefy.simulation.timestep_rule_inputs`)."""
     from liquefy.simulation import timestep_rule_inputs
     density_keys = {k: conditions[k] for k in ("e0", "ID0", "compaction_friction_deg") if k in conditions}
+    if "ID0" in density_keys:  # REFD against e_min / e_max: its friction schedule too (e0: no limits, "factor")
+        from liquefy.prepare import preparation_inputs
+        density_keys.update(preparation_inputs())
     return {"dim": dim_of(kind, conditions), "stress": stress_of(kind, conditions), "n": int(n), "seed": int(seed),
             "material": {k: v for k, v in material.items() if v is not None}, "density": density_keys,
             "damping": float(damping), "compaction_model": COMPACTION_MODEL,

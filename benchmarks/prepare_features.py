@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import numba
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -31,6 +30,7 @@ from liquefy import ContactModel, measure  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
 from liquefy.prepare import compaction_model, limit_void_ratio_curve  # noqa: E402
 from liquefy.sample import prepare_sample  # noqa: E402
+from welch import print_comparison  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 SCHEDULES = ("factor", "secant")
 TEST_LAW = ContactModel(rolling="rolling", params={"young": 5e8, "stiffness_ratio": 0.1, "friction_deg": 30.0,
@@ -72,18 +72,7 @@ def main(argv=None):
             print(f"seed {seed} {schedule:6s} " + " ".join(f"{k}={row[k]:.4g}" for k in keys), flush=True)
     print(f"\n{len(a.seeds)} seeds, {a.n} spheres, ID0 = {a.ID0}: diff = mean(secant) - mean(factor) +/- its "
           "standard error (Welch); spread = seed-to-seed std under either schedule (pooled); z = diff / se")
-    for k in keys:
-        f = np.array([r[k] for r in rows["factor"]], float)
-        s = np.array([r[k] for r in rows["secant"]], float)
-        f, s = f[np.isfinite(f)], s[np.isfinite(s)]
-        if f.size < 2 or s.size < 2:
-            print(f"  {k:14s} too few finite values (factor {f.size}, secant {s.size})")
-            continue
-        d = s.mean() - f.mean()
-        se = np.sqrt(f.var(ddof=1) / f.size + s.var(ddof=1) / s.size)
-        spread = np.sqrt(0.5 * (f.var(ddof=1) + s.var(ddof=1)))
-        print(f"  {k:14s} factor {f.mean():10.4g}  secant {s.mean():10.4g}  diff {d:+10.3g} +/- {se:8.2g}  "
-              f"spread {spread:9.3g}  z {d / se if se > 0 else float('nan'):+.2f}")
+    print_comparison(rows, "factor", "secant", keys)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
 

@@ -42,6 +42,7 @@ from calibrate.features import cyclic_features, drained_features  # noqa: E402
 from liquefy import ContactModel  # noqa: E402
 from liquefy.sample import prepare_sample  # noqa: E402
 from liquefy.simulation import Simulation  # noqa: E402
+from welch import print_comparison  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 RULES = ("bound", "per_axis")
 TEST_LAW = ContactModel(rolling="rolling", params={"young": 5e8, "stiffness_ratio": 0.1, "friction_deg": 30.0,
@@ -128,18 +129,7 @@ def main(argv=None):
           "(chaos), so the two runs of a seed are two samples, not a pair: diff = mean(per_axis) - mean(bound) "
           "+/- its standard error (Welch); spread = seed-to-seed std under either rule (pooled); "
           "z = diff / se (|z| < 2: no detectable change)")
-    for k in keys + ("dt", "steps", "cpu_s"):
-        b = np.array([r[k] for r in rows["bound"]], float)
-        p = np.array([r[k] for r in rows["per_axis"]], float)
-        b, p = b[np.isfinite(b)], p[np.isfinite(p)]
-        if b.size < 2 or p.size < 2:
-            print(f"  {k:24s} too few finite values (bound {b.size}, per_axis {p.size})")
-            continue
-        d = p.mean() - b.mean()
-        se = np.sqrt(b.var(ddof=1) / b.size + p.var(ddof=1) / p.size)
-        spread = np.sqrt(0.5 * (b.var(ddof=1) + p.var(ddof=1)))
-        print(f"  {k:24s} bound {b.mean():10.4g} (n={b.size:2d})  per_axis {p.mean():10.4g} (n={p.size:2d})  "
-              f"diff {d:+10.3g} +/- {se:8.2g}  spread {spread:9.3g}  z {d / se if se > 0 else float('nan'):+.2f}")
+    print_comparison(rows, "bound", "per_axis", keys + ("dt", "steps", "cpu_s"), width=24, counts=True)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
 

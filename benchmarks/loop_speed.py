@@ -2,7 +2,7 @@
 tests with 1000-sphere samples, two seeds, two free parameters and four candidates, then one
 ``calibrate --add``; prints the minutes and the DEM runs of each.
 
-    python benchmarks/loop_speed.py [--n 1000] [--out out/loop_speed] [--workers 2]
+    python benchmarks/loop_speed.py [--n 1000] [--out out/loop_speed] [--workers 2] [--rule per_axis]
 
 The data are liquefy's own (rolling resistance on, seed 101: a packing the model never uses), so
 the diagnosis has a right answer to find; the cache folder is emptied first, so every run counts.
@@ -38,7 +38,7 @@ seeds = [1, 2]
 [engine]
 damping = 0.2
 threads = 1
-[loading]
+{rule_line}[loading]
 inertial_number = 1e-3
 max_strain = 0.15
 [diagnose]
@@ -67,11 +67,14 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--out", default="out/loop_speed")
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--rule", choices=("bound", "per_axis"), default=None,
+                    help="[engine] timestep_rule of the model's runs (default: the code's default rule)")
     a = ap.parse_args()
     out = Path(a.out)
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
-    (out / "MODEL.toml").write_text(MODEL.format(n=a.n))
+    rule_line = f'timestep_rule = "{a.rule}"\n' if a.rule else ""
+    (out / "MODEL.toml").write_text(MODEL.format(n=a.n, rule_line=rule_line))
     tests = [{"name": f"s{p}", "kind": "drained_triaxial", "sigma3": p * 1e3, "compaction_friction_deg": 10.0}
              for p in (100, 200, 300)]
     t = time.perf_counter()
@@ -93,7 +96,7 @@ def main() -> None:
                        else "rolling", **kw)
     t_cal = time.perf_counter() - t
     cpu_cal, _ = _cpu_seconds(out / "cache", seen_d)
-    res = {"n": a.n, "workers": workers, "data_min": t_data / 60, "diagnose_min": t_diag / 60,
+    res = {"n": a.n, "workers": workers, "rule": a.rule or "default", "data_min": t_data / 60, "diagnose_min": t_diag / 60,
            "diagnose_dem_runs": d["dem_runs"], "diagnose_idle_min": cpu_diag / 60 / workers,
            "missing": d["missing"], "calibrate_min": t_cal / 60, "calibrate_dem_runs": c["dem_runs"],
            "calibrate_idle_min": cpu_cal / 60 / workers,

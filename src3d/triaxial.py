@@ -231,28 +231,35 @@ def mechanical_coordination(sim) -> float:
     return mechanical_coordination_number(np.stack([sim.pi[mask], sim.pj[mask]], axis=1), sim.particles.n)
 
 
-def _row(sim, axis, h0, v0, l0, sigma3, d50, rate):
+def shear_row(sim, axis, h0, v0, l0, d50, rate) -> tuple[dict, float]:
+    """The history columns every shear test records (the drained and the undrained triaxial test),
+    and the mean lateral stress [Pa]: strains from the wall positions against the start of shearing
+    (h0 [m], v0 [m^3], l0 (dim,) [m]), wall stresses, p, q, eta, fabric and the inertial number at
+    the strain rate ``rate`` [1/s] for the median diameter ``d50`` [m]."""
     s = measure.wall_stresses(sim)
     lat = [a for a in range(sim.dim) if a != axis]
     lengths = sim.walls.lengths
     s_lat = s[lat]
     p = float(s.mean())
     q = float(s[axis] - s_lat.mean())
-    eps_lat = float(np.mean((l0[lat] - lengths[lat]) / l0[lat]))
+    v = sim.walls.volume()
     return {
         "step": sim.nstep, "time": sim.time,
         "eps_a": float((h0 - lengths[axis]) / h0),
-        "eps_v": float((v0 - sim.walls.volume()) / v0),
-        "eps_lat": eps_lat,
+        "eps_v": float((v0 - v) / v0),
+        "eps_lat": float(np.mean((l0[lat] - lengths[lat]) / l0[lat])),
         "s_a": float(s[axis]), "s_lat1": float(s_lat[0]), "s_lat2": float(s_lat[-1]),
         "q": q, "p": p, "eta": q / p if p > 0 else math.nan,
-        "sigma3_error": float(s_lat.mean() / sigma3 - 1.0),
-        "e": measure.void_ratio(sim), "porosity": measure.porosity(sim),
-        "Z": measure.coordination(sim), "Zm": mechanical_coordination(sim),
+        "e": measure.void_ratio(sim), "Z": measure.coordination(sim), "Zm": mechanical_coordination(sim),
         "unbalanced": measure.unbalanced_force(sim),
-        "I": _inertial_number(rate, d50, sim.particles.density, p),
-        "rate": rate,
-    }
+        "I": _inertial_number(rate, d50, sim.particles.density, p), "rate": rate, "volume": v,
+    }, float(s_lat.mean())
+
+
+def _row(sim, axis, h0, v0, l0, sigma3, d50, rate):
+    row, s_lat = shear_row(sim, axis, h0, v0, l0, d50, rate)
+    del row["volume"]
+    return {**row, "sigma3_error": s_lat / sigma3 - 1.0, "porosity": measure.porosity(sim)}
 
 
 class DrainedTriaxialTest(Protocol):

@@ -71,7 +71,7 @@ from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.prepare import isotropic_compression
 from liquefy.protocols import ProtocolSpec, register
 
-from .triaxial import TriaxialSample, mechanical_coordination, prepare_from_section
+from .triaxial import TriaxialSample, prepare_from_section, shear_row
 
 COLUMNS = ("step", "time", "eps_a", "eps_v", "eps_lat", "s_a", "s_lat1", "s_lat2", "q", "p", "u", "u_cell", "ru",
            "eta", "e", "Z", "Zm", "unbalanced", "I", "rate", "volume")
@@ -147,25 +147,9 @@ class UndrainedResult:
 
 
 def _row(sim, axis, h0, v0, l0, p0, d50, rate):
-    s = measure.wall_stresses(sim)
-    lat = [a for a in range(sim.dim) if a != axis]
-    lengths = sim.walls.lengths
-    s_lat = s[lat]
-    p = float(s.mean())
-    q = float(s[axis] - s_lat.mean())
-    v = sim.walls.volume()
-    return {
-        "step": sim.nstep, "time": sim.time,
-        "eps_a": float((h0 - lengths[axis]) / h0),
-        "eps_v": float((v0 - v) / v0),
-        "eps_lat": float(np.mean((l0[lat] - lengths[lat]) / l0[lat])),
-        "s_a": float(s[axis]), "s_lat1": float(s_lat[0]), "s_lat2": float(s_lat[-1]),
-        "q": q, "p": p, "u": p0 - p, "u_cell": p0 - float(s_lat.mean()), "ru": (p0 - p) / p0,
-        "eta": q / p if p > 0 else math.nan,
-        "e": measure.void_ratio(sim), "Z": measure.coordination(sim), "Zm": mechanical_coordination(sim),
-        "unbalanced": measure.unbalanced_force(sim),
-        "I": _inertial_number(rate, d50, sim.particles.density, p), "rate": rate, "volume": v,
-    }
+    row, s_lat = shear_row(sim, axis, h0, v0, l0, d50, rate)
+    p = row["p"]
+    return {**row, "u": p0 - p, "u_cell": p0 - s_lat, "ru": (p0 - p) / p0}
 
 
 class UndrainedTriaxialTest(Protocol):

@@ -33,10 +33,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import resource
 import shutil
 import sys
 import time
 import tomllib
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numba
@@ -46,6 +49,7 @@ from liquefy.history import read_history
 from liquefy.laws import ContactModel
 from liquefy.prepare import VoidRatioLimits, compaction_model, limit_void_ratio_curve, preparation_inputs
 from liquefy.sample import prepare_sample
+from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
 from calibrate.features import compare_drained, error_table
 from src3d import kfs
 from src3d.triaxial import drained_triaxial, plot_triaxial
@@ -54,10 +58,11 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
 
-def limits_for(pressures, f, model, n, cache_dir):
-    """e_min / e_max at every pressure (cached by the settings that determine them)."""
+def limits_for(pressures, f, model, n, cache_dir, rule):
+    """e_min / e_max at every pressure (cached by the settings that determine them, the time-step
+    rule among them)."""
     tag = (f"limits_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}_f{f['friction_min_deg']:g}-"
-           f"{f['friction_max_deg']:g}.json")
+           f"{f['friction_max_deg']:g}" + "".join(f"_{v}" for v in timestep_rule_inputs(rule).values()) + ".json")
     path = cache_dir / tag
     want = [round(p, 3) for p in pressures]
     if path.exists():
@@ -66,19 +71,49 @@ def limits_for(pressures, f, model, n, cache_dir):
         if all(p in got for p in want):
             return {p: got[p] for p in want}
     print(f"e_min / e_max of {n} spheres at {', '.join(f'{p / 1e3:.1f}' for p in pressures)} kPa ...", flush=True)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     r = sample_radii(KFS, n, f["seed"], scale=f["scale"], by=f["by"], dim=3)
     lims = limit_void_ratio_curve(r, 3, sorted(pressures), seed=f["seed"], model=compaction_model(model, 0.0),
                                   friction_min_deg=f["friction_min_deg"], friction_max_deg=f["friction_max_deg"],
                                   method=f["method"], density=f["density"], state_dir=cache_dir / f"limit_states_n{n}")
-    dt = time.perf_counter() - t
+    dt, cpu = time.perf_counter() - t, time.process_time() - c
     for lim in lims:
         lim.extra["wallclock_s_all"] = dt
+        lim.extra["cpu_s_all"] = cpu
         print(f"  {lim.pressure / 1e3:6.1f} kPa: e_min = {lim.e_min:.4f}, e_max = {lim.e_max:.4f}")
+    print(f"  limit void ratios: {dt:.0f} s wall, {cpu:.0f} s CPU", flush=True)
     cache_dir.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps([lim.to_dict() for lim in lims], indent=2))
     got = {round(x.pressure, 3): x for x in lims}
     return {p: got[p] for p in want}
+
+
+def run_test(job: dict) -> dict:
+    """Prepare one test's sample (cached) and shear it; a job of the pool (spawned processes:
+    everything comes in ``job``, a dict of plain values). Returns the curve, the sample info, the
+    triaxial wall clock and CPU time [s] and the preparation's CPU time [s]."""
+    numba.set_num_threads(1)
+    t, f, n, s3 = job["t"], job["f"], job["n"], job["s3"]
+    model = ContactModel.from_dict(job["model"])
+    lim = VoidRatioLimits.from_dict(job["limits"])
+    print(f"{t}: sigma3 = {s3 / 1e3:.1f} kPa, ID0 = {job['ID0']:.3f} -> e0 = {lim.void_ratio(job['ID0']):.4f} "
+          f"(DEM e_min {lim.e_min:.4f}, e_max {lim.e_max:.4f})", flush=True)
+    with using_timestep_rule(job["rule"]):
+        c = time.process_time()
+        sim, info = prepare_sample(
+            3, n, s3, model, log=lambda msg: print(f"{t}: {msg}", flush=True), seed=f["seed"], scale=f["scale"],
+            by=f["by"], density=f["density"], damping=job["damping"], method=f["method"], ID0=job["ID0"], limits=lim,
+            friction_start_deg=f["friction_start_deg"], cache=Path(job["cache"]))
+        prep_cpu = time.process_time() - c
+        res = drained_triaxial(sim, s3, max_strain=f["max_strain"], inertial_number=f["inertial_number"],
+                               rate_mode=f["rate_mode"], record_every=f["record_every"],
+                               snapshot_every=f["snapshot_every"], outdir=Path(job["tdir"]), overwrite=True,
+                               meta={"settings": job["settings"], "sample": info, "lab": t, "prepare_cpu_s": prep_cpu})
+    print(f"{t}: sheared to {100 * res.eps_a[-1]:.1f} % in {res.wallclock_s:.0f} s wall, {res.cpu_s:.0f} s CPU "
+          f"({res.steps} steps, rate {res.strain_rate:.3g} 1/s, I = {res.inertial_number:.2g}); the sample took "
+          f"{prep_cpu:.0f} s CPU", flush=True)
+    return {"curve": {k: res.history[k] for k in ("eps_a", "eps_v", "q", "p")}, "info": dict(info),
+            "wall": res.wallclock_s, "cpu": res.cpu_s, "prep_cpu": prep_cpu}
 
 
 def main(argv=None):
@@ -93,7 +128,10 @@ def main(argv=None):
                     help="folder of cached limit void ratios and prepared samples (default experiments/out/fig4_cache)")
     ap.add_argument("--force", action="store_true", help="re-run the triaxial tests even if finished runs exist")
     ap.add_argument("--no-docs", action="store_true", help="do not copy the figure to docs/")
+    ap.add_argument("--workers", type=int, default=2,
+                    help="processes that prepare and shear the tests side by side (one thread each; default 2)")
     args = ap.parse_args(argv)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     with open(args.config, "rb") as fh:
         cfg = tomllib.load(fh)
     f = {"seed": 1, "scale": 10.0, "by": "mass", "density": 2660.0, "method": "servo", "friction_min_deg": 0.0,
@@ -118,52 +156,53 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     prog = kfs.test_programme()
     sig3 = {t: prog[t].sigma3_0 for t in tests}
-    limits = limits_for([sig3[t] for t in tests], f, model, n, cache)
+    rule = resolved_timestep_rule(eng.get("timestep_rule"))
+    with using_timestep_rule(rule):
+        limits = limits_for([sig3[t] for t in tests], f, model, n, cache, rule)
 
     curves, labs, metrics, summary = {}, {}, {}, {}
-    # the REFD friction schedule is part of a sample's name (none for "factor", the old caches' one)
-    schedule_tag = "".join(f"_{v}" for v in preparation_inputs().values())
+    # the REFD friction schedule and the time-step rule are part of a sample's name (neither for
+    # the old caches' "factor" schedule and "bound" rule)
+    inputs = {**preparation_inputs(), **timestep_rule_inputs(rule)}
+    name_tag = "".join(f"_{v}" for v in inputs.values())
+    jobs, results = [], {}
     for t in tests:
         entry = prog[t]
         s3 = sig3[t]
-        lim = limits[round(s3, 3)]
         tdir = out / t
         settings = {"n": n, "seed": f["seed"], "scale": f["scale"], "ID0": entry.ID0, "sigma3": s3,
                     "inertial_number": f["inertial_number"], "max_strain": f["max_strain"],
                     "rate_mode": f["rate_mode"], "model": model.to_dict(), "damping": damping,
-                    "friction_start_deg": f["friction_start_deg"], "method": f["method"], **preparation_inputs()}
+                    "friction_start_deg": f["friction_start_deg"], "method": f["method"], **inputs}
         meta_path = tdir / "meta.json"
-        done = False
         if meta_path.exists() and not args.force:
             m = json.loads(meta_path.read_text())
-            done = m.get("stopped_because") == "max_strain" and m.get("settings") == json.loads(json.dumps(settings))
-        if done:
-            h = read_history(tdir / "history.csv")
-            m = json.loads(meta_path.read_text())
-            curve = {k: h[k] for k in ("eps_a", "eps_v", "q", "p")}
-            info = m["sample"]
-            wall = m["wallclock_s"]
-            cpu = m.get("cpu_s", float("nan"))
-            print(f"{t}: reusing the finished run in {tdir} ({wall:.0f} s)")
-        else:
-            print(f"{t}: sigma3 = {s3 / 1e3:.1f} kPa, ID0 = {entry.ID0:.3f} -> e0 = {lim.void_ratio(entry.ID0):.4f} "
-                  f"(DEM e_min {lim.e_min:.4f}, e_max {lim.e_max:.4f})", flush=True)
-            sim, info = prepare_sample(
-                3, n, s3, model, log=print, seed=f["seed"], scale=f["scale"], by=f["by"], density=f["density"], damping=damping,
-                method=f["method"], ID0=entry.ID0, limits=lim, friction_start_deg=f["friction_start_deg"],
-                cache=cache / (f"sample_{t}_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}"
-                               f"_f{f['friction_start_deg']:g}{schedule_tag}.npz"))
-            if info.get("loaded_from_cache"):
-                print(f"  sample from cache: {info}")
-            res = drained_triaxial(sim, s3, max_strain=f["max_strain"], inertial_number=f["inertial_number"],
-                                   rate_mode=f["rate_mode"], record_every=f["record_every"],
-                                   snapshot_every=f["snapshot_every"], outdir=tdir, overwrite=True,
-                                   meta={"settings": settings, "sample": info, "lab": t})
-            curve = {k: res.history[k] for k in ("eps_a", "eps_v", "q", "p")}
-            wall = res.wallclock_s
-            cpu = res.cpu_s
-            print(f"  sheared to {100 * res.eps_a[-1]:.1f} % in {wall:.0f} s ({res.steps} steps, "
-                  f"rate {res.strain_rate:.3g} 1/s, I = {res.inertial_number:.2g})", flush=True)
+            if m.get("stopped_because") == "max_strain" and m.get("settings") == json.loads(json.dumps(settings)):
+                h = read_history(tdir / "history.csv")
+                results[t] = {"curve": {k: h[k] for k in ("eps_a", "eps_v", "q", "p")}, "info": m["sample"],
+                              "wall": m["wallclock_s"], "cpu": m.get("cpu_s", float("nan")),
+                              "prep_cpu": m.get("prepare_cpu_s", float("nan"))}
+                print(f"{t}: reusing the finished run in {tdir} ({m['wallclock_s']:.0f} s)")
+                continue
+        jobs.append({"t": t, "s3": s3, "ID0": entry.ID0, "limits": limits[round(s3, 3)].to_dict(), "settings": settings,
+                     "f": f, "model": model.to_dict(), "damping": damping, "n": n, "rule": rule, "tdir": str(tdir),
+                     "cache": str(cache / (f"sample_{t}_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}"
+                                           f"_f{f['friction_start_deg']:g}{name_tag}.npz"))})
+    workers = max(1, min(args.workers, len(jobs)))
+    if workers > 1:
+        # spawned, not forked: the parent has run numba kernels (the limits) and may hold its threads
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for job, res in zip(jobs, pool.map(run_test, jobs)):
+                results[job["t"]] = res
+    else:
+        for job in jobs:
+            results[job["t"]] = run_test(job)
+    for t in tests:
+        entry = prog[t]
+        s3 = sig3[t]
+        lim = limits[round(s3, 3)]
+        r = results[t]
+        curve, info, wall, cpu = r["curve"], r["info"], r["wall"], r["cpu"]
         lab = kfs.read_drained(t)
         label = f"{t} {s3 / 1e3:.0f} kPa"
         curves[label] = curve
@@ -171,7 +210,8 @@ def main(argv=None):
         metrics[t] = compare_drained(curve, lab)
         summary[t] = {"sigma3": s3, "ID0_lab": entry.ID0, "e0_lab": entry.e0, "e0_dem": info.get("e0", info.get("e")),
                       "ID0_dem": info["ID"], "e_min_dem": lim.e_min, "e_max_dem": lim.e_max,
-                      "triaxial_wallclock_s": wall, "triaxial_cpu_s": cpu, "metrics": metrics[t]}
+                      "triaxial_wallclock_s": wall, "triaxial_cpu_s": cpu, "prepare_cpu_s": r["prep_cpu"],
+                      "metrics": metrics[t]}
     title = (f"KFS drained triaxial, dense (report Fig. 4): {n} spheres, E_c 5e8 Pa, nu_c 0.1, k_r 0.15, "
              f"eta 0.5, friction {model.params['friction_deg']:g} deg")
     png = plot_triaxial(curves, out / "fig4_kfs.png", labs=labs, title=title)
@@ -179,13 +219,21 @@ def main(argv=None):
     head = (f"KFS Fig. 4 reproduction: {n} spheres (KFS x{f['scale']:g}), I = {f['inertial_number']:g}, "
             f"damping {damping:g}\n\n"
             "| test | sigma3 [kPa] | ID0 lab | ID0 DEM | e0 DEM | e_min DEM | e_max DEM | triaxial wall-clock [s] "
-            "| triaxial CPU [s] |\n"
-            "|---|---|---|---|---|---|---|---|---|\n")
+            "| triaxial CPU [s] | sample CPU [s] |\n"
+            "|---|---|---|---|---|---|---|---|---|---|\n")
     for t, s in summary.items():
         head += (f"| {t} | {s['sigma3'] / 1e3:.1f} | {s['ID0_lab']:.3f} | {s['ID0_dem']:.3f} | {s['e0_dem']:.4f} | "
                  f"{s['e_min_dem']:.4f} | {s['e_max_dem']:.4f} | {s['triaxial_wallclock_s']:.0f} | "
-                 f"{s['triaxial_cpu_s']:.0f} |\n")
+                 f"{s['triaxial_cpu_s']:.0f} | {s['prepare_cpu_s']:.0f} |\n")
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0 + kids.ru_utime + kids.ru_stime
+    lim_cpu = next(iter(limits.values())).extra.get("cpu_s_all", float("nan"))
+    head += (f"\nThis invocation: {wall:.0f} s wall clock, {cpu:.0f} s CPU (this process and its {workers} worker(s); "
+             f"cached parts are not recomputed); time-step rule {rule}; the limit void ratios took "
+             f"{lim_cpu:.0f} s CPU when computed.\n")
     (out / "errors.md").write_text(head + "\n" + table)
+    summary["invocation"] = {"wallclock_s": wall, "cpu_s": cpu, "workers": workers, "timestep_rule": rule,
+                             "limits_cpu_s": lim_cpu}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     print(head + "\n" + table)
     print(f"figure {png}")

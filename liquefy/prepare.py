@@ -65,6 +65,7 @@ V the volume enclosed by the walls.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import warnings
@@ -244,6 +245,39 @@ def _result(sim, ok, start, limits=None, target_porosity=math.nan):
     return CompressionResult(ok, sim.nstep - start, measure.mean_stress(sim), measure.porosity(sim), e,
                              measure.coordination(sim), measure.unbalanced_force(sim),
                              float(sim.model.params["friction_deg"]), ID, target_porosity)
+
+
+@contextlib.contextmanager
+def scaled_masses(sim, radius_quantile: float):
+    """Within the block, the particles smaller than the radius R_q at ``radius_quantile`` of the
+    sample's radii are heavier: mass and moment of inertia times (R_q / R)^2, so that each has the
+    critical time step of a grain of radius R_q (the leapfrog step of a grain on its own springs
+    goes as sqrt(m / k) ~ R, the linear law's k ~ R); the time step is re-estimated on entry and on
+    exit. 0 leaves the masses alone.
+
+    Density scaling for quasi-static runs (the idea of YADE's ``NewtonIntegrator.densityScaling``
+    with ``GlobalStiffnessTimeStepper.targetDt``; the exact form here, a factor from each grain's
+    own radius, is ours): a static packing does not depend on the masses, only the way to it does,
+    and with a wide grading the smallest grains set the step while the skeleton of the large ones
+    sets how many steps the packing takes to come to rest. :class:`LimitVoidRatioStudy` uses it
+    (``mass_scaling``) where the skeleton's slow frictionless creep is the whole cost; the states
+    saved afterwards have the true masses. Not for tests: it changes the inertia of the grains. A
+    growth of the radii (``method="growth"``) recomputes the true masses as it goes, so there it only
+    scales what follows the growth."""
+    q = check_range("radius_quantile", radius_quantile, 0.0, 1.0)
+    if q == 0.0:
+        yield
+        return
+    p = sim.particles
+    f = np.maximum(1.0, (np.quantile(p.radius, q) / p.radius) ** 2)
+    p.mass *= f
+    p.inertia *= f
+    sim.dt = sim.estimate_timestep()
+    try:
+        yield
+    finally:
+        p.update_inertia()  # the true masses of the present radii (growth may have changed them)
+        sim.dt = sim.estimate_timestep()
 
 
 # ---------------------------------------------------------------------------------------- compression
@@ -631,6 +665,9 @@ class LimitVoidRatios(Options):
     tol: float = option(0.01, low=0.0, high=1.0, low_open=True, doc="relative stress tolerance on every axis")
     unbalanced_tol: float = option(0.01, low=0.0, high=1.0, low_open=True, doc="YADE unbalanced-force ratio")
     max_steps: int = option(2_000_000, low=0, high=10**12, doc="most steps of one compression")
+    mass_scaling: float = option(0.0, low=0.0, high=1.0,
+                                 doc="radius quantile below which grains are made heavier for a larger "
+                                     "time step in the e_min compressions (0: true masses; scaled_masses)")
     seed: int | None = option(None, type=int, low=0, high=2**63 - 1,
                               doc="seed of the two clouds (None: [sample] seed)")
 
@@ -699,8 +736,11 @@ class LimitVoidRatioStudy(Protocol):
         if k == 0:
             self.cur = cloud_simulation(self.r, self.dim, self.seed, with_friction(self.base, phi),
                                         damping=self.damping, density=self.density, for_growth=c.method == "growth")
-        res = isotropic_compression(self.cur, p, method=c.method if k == 0 else "servo", progress=self.callback,
-                                    **self.kw)
+        # only the frictionless (e_min) packing: its rest state does not depend on the masses; a
+        # frictional packing locks in a state its dynamics choose (heavier small grains loosen e_max)
+        with scaled_masses(self.cur, c.mass_scaling if tag == "emin" else 0.0):
+            res = isotropic_compression(self.cur, p, method=c.method if k == 0 else "servo", progress=self.callback,
+                                        **self.kw)
         if not res.converged:
             raise RuntimeError(f"limit_void_ratios: compression with friction {phi:g} deg to {p:g} Pa "
                                f"did not converge: {res}")
@@ -726,6 +766,8 @@ class LimitVoidRatioStudy(Protocol):
     def limits(self) -> list:
         c = self.c
         extra = {"seed": self.seed, "method": c.method, "dim": self.dim, "d_mean": float(2 * self.r.mean())}
+        if c.mass_scaling:
+            extra["mass_scaling"] = c.mass_scaling
         ps = c.pressures[:min(len(self.e["emin"]), len(self.e["emax"]))]
         return [VoidRatioLimits(self.e["emin"][k], self.e["emax"][k], p, int(self.r.size), float(c.friction_min_deg),
                                 float(c.friction_max_deg), dict(extra)) for k, p in enumerate(ps)]
@@ -778,7 +820,7 @@ def limit_void_ratio_curve(radii, dim: int, pressures, *, seed: int = 1, model: 
     """
     c = LimitVoidRatios(pressures=list(np.atleast_1d(pressures).tolist()), friction_min_deg=friction_min_deg,
                         friction_max_deg=friction_max_deg, method=method,
-                        **{k: compression_kw.pop(k) for k in ("tol", "unbalanced_tol", "max_steps")
+                        **{k: compression_kw.pop(k) for k in ("tol", "unbalanced_tol", "max_steps", "mass_scaling")
                            if k in compression_kw})
     study = LimitVoidRatioStudy(radii, dim, c, seed=seed, model=model, damping=damping, density=density,
                                 state_dir=state_dir, progress=progress, **compression_kw)

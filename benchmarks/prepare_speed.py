@@ -2,13 +2,16 @@
 
     python benchmarks/prepare_speed.py [--n 8000] [--p0 1e5] [--ID0 0.8] [--rule per_axis|bound]
                                        [--method servo|growth] [--schedule secant|factor] [--phases]
+                                       [--mass-scaling Q] [--limits-only]
 
 Prints, for each of the two stages, the CPU time (``time.process_time``, steadier than the wall
 clock on a shared machine), the wall clock and the time steps, then the ID reached against the
 target. One thread (numba), the Fig. 4 settings (seed 1, KFS x 10 by mass, REFD from 30 deg,
 the Table 1 test law for settling). ``--phases``: where the time of the sample goes, one line per
 friction decrease of REFD (friction, settled porosity, steps and CPU since the previous line; the
-first line includes the compression of the cloud at 30 deg).
+first line includes the compression of the cloud at 30 deg). ``--mass-scaling Q``: the density
+scaling of the e_min compression (:func:`liquefy.prepare.scaled_masses`; default
+:data:`liquefy.prepare.LIMITS_MASS_SCALING`, 0: true masses); ``--limits-only``: stop after the limits.
 """
 from __future__ import annotations
 
@@ -46,6 +49,9 @@ def main(argv=None):
     ap.add_argument("--limits", default=None,
                     help="JSON of liquefy.prepare.VoidRatioLimits: read if it exists (the limits stage is skipped), "
                          "else written after the limits stage")
+    ap.add_argument("--mass-scaling", type=float, default=None,
+                    help="radius quantile of the e_min compression's density scaling (default: the library's)")
+    ap.add_argument("--limits-only", action="store_true", help="stop after e_min / e_max")
     a = ap.parse_args(argv)
     numba.set_num_threads(1)
     Simulation.default_timestep_rule = a.rule
@@ -59,12 +65,16 @@ def main(argv=None):
         print(f"limits from {a.limits}: e_min = {lim.e_min:.4f}, e_max = {lim.e_max:.4f}", flush=True)
     else:
         c, w = time.process_time(), time.perf_counter()
+        q = prepare.LIMITS_MASS_SCALING if a.mass_scaling is None else a.mass_scaling
         lim = limit_void_ratio_curve(r, 3, [a.p0], seed=a.seed, model=compaction_model(TEST_LAW, 0.0),
-                                     method=a.method)[0]
+                                     method=a.method, mass_scaling=q)[0]
         c1, w1 = time.process_time() - c, time.perf_counter() - w
-        print(f"limits: e_min = {lim.e_min:.4f}, e_max = {lim.e_max:.4f}: cpu {c1:.1f} s, wall {w1:.1f} s", flush=True)
+        print(f"limits (mass_scaling {q:g}): e_min = {lim.e_min:.4f}, e_max = {lim.e_max:.4f}: cpu {c1:.1f} s, "
+              f"wall {w1:.1f} s", flush=True)
         if a.limits:
             lim.save(a.limits)
+    if a.limits_only:
+        return
     c, w = time.process_time(), time.perf_counter()
     last = [0, c]
 

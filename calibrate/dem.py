@@ -157,8 +157,9 @@ def limits_path(material: dict, kind: str, conditions, n: int, seed: int, *, dam
                 sample_dir, timestep_rule: str | None = None) -> Path:
     """Where :func:`prepared_sample` keeps e_min / e_max of a test's cloud (JSON of
     ``liquefy.prepare.VoidRatioLimits``; written when the test's density is an ID0)."""
+    from liquefy.prepare import limits_inputs
     inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule)
-    return Path(sample_dir) / f"limits-{_hash({**inputs, 'density': {}})}.json"
+    return Path(sample_dir) / f"limits-{_hash({**inputs, 'density': limits_inputs()})}.json"
 
 
 def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *, damping: float = 0.2,

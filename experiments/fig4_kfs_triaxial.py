@@ -47,7 +47,8 @@ import numba
 from liquefy.gsd import KFS, sample_radii
 from liquefy.history import read_history
 from liquefy.laws import ContactModel
-from liquefy.prepare import VoidRatioLimits, compaction_model, limit_void_ratio_curve, preparation_inputs
+from liquefy.prepare import (VoidRatioLimits, compaction_model, limit_void_ratio_curve, limits_inputs,
+                             preparation_inputs)
 from liquefy.sample import prepare_sample
 from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
 from calibrate.features import compare_drained, error_table
@@ -62,7 +63,8 @@ def limits_for(pressures, f, model, n, cache_dir, rule):
     """e_min / e_max at every pressure (cached by the settings that determine them, the time-step
     rule among them)."""
     tag = (f"limits_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}_f{f['friction_min_deg']:g}-"
-           f"{f['friction_max_deg']:g}" + "".join(f"_{v}" for v in timestep_rule_inputs(rule).values()) + ".json")
+           f"{f['friction_max_deg']:g}"
+           + "".join(f"_{v}" for v in {**limits_inputs(), **timestep_rule_inputs(rule)}.values()) + ".json")
     path = cache_dir / tag
     want = [round(p, 3) for p in pressures]
     if path.exists():
@@ -75,7 +77,7 @@ def limits_for(pressures, f, model, n, cache_dir, rule):
     r = sample_radii(KFS, n, f["seed"], scale=f["scale"], by=f["by"], dim=3)
     lims = limit_void_ratio_curve(r, 3, sorted(pressures), seed=f["seed"], model=compaction_model(model, 0.0),
                                   friction_min_deg=f["friction_min_deg"], friction_max_deg=f["friction_max_deg"],
-                                  method=f["method"], density=f["density"], state_dir=cache_dir / f"limit_states_n{n}")
+                                  method=f["method"], density=f["density"], state_dir=cache_dir / path.stem.replace("limits_", "limit_states_"))
     dt, cpu = time.perf_counter() - t, time.process_time() - c
     for lim in lims:
         lim.extra["wallclock_s_all"] = dt

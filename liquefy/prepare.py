@@ -433,6 +433,9 @@ def isotropic_compression(sim, target: float, method: str = "servo", tol: float 
     return res
 
 
+#: default ``mass_scaling`` of :class:`LimitVoidRatios` (the radius quantile of :func:`scaled_masses`
+#: in the e_min compressions; 0: true masses), and what :func:`limits_inputs` names
+LIMITS_MASS_SCALING = 0.0
 #: friction schedule of :func:`compress_to_porosity` when none is given ("secant" or "factor")
 REFD_SCHEDULE = "secant"
 #: the REFD friction schedules, oldest first: what a prepared sample's cache key names (see
@@ -441,13 +444,22 @@ REFD_SCHEDULES = ("factor", "secant")
 
 
 def preparation_inputs(schedule: str | None = None) -> dict:
-    """What a cache key must hold about how REFD lowers the friction: ``{}`` for the ``factor``
-    schedule (the one every sample cached before the field existed was made with, so those caches
-    stay valid for it), ``{"refd_schedule": name}`` otherwise. schedule: None: :data:`REFD_SCHEDULE`."""
+    """What a cache key must hold about how REFD lowers the friction and how the e_min / e_max it
+    aims by were found: ``{"refd_schedule": name}`` unless the schedule is ``factor`` (the one every
+    sample cached before the field existed was made with, so those caches stay valid for it), and
+    :func:`limits_inputs`. schedule: None: :data:`REFD_SCHEDULE`."""
     schedule = REFD_SCHEDULE if schedule is None else schedule
     if schedule not in REFD_SCHEDULES:
         raise ValueError(f"schedule = {schedule!r} must be one of {list(REFD_SCHEDULES)}")
-    return {} if schedule == "factor" else {"refd_schedule": schedule}
+    return ({} if schedule == "factor" else {"refd_schedule": schedule}) | limits_inputs()
+
+
+def limits_inputs(mass_scaling: float | None = None) -> dict:
+    """What a cache key of e_min / e_max (and of a sample aimed by them) must hold about the method:
+    ``{}`` for true masses (every result cached before the density scaling), else
+    ``{"limits_mass_scaling": q}``. mass_scaling: None: the default of :class:`LimitVoidRatios`."""
+    q = LIMITS_MASS_SCALING if mass_scaling is None else float(mass_scaling)
+    return {"limits_mass_scaling": q} if q else {}
 
 
 def compress_to_porosity(sim, target: float, porosity: float, *, friction_start_deg: float | None = None,
@@ -665,7 +677,7 @@ class LimitVoidRatios(Options):
     tol: float = option(0.01, low=0.0, high=1.0, low_open=True, doc="relative stress tolerance on every axis")
     unbalanced_tol: float = option(0.01, low=0.0, high=1.0, low_open=True, doc="YADE unbalanced-force ratio")
     max_steps: int = option(2_000_000, low=0, high=10**12, doc="most steps of one compression")
-    mass_scaling: float = option(0.0, low=0.0, high=1.0,
+    mass_scaling: float = option(LIMITS_MASS_SCALING, low=0.0, high=1.0,
                                  doc="radius quantile below which grains are made heavier for a larger "
                                      "time step in the e_min compressions (0: true masses; scaled_masses)")
     seed: int | None = option(None, type=int, low=0, high=2**63 - 1,

@@ -23,7 +23,7 @@ from .errors import check_range
 from .gsd import DEFAULT_SCALE, KFS, SieveCurve, sample_radii
 from .laws import ContactModel
 from .prepare import (VoidRatioLimits, cloud_simulation, compaction_model, compress_to_porosity,
-                      isotropic_compression, limit_void_ratio_curve, preparation_inputs)
+                      isotropic_compression, limit_void_ratio_curve, limits_inputs, preparation_inputs)
 from .simulation import Simulation
 from .units import SOIL_STRESS, to_unit
 
@@ -104,8 +104,13 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     if ID0 is not None and limits is None:
         if limits_cache is not None and Path(limits_cache).exists():
             limits = VoidRatioLimits.load(limits_cache)
+            made = limits_inputs(limits.extra.get("mass_scaling", 0.0))
             if abs(limits.pressure / p0 - 1.0) > 1e-6 or limits.n != n:
                 say(f"limits in {limits_cache} are for {limits.n} particles at {limits.pressure:g} Pa: recomputing")
+                limits = None
+            elif made != limits_inputs():
+                say(f"limits in {limits_cache} were found with {made or 'true masses'}, not {limits_inputs() or 'true masses'}: "
+                    "recomputing")
                 limits = None
         if limits is None:
             say(f"e_min / e_max of {n} particles at {p0 / 1e3:g} kPa (friction {friction_min_deg:g} and "

@@ -151,10 +151,64 @@ def test_refd_bad_input(limits):
 
 
 def test_preparation_inputs_name_the_schedule():
-    """Cache keys: the old schedule adds nothing (old caches stay valid for it), the secant one is named."""
-    assert preparation_inputs("factor") == {}
-    assert preparation_inputs("secant") == {"refd_schedule": "secant"}
+    """Cache keys: the old schedule adds nothing (old caches stay valid for it), the secant one is named;
+    both carry how e_min / e_max were found."""
+    assert preparation_inputs("factor") == prepare.limits_inputs()
+    assert preparation_inputs("secant") == {"refd_schedule": "secant"} | prepare.limits_inputs()
     assert preparation_inputs() == preparation_inputs(prepare.REFD_SCHEDULE)
+
+
+def test_limits_inputs_name_the_mass_scaling(monkeypatch):
+    """True masses add nothing to a key (the limits cached before stay found); a scaling is named, and
+    the loop's e_min / e_max file and ID0 sample keys follow it."""
+    from calibrate import dem
+    assert prepare.limits_inputs(0.0) == {}
+    assert prepare.limits_inputs(0.5) == {"limits_mass_scaling": 0.5}
+    cond = {"sigma3": 1e5, "ID0": 0.8}
+    keys = {}
+    for q in (0.0, 0.5):
+        monkeypatch.setattr(prepare, "LIMITS_MASS_SCALING", q)
+        keys[q] = (dem.limits_path({}, "drained_triaxial", cond, 100, 1, sample_dir="d"),
+                   dem.sample_inputs({}, "drained_triaxial", cond, 100, 1, 0.2))
+    assert keys[0.0][0] != keys[0.5][0] and keys[0.0][1] != keys[0.5][1]
+    assert "limits_mass_scaling" not in keys[0.0][1]["density"]
+
+
+def test_scaled_masses_make_small_grains_heavier_and_restore():
+    """Inside the block every grain below the radius quantile weighs (R_q / R)^2 times more, the
+    others as before, and the step grows; on exit the true masses and the step come back."""
+    sim = cloud_simulation(radii(), 3, 3, with_friction(MODEL, 0.0))
+    isotropic_compression(sim, P, max_steps=3000)  # some contacts, so the step comes from them
+    r = sim.particles.radius
+    m0, i0, dt0 = sim.particles.mass.copy(), sim.particles.inertia.copy(), sim.dt
+    rq = np.quantile(r, 0.5)
+    with prepare.scaled_masses(sim, 0.5):
+        f = sim.particles.mass / m0
+        small = r < rq
+        np.testing.assert_allclose(f[small], (rq / r[small]) ** 2)
+        np.testing.assert_allclose(f[~small], 1.0)
+        np.testing.assert_allclose(sim.particles.inertia / i0, f)
+        assert sim.dt > 1.3 * sim.estimate_timestep() / f.max() ** 0.5
+        assert sim.dt > 1.3 * dt0
+    np.testing.assert_array_equal(sim.particles.mass, m0)
+    np.testing.assert_array_equal(sim.particles.inertia, i0)
+    assert sim.dt == pytest.approx(sim.estimate_timestep())
+    with pytest.raises(ValueError, match="radius_quantile"):
+        with prepare.scaled_masses(sim, 1.5):
+            pass
+
+
+def test_mass_scaling_moves_e_min_only_by_its_scatter():
+    """The density scaling is applied to the frictionless compression only: e_max is the same to the
+    last bit; e_min moves by less than the scatter of 200 spheres, whose frictionless creep the
+    unbalanced-force test can end anywhere within ~0.03 (seed 3: 0.799 with true masses, 0.774 scaled;
+    benchmarks/limits_seeds.py gives the statistics at 1000)."""
+    r = radii()
+    plain = limit_void_ratios(r, 3, P, seed=3, model=MODEL, mass_scaling=0.0)
+    scaled = limit_void_ratios(r, 3, P, seed=3, model=MODEL, mass_scaling=0.5)
+    assert scaled.e_max == plain.e_max
+    assert abs(scaled.e_min - plain.e_min) < 0.04
+    assert scaled.extra.get("mass_scaling") == 0.5 and "mass_scaling" not in plain.extra
 
 
 def test_loop_sample_keys_follow_the_schedule(monkeypatch):

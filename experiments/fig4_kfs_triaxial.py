@@ -47,7 +47,7 @@ import numba
 from liquefy.gsd import KFS, sample_radii
 from liquefy.history import read_history
 from liquefy.laws import ContactModel
-from liquefy.prepare import (VoidRatioLimits, compaction_model, limit_void_ratio_curve, limits_inputs,
+from liquefy.prepare import (VoidRatioLimits, compaction_model, limit_void_ratio_branch, limits_inputs,
                              preparation_inputs)
 from liquefy.sample import prepare_sample
 from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
@@ -59,9 +59,10 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
 
-def limits_for(pressures, f, model, n, cache_dir, rule):
+def limits_for(pressures, f, model, n, cache_dir, rule, pool=None):
     """e_min / e_max at every pressure (cached by the settings that determine them, the time-step
-    rule among them)."""
+    rule and the density scaling among them). pool: an executor; the e_min and the e_max sample
+    (:func:`liquefy.prepare.limit_void_ratio_branch`) then run side by side."""
     tag = (f"limits_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}_f{f['friction_min_deg']:g}-"
            f"{f['friction_max_deg']:g}"
            + "".join(f"_{v}" for v in {**limits_inputs(), **timestep_rule_inputs(rule)}.values()) + ".json")
@@ -73,21 +74,39 @@ def limits_for(pressures, f, model, n, cache_dir, rule):
         if all(p in got for p in want):
             return {p: got[p] for p in want}
     print(f"e_min / e_max of {n} spheres at {', '.join(f'{p / 1e3:.1f}' for p in pressures)} kPa ...", flush=True)
-    t, c = time.perf_counter(), time.process_time()
+    t = time.perf_counter()
+    jobs = [{"branch": b, "pressures": sorted(pressures), "f": f, "model": model.to_dict(), "n": n, "rule": rule,
+             "state_dir": str(cache_dir / path.stem.replace("limits_", "limit_states_"))} for b in ("emin", "emax")]
+    e = {job["branch"]: res for job, res in zip(jobs, (pool.map if pool else map)(limit_branch, jobs))}
+    dt, cpu = time.perf_counter() - t, e["emin"]["cpu"] + e["emax"]["cpu"]
     r = sample_radii(KFS, n, f["seed"], scale=f["scale"], by=f["by"], dim=3)
-    lims = limit_void_ratio_curve(r, 3, sorted(pressures), seed=f["seed"], model=compaction_model(model, 0.0),
-                                  friction_min_deg=f["friction_min_deg"], friction_max_deg=f["friction_max_deg"],
-                                  method=f["method"], density=f["density"], state_dir=cache_dir / path.stem.replace("limits_", "limit_states_"))
-    dt, cpu = time.perf_counter() - t, time.process_time() - c
+    extra = {"seed": f["seed"], "method": f["method"], "dim": 3, "d_mean": float(2 * r.mean()),
+             **({"mass_scaling": q} if (q := limits_inputs().get("limits_mass_scaling")) else {}),
+             "wallclock_s_all": dt, "cpu_s_all": cpu}
+    lims = [VoidRatioLimits(lo, hi, p, n, float(f["friction_min_deg"]), float(f["friction_max_deg"]), dict(extra))
+            for lo, hi, p in zip(e["emin"]["e"], e["emax"]["e"], sorted(pressures))]
     for lim in lims:
-        lim.extra["wallclock_s_all"] = dt
-        lim.extra["cpu_s_all"] = cpu
         print(f"  {lim.pressure / 1e3:6.1f} kPa: e_min = {lim.e_min:.4f}, e_max = {lim.e_max:.4f}")
-    print(f"  limit void ratios: {dt:.0f} s wall, {cpu:.0f} s CPU", flush=True)
+    print(f"  limit void ratios: {dt:.0f} s wall, {cpu:.0f} s CPU (e_min {e['emin']['cpu']:.0f} s, "
+          f"e_max {e['emax']['cpu']:.0f} s)", flush=True)
     cache_dir.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps([lim.to_dict() for lim in lims], indent=2))
     got = {round(x.pressure, 3): x for x in lims}
     return {p: got[p] for p in want}
+
+
+def limit_branch(job: dict) -> dict:
+    """The e_min or the e_max sample along the pressures (a job of the pool, as :func:`run_test`):
+    {"e": void ratios, "cpu": CPU time [s]}."""
+    numba.set_num_threads(1)
+    f, c = job["f"], time.process_time()
+    r = sample_radii(KFS, job["n"], f["seed"], scale=f["scale"], by=f["by"], dim=3)
+    with using_timestep_rule(job["rule"]):
+        e = limit_void_ratio_branch(r, 3, job["pressures"], job["branch"], seed=f["seed"],
+                                    model=compaction_model(ContactModel.from_dict(job["model"]), 0.0),
+                                    friction_min_deg=f["friction_min_deg"], friction_max_deg=f["friction_max_deg"],
+                                    method=f["method"], density=f["density"], state_dir=job["state_dir"])
+    return {"e": e, "cpu": time.process_time() - c}
 
 
 def run_test(job: dict) -> dict:
@@ -116,6 +135,42 @@ def run_test(job: dict) -> dict:
           f"{prep_cpu:.0f} s CPU", flush=True)
     return {"curve": {k: res.history[k] for k in ("eps_a", "eps_v", "q", "p")}, "info": dict(info),
             "wall": res.wallclock_s, "cpu": res.cpu_s, "prep_cpu": prep_cpu}
+
+
+def run_all(args, f, model, damping, n, tests, prog, sig3, out, cache, rule, pool):
+    """The limit void ratios, then every test not finished before (prepared and sheared by
+    :func:`run_test`, in ``pool`` if given). Returns ({test: result of run_test}, {sigma3: limits})."""
+    limits = limits_for([sig3[t] for t in tests], f, model, n, cache, rule, pool)
+    # the REFD friction schedule and the time-step rule are part of a sample's name (neither for
+    # the old caches' "factor" schedule and "bound" rule)
+    inputs = {**preparation_inputs(), **timestep_rule_inputs(rule)}
+    name_tag = "".join(f"_{v}" for v in inputs.values())
+    jobs, results = [], {}
+    for t in tests:
+        entry = prog[t]
+        s3 = sig3[t]
+        tdir = out / t
+        settings = {"n": n, "seed": f["seed"], "scale": f["scale"], "ID0": entry.ID0, "sigma3": s3,
+                    "inertial_number": f["inertial_number"], "max_strain": f["max_strain"],
+                    "rate_mode": f["rate_mode"], "model": model.to_dict(), "damping": damping,
+                    "friction_start_deg": f["friction_start_deg"], "method": f["method"], **inputs}
+        meta_path = tdir / "meta.json"
+        if meta_path.exists() and not args.force:
+            m = json.loads(meta_path.read_text())
+            if m.get("stopped_because") == "max_strain" and m.get("settings") == json.loads(json.dumps(settings)):
+                h = read_history(tdir / "history.csv")
+                results[t] = {"curve": {k: h[k] for k in ("eps_a", "eps_v", "q", "p")}, "info": m["sample"],
+                              "wall": m["wallclock_s"], "cpu": m.get("cpu_s", float("nan")),
+                              "prep_cpu": m.get("prepare_cpu_s", float("nan"))}
+                print(f"{t}: reusing the finished run in {tdir} ({m['wallclock_s']:.0f} s)")
+                continue
+        jobs.append({"t": t, "s3": s3, "ID0": entry.ID0, "limits": limits[round(s3, 3)].to_dict(), "settings": settings,
+                     "f": f, "model": model.to_dict(), "damping": damping, "n": n, "rule": rule, "tdir": str(tdir),
+                     "cache": str(cache / (f"sample_{t}_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}"
+                                           f"_f{f['friction_start_deg']:g}{name_tag}.npz"))})
+    for job, res in zip(jobs, (pool.map if pool is not None else map)(run_test, jobs)):
+        results[job["t"]] = res
+    return results, limits
 
 
 def main(argv=None):
@@ -159,46 +214,15 @@ def main(argv=None):
     prog = kfs.test_programme()
     sig3 = {t: prog[t].sigma3_0 for t in tests}
     rule = resolved_timestep_rule(eng.get("timestep_rule"))
-    with using_timestep_rule(rule):
-        limits = limits_for([sig3[t] for t in tests], f, model, n, cache, rule)
-
+    workers = max(1, args.workers)
+    # spawned, not forked: a fork of a process that has run numba kernels may inherit their threads
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) if workers > 1 else None
+    try:
+        results, limits = run_all(args, f, model, damping, n, tests, prog, sig3, out, cache, rule, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     curves, labs, metrics, summary = {}, {}, {}, {}
-    # the REFD friction schedule and the time-step rule are part of a sample's name (neither for
-    # the old caches' "factor" schedule and "bound" rule)
-    inputs = {**preparation_inputs(), **timestep_rule_inputs(rule)}
-    name_tag = "".join(f"_{v}" for v in inputs.values())
-    jobs, results = [], {}
-    for t in tests:
-        entry = prog[t]
-        s3 = sig3[t]
-        tdir = out / t
-        settings = {"n": n, "seed": f["seed"], "scale": f["scale"], "ID0": entry.ID0, "sigma3": s3,
-                    "inertial_number": f["inertial_number"], "max_strain": f["max_strain"],
-                    "rate_mode": f["rate_mode"], "model": model.to_dict(), "damping": damping,
-                    "friction_start_deg": f["friction_start_deg"], "method": f["method"], **inputs}
-        meta_path = tdir / "meta.json"
-        if meta_path.exists() and not args.force:
-            m = json.loads(meta_path.read_text())
-            if m.get("stopped_because") == "max_strain" and m.get("settings") == json.loads(json.dumps(settings)):
-                h = read_history(tdir / "history.csv")
-                results[t] = {"curve": {k: h[k] for k in ("eps_a", "eps_v", "q", "p")}, "info": m["sample"],
-                              "wall": m["wallclock_s"], "cpu": m.get("cpu_s", float("nan")),
-                              "prep_cpu": m.get("prepare_cpu_s", float("nan"))}
-                print(f"{t}: reusing the finished run in {tdir} ({m['wallclock_s']:.0f} s)")
-                continue
-        jobs.append({"t": t, "s3": s3, "ID0": entry.ID0, "limits": limits[round(s3, 3)].to_dict(), "settings": settings,
-                     "f": f, "model": model.to_dict(), "damping": damping, "n": n, "rule": rule, "tdir": str(tdir),
-                     "cache": str(cache / (f"sample_{t}_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}"
-                                           f"_f{f['friction_start_deg']:g}{name_tag}.npz"))})
-    workers = max(1, min(args.workers, len(jobs)))
-    if workers > 1:
-        # spawned, not forked: the parent has run numba kernels (the limits) and may hold its threads
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for job, res in zip(jobs, pool.map(run_test, jobs)):
-                results[job["t"]] = res
-    else:
-        for job in jobs:
-            results[job["t"]] = run_test(job)
     for t in tests:
         entry = prog[t]
         s3 = sig3[t]

@@ -723,7 +723,10 @@ class LimitVoidRatioStudy(Protocol):
     stop_reasons = {"done": "every compression of the study converged"}
 
     def __init__(self, radii, dim: int, c: LimitVoidRatios, *, seed: int = 1, model: ContactModel | None = None,
-                 damping: float = 0.2, density: float = 2660.0, state_dir=None, progress=None, **compression_kw):
+                 damping: float = 0.2, density: float = 2660.0, state_dir=None, progress=None,
+                 branches=("emin", "emax"), **compression_kw):
+        if not branches or any(b not in ("emin", "emax") for b in branches):
+            raise ValueError(f"branches = {branches!r} must be a non-empty subset of ('emin', 'emax')")
         self.r = np.asarray(radii, dtype=float)
         self.dim, self.c, self.seed = dim, c, seed
         self.base = model or ContactModel()
@@ -731,7 +734,7 @@ class LimitVoidRatioStudy(Protocol):
         self.callback = progress
         self.kw = {"tol": c.tol, "unbalanced_tol": c.unbalanced_tol, "max_steps": c.max_steps, **compression_kw}
         self.jobs = [(tag, phi, k, p) for tag, phi in (("emin", c.friction_min_deg), ("emax", c.friction_max_deg))
-                     for k, p in enumerate(c.pressures)]
+                     if tag in branches for k, p in enumerate(c.pressures)]
         self.bar_total = len(self.jobs)
 
     def begin(self, sim) -> Outcome:
@@ -830,10 +833,7 @@ def limit_void_ratio_curve(radii, dim: int, pressures, *, seed: int = 1, model: 
     Runs :class:`LimitVoidRatioStudy` on the driver. Raises RuntimeError if a compression does not
     converge.
     """
-    c = LimitVoidRatios(pressures=list(np.atleast_1d(pressures).tolist()), friction_min_deg=friction_min_deg,
-                        friction_max_deg=friction_max_deg, method=method,
-                        **{k: compression_kw.pop(k) for k in ("tol", "unbalanced_tol", "max_steps", "mass_scaling")
-                           if k in compression_kw})
+    c = _limits_options(pressures, friction_min_deg, friction_max_deg, method, compression_kw)
     study = LimitVoidRatioStudy(radii, dim, c, seed=seed, model=model, damping=damping, density=density,
                                 state_dir=state_dir, progress=progress, **compression_kw)
     if plot and outdir is None:
@@ -842,6 +842,31 @@ def limit_void_ratio_curve(radii, dim: int, pressures, *, seed: int = 1, model: 
     if plot:
         result.plot()
     return result.limits
+
+
+def _limits_options(pressures, friction_min_deg, friction_max_deg, method, compression_kw) -> LimitVoidRatios:
+    """The study's options from the keywords of :func:`limit_void_ratio_curve` (its own taken out of
+    ``compression_kw``, the rest left for the compressions)."""
+    return LimitVoidRatios(pressures=list(np.atleast_1d(pressures).tolist()), friction_min_deg=friction_min_deg,
+                           friction_max_deg=friction_max_deg, method=method,
+                           **{k: compression_kw.pop(k) for k in ("tol", "unbalanced_tol", "max_steps", "mass_scaling")
+                              if k in compression_kw})
+
+
+def limit_void_ratio_branch(radii, dim: int, pressures, branch: str, *, seed: int = 1,
+                            model: ContactModel | None = None, friction_min_deg: float = 0.0,
+                            friction_max_deg: float = 60.0, method: str = "servo", damping: float = 0.2,
+                            density: float = 2660.0, state_dir=None, **compression_kw) -> list[float]:
+    """One half of :func:`limit_void_ratio_curve`, so that the two can run in two processes: the void
+    ratios [-] at each pressure of the e_min (``branch="emin"``, friction ``friction_min_deg``) or
+    the e_max sample (``"emax"``), the same numbers bit for bit as the curve's (the same cloud and
+    compressions). Keywords as :func:`limit_void_ratio_curve`; combine the two halves with
+    :class:`VoidRatioLimits` (e_min, e_max, pressure, ...)."""
+    c = _limits_options(pressures, friction_min_deg, friction_max_deg, method, compression_kw)
+    study = LimitVoidRatioStudy(radii, dim, c, seed=seed, model=model, damping=damping, density=density,
+                                state_dir=state_dir, branches=(branch,), **compression_kw)
+    run_protocol(None, study, None, interrupt="raise")
+    return list(study.e[branch])
 
 
 def limit_void_ratios(radii, dim: int, pressure: float, **kw) -> VoidRatioLimits:

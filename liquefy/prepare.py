@@ -435,7 +435,7 @@ def isotropic_compression(sim, target: float, method: str = "servo", tol: float 
 
 #: default ``mass_scaling`` of :class:`LimitVoidRatios` (the radius quantile of :func:`scaled_masses`
 #: in the e_min compressions; 0: true masses), and what :func:`limits_inputs` names
-LIMITS_MASS_SCALING = 0.0
+LIMITS_MASS_SCALING = 0.75
 #: friction schedule of :func:`compress_to_porosity` when none is given ("secant" or "factor")
 REFD_SCHEDULE = "secant"
 #: the REFD friction schedules, oldest first: what a prepared sample's cache key names (see

@@ -250,10 +250,10 @@ def _result(sim, ok, start, limits=None, target_porosity=math.nan):
 @contextlib.contextmanager
 def scaled_masses(sim, radius_quantile: float):
     """Within the block, the particles smaller than the radius R_q at ``radius_quantile`` of the
-    sample's radii are heavier: mass and moment of inertia times (R_q / R)^2, so that each has the
-    critical time step of a grain of radius R_q (the leapfrog step of a grain on its own springs
-    goes as sqrt(m / k) ~ R, the linear law's k ~ R); the time step is re-estimated on entry and on
-    exit. 0 leaves the masses alone.
+    sample's radii are heavier: mass and moment of inertia times (R_q / R)^(dim - 1), so that each
+    has the critical time step of a grain of radius R_q (the leapfrog step of a grain on its own
+    springs goes as sqrt(m / k), with m ~ R^dim and the linear law's k ~ R); the time step is
+    re-estimated on entry and on exit. 0 leaves the masses alone.
 
     Density scaling for quasi-static runs (the idea of YADE's ``NewtonIntegrator.densityScaling``
     with ``GlobalStiffnessTimeStepper.targetDt``; the exact form here, a factor from each grain's
@@ -269,7 +269,7 @@ def scaled_masses(sim, radius_quantile: float):
         yield
         return
     p = sim.particles
-    f = np.maximum(1.0, (np.quantile(p.radius, q) / p.radius) ** 2)
+    f = np.maximum(1.0, (np.quantile(p.radius, q) / p.radius) ** (sim.dim - 1))
     p.mass *= f
     p.inertia *= f
     sim.dt = sim.estimate_timestep()

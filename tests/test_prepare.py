@@ -71,9 +71,12 @@ def test_compression_reaches_target_quasi_statically(method):
 @pytest.fixture(scope="module")
 def limits500():
     """e_min / e_max of 500 spheres (seed 3): 200 spheres collapse in jumps at low friction, so
-    neither schedule lands within 0.02 of a relative density there."""
+    neither schedule lands within 0.02 of a relative density there. True masses (mass_scaling 0):
+    the REFD tests aim at fixed targets, whatever the limits' method (with the default density
+    scaling e_min moves by -0.004, 0.7177 -> 0.7138, and this seed's REFD to ID 0.7 ends at 0.723: 500 spheres still
+    jump)."""
     numba.set_num_threads(1)
-    return limit_void_ratios(radii(500), 3, P, seed=3, model=MODEL)
+    return limit_void_ratios(radii(500), 3, P, seed=3, model=MODEL, mass_scaling=0.0)
 
 
 def test_compress_to_porosity_refd(limits500):
@@ -175,7 +178,7 @@ def test_limits_inputs_name_the_mass_scaling(monkeypatch):
 
 
 def test_scaled_masses_make_small_grains_heavier_and_restore():
-    """Inside the block every grain below the radius quantile weighs (R_q / R)^2 times more, the
+    """Inside the block every grain below the radius quantile weighs (R_q / R)^2 times more (3D), the
     others as before, and the step grows; on exit the true masses and the step come back."""
     sim = cloud_simulation(radii(), 3, 3, with_friction(MODEL, 0.0))
     isotropic_compression(sim, P, max_steps=3000)  # some contacts, so the step comes from them

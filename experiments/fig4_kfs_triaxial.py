@@ -5,7 +5,13 @@ the test programme) a sample of ``n`` spheres of the up-scaled KFS curve is prep
 relative density *measured against the DEM's own limit void ratios*:
 
   1. e_min / e_max of this grading, N and seed by isotropic compression (friction 0 and 60 deg,
-     linear + Coulomb law; :func:`liquefy.prepare.limit_void_ratio_curve`) at each test's sigma3;
+     linear + Coulomb law; :func:`liquefy.prepare.limit_void_ratio_curve`, its two halves side by
+     side: :func:`liquefy.prepare.limit_void_ratio_branch`) along the tests' sigma3. They are
+     found at each sigma3 because they fall with the pressure (8000 spheres, 100 -> 300 kPa: e_min
+     by 0.006, e_max by 0.013), which taken at 100 kPa would put TMD19's e0 ~0.007 (ID ~0.05) off.
+     True masses (``liquefy.prepare.LIMITS_MASS_SCALING`` = 0): the density scaling of the e_min
+     compression halves its cost but ends its creep earlier (benchmarks/README.md, issue 12 third
+     round), so it stays an option;
   2. the target void ratio e0 = e_max - ID0 (e_max - e_min), reached by REFD: compression at
      30 deg, then the friction is lowered step by step until the porosity is reached
      (:func:`liquefy.prepare.compress_to_porosity`);
@@ -17,10 +23,17 @@ The q - eps_a and eps_v - eps_a curves are overlaid on the measurements (``src3d
 and scored with ``calibrate.features.compare_drained``; the markdown error table goes to ``OUT/errors.md``.
 Only the tests of ``kfs.TUNING`` may be used to tune anything; Fig. 4's three are among them.
 
+Processes: with ``--workers 2`` (the default) the e_min and the e_max sample are compressed in two
+processes, then the three tests (sample and triaxial) in the same two (the third waits for a free
+one); one thread each (``[engine] threads``). ``[engine] timestep_rule`` sets the time-step rule of
+every stage (the config: ``per_axis``).
+
 Caching: limit void ratios (JSON) and prepared samples (.npz, ``liquefy.io.save_state``) are kept
-in ``experiments/out/fig4_cache`` (``--cache``), keyed by N, seed, scale, method, start friction and REFD
-schedule (:func:`liquefy.prepare.preparation_inputs`); a finished triaxial run (OUT/<test>/meta.json with the same settings) is reused,
-so a re-run only re-plots. ``--force`` re-runs the triaxial tests (samples stay cached).
+in ``experiments/out/fig4_cache`` (``--cache``), keyed by N, seed, scale, method, start friction, REFD
+schedule and limits' density scaling (:func:`liquefy.prepare.preparation_inputs`) and the time-step
+rule (:func:`liquefy.simulation.timestep_rule_inputs`); a finished triaxial run (OUT/<test>/meta.json
+with the same settings) is reused, so a re-run only re-plots. ``--force`` re-runs the triaxial tests
+(samples stay cached).
 
     python experiments/fig4_kfs_triaxial.py --n 1000     # quick version (~2 min on 1 core)
     python experiments/fig4_kfs_triaxial.py              # 8000 spheres, as the report (~25 min quiet, 45 min loaded)

@@ -259,9 +259,12 @@ def scaled_masses(sim, radius_quantile: float):
     with ``GlobalStiffnessTimeStepper.targetDt``; the exact form here, a factor from each grain's
     own radius, is ours): a static packing does not depend on the masses, only the way to it does,
     and with a wide grading the smallest grains set the step while the skeleton of the large ones
-    sets how many steps the packing takes to come to rest. :class:`LimitVoidRatioStudy` uses it
-    (``mass_scaling``) where the skeleton's slow frictionless creep is the whole cost; the states
-    saved afterwards have the true masses. Not for tests: it changes the inertia of the grains. A
+    sets how many steps the packing takes to come to rest. :class:`LimitVoidRatioStudy` can use it
+    (``mass_scaling``) in the e_min compression, whose slow frictionless creep is the whole cost
+    (8000 KFS spheres: half the CPU time); it is off by default because the unbalanced-force test
+    then ends the creep earlier (e_min +0.002 to +0.004 there; 1000 spheres, 14 seeds: +0.001 +/-
+    0.002 against a spread of 0.006; benchmarks/limits_seeds.py). The states saved afterwards
+    have the true masses. Not for tests: it changes the inertia of the grains. A
     growth of the radii (``method="growth"``) recomputes the true masses as it goes, so there it only
     scales what follows the growth."""
     q = check_range("radius_quantile", radius_quantile, 0.0, 1.0)
@@ -435,7 +438,7 @@ def isotropic_compression(sim, target: float, method: str = "servo", tol: float 
 
 #: default ``mass_scaling`` of :class:`LimitVoidRatios` (the radius quantile of :func:`scaled_masses`
 #: in the e_min compressions; 0: true masses), and what :func:`limits_inputs` names
-LIMITS_MASS_SCALING = 0.75
+LIMITS_MASS_SCALING = 0.0
 #: friction schedule of :func:`compress_to_porosity` when none is given ("secant" or "factor")
 REFD_SCHEDULE = "secant"
 #: the REFD friction schedules, oldest first: what a prepared sample's cache key names (see

@@ -71,10 +71,10 @@ def test_compression_reaches_target_quasi_statically(method):
 @pytest.fixture(scope="module")
 def limits500():
     """e_min / e_max of 500 spheres (seed 3): 200 spheres collapse in jumps at low friction, so
-    neither schedule lands within 0.02 of a relative density there. True masses (mass_scaling 0):
-    the REFD tests aim at fixed targets, whatever the limits' method (with the default density
-    scaling e_min moves by -0.004, 0.7177 -> 0.7138, and this seed's REFD to ID 0.7 ends at 0.723: 500 spheres still
-    jump)."""
+    neither schedule lands within 0.02 of a relative density there. True masses (mass_scaling 0)
+    whatever LIMITS_MASS_SCALING is: the REFD tests aim at fixed targets (with mass_scaling 0.75
+    e_min moves by -0.004, 0.7177 -> 0.7138, and this seed's REFD to ID 0.7 ends at 0.723: 500
+    spheres still jump)."""
     numba.set_num_threads(1)
     return limit_void_ratios(radii(500), 3, P, seed=3, model=MODEL, mass_scaling=0.0)
 

@@ -10,8 +10,8 @@ relative density *measured against the DEM's own limit void ratios*:
      found at each sigma3 because they fall with the pressure (8000 spheres, 100 -> 300 kPa: e_min
      by 0.006, e_max by 0.013), which taken at 100 kPa would put TMD19's e0 ~0.007 (ID ~0.05) off.
      True masses (``liquefy.prepare.LIMITS_MASS_SCALING`` = 0): the density scaling of the e_min
-     compression halves its cost but ends its creep earlier (benchmarks/README.md, issue 12 third
-     round), so it stays an option;
+     compression halves its cost at 100 kPa but moves where its creep stops (benchmarks/README.md,
+     issue 12 third round), so it stays an option;
   2. the target void ratio e0 = e_max - ID0 (e_max - e_min), reached by REFD: compression at
      30 deg, then the friction is lowered step by step until the porosity is reached
      (:func:`liquefy.prepare.compress_to_porosity`);

@@ -261,10 +261,10 @@ def scaled_masses(sim, radius_quantile: float):
     and with a wide grading the smallest grains set the step while the skeleton of the large ones
     sets how many steps the packing takes to come to rest. :class:`LimitVoidRatioStudy` can use it
     (``mass_scaling``) in the e_min compression, whose slow frictionless creep is the whole cost
-    (8000 KFS spheres: half the CPU time); it is off by default because the unbalanced-force test
-    then ends the creep earlier (e_min +0.002 to +0.004 there; 1000 spheres, 14 seeds: +0.001 +/-
-    0.002 against a spread of 0.006; benchmarks/limits_seeds.py). The states saved afterwards
-    have the true masses. Not for tests: it changes the inertia of the grains. A
+    (8000 KFS spheres: half the CPU time); it is off by default because where the unbalanced-force
+    test ends that creep moves with it (8000 spheres, three clouds: e_min -0.002 to +0.004; 1000
+    spheres, 14 seeds: +0.001 +/- 0.002 against a spread of 0.006; benchmarks/limits_seeds.py).
+    The states saved afterwards have the true masses. Not for tests: it changes the inertia of the grains. A
     growth of the radii (``method="growth"``) recomputes the true masses as it goes, so there it only
     scales what follows the growth."""
     q = check_range("radius_quantile", radius_quantile, 0.0, 1.0)

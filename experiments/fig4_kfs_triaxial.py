@@ -35,8 +35,13 @@ rule (:func:`liquefy.simulation.timestep_rule_inputs`); a finished triaxial run 
 with the same settings) is reused, so a re-run only re-plots. ``--force`` re-runs the triaxial tests
 (samples stay cached).
 
-    python experiments/fig4_kfs_triaxial.py --n 1000     # quick version (~2 min on 1 core)
-    python experiments/fig4_kfs_triaxial.py              # 8000 spheres, as the report (~25 min quiet, 45 min loaded)
+    python experiments/fig4_kfs_triaxial.py --n 1000     # quick version (~1 min on 2 cores)
+    python experiments/fig4_kfs_triaxial.py              # 8000 spheres, as the report
+
+From a cold cache the 8000-sphere run took 16 min of wall clock and 501 s of CPU on the 2-core machine at
+load 5-6 (limits 164 s CPU, samples 44-53 s, triaxial tests 53-76 s each; README, "Drained triaxial
+tests against KFS"): about 6 min on an idle one (the e_min branch, then two tests per worker), where
+it took ~45 min on one core with the ``bound`` step.
 
 Output: experiments/out/fig4_kfs_n<N>/ (fig4_kfs.png, errors.md, summary.json, one folder per test
 with history.csv, snapshots/ and final_state.npz). With the full size (the config's n) the figure

@@ -77,8 +77,9 @@ class ProtocolSpec:
         return self.run_sample(sim, self.loading(loading, **overrides), outdir=outdir, progress=progress)
 
     def history(self, sim, loading=None, **overrides) -> dict:
-        """:meth:`run_on_sample` without output or progress bar; returns {column: (K,) array}."""
-        return self.run_on_sample(sim, loading, **overrides).history
+        """:meth:`run_on_sample` without output or progress bar; returns {column: (K,) array} of a
+        test that ran to its end (a Ctrl-C'd one raises, see :func:`raise_if_interrupted`)."""
+        return raise_if_interrupted(self.run_on_sample(sim, loading, **overrides)).history
 
     def loading(self, loading=None, **overrides):
         """A ``config_class`` instance from an instance, a dict or None, with ``overrides``."""
@@ -108,6 +109,18 @@ class ProtocolSpec:
         for name, cls in self.sections.items():
             parsed[name] = cls.from_section(cfg.get(name), check_plausible=not test.allow_implausible)
         return parsed
+
+
+def raise_if_interrupted(result):
+    """``result``, unless its test was stopped by Ctrl-C / SIGTERM, which raises KeyboardInterrupt.
+
+    The driver ends an interrupted test cleanly and returns its partial history, which is right for
+    a user at a terminal but wrong for a caller that caches results by their inputs (the calibration
+    loop, a study): a partial curve would be stored as the finished test.
+    """
+    if getattr(result, "stopped_because", None) == "interrupted":
+        raise KeyboardInterrupt("the test was interrupted (Ctrl-C or SIGTERM): its partial result is not kept")
+    return result
 
 
 def check_sections(cfg: dict, allowed: dict) -> None:

@@ -223,7 +223,7 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     loading = sec["loading"]
     if kind == "limit_void_ratios" and loading.seed is None:
         loading = loading.replace(seed=sec["sample"].seed)  # the two clouds of the run's seed
-    result = spec.run_on_sample(sim, loading)
+    result = protocols.raise_if_interrupted(spec.run_on_sample(sim, loading))
     feats, curves = features(kind, sec, result, e0)
     return {"features": feats, "curves": curves, "sample": info,
             "stopped_because": str(getattr(result, "stopped_because", "")),

@@ -177,6 +177,23 @@ def test_ctrl_c_stops_cleanly_and_meta_says_why(cyclic_sample, tmp_path):
     sim.run(10)
 
 
+def test_history_of_an_interrupted_test_raises(cyclic_sample):
+    """A Ctrl-C'd test's partial history must not pass for a finished one where results are cached
+    (calibrate.dem.run_test and study runs call spec.history / raise_if_interrupted)."""
+    import dataclasses
+
+    def interrupt_at_once(sim_, outcome):
+        raise KeyboardInterrupt
+
+    spec = protocols.get("cyclic_biaxial")
+    hooked = dataclasses.replace(spec, run_sample=lambda sim, loading, outdir=None, progress=False: cyclic_biaxial(
+        sim, loading, outdir=outdir, progress=progress, on_block=interrupt_at_once))
+    with pytest.raises(KeyboardInterrupt, match="partial result is not kept"):
+        hooked.history(io.load_state(cyclic_sample), max_cycles=0.5, post_cycles=0.0)
+    # the same test left alone returns its history
+    assert spec.history(io.load_state(cyclic_sample), max_cycles=0.5, post_cycles=0.0)["cycle"][-1] >= 0.5
+
+
 def test_interrupt_raise_and_errors_are_recorded(disc_sample, tmp_path):
     def stop(sim_, oc):
         raise KeyboardInterrupt

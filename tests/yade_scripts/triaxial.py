@@ -18,14 +18,17 @@ The reference of liquefy's rolling + twisting cross-check (tests/test_yade_cross
   |M_roll| <= etaRoll min(r) |Fn|, |M_twist| <= etaTwist min(r) |Fn| (no limit for a negative eta);
 * TriaxialStressController(stressMask=3): x and y walls servo-controlled to sigma3, z walls at the
   true strain rate ``strain_rate`` [1/s] (goal3 = -strain_rate, compression);
-* NewtonIntegrator(damping), a fixed time step ``timestep`` [s];
+* NewtonIntegrator(damping), a fixed time step ``timestep`` [s], or, with ``timestepper_safety`` set,
+  YADE's own GlobalStiffnessTimeStepper(timestepSafetyCoefficient=timestepper_safety) (dynamic dt,
+  updated every 100 iterations, started from ``timestep``);
 * runs until the axial strain (H0 - H)/H0 reaches ``max_strain``, recording (eps_a, q) every
   ``record_every`` iterations, q = s_z - (s_x + s_y)/2 [Pa] (compression positive).
 
 Parameters (JSON): spheres, output, box_lo, box_hi, young, poisson, friction_deg, density, damping,
 alpha_kr, eta_roll, alpha_ktw, eta_twist (a negative eta: no limit), sigma3 [Pa], strain_rate [1/s],
-max_strain, timestep [s], record_every (100), max_vel (1.0 m/s), stress_damping (0.25).
-Result (JSON): code, yade_version, eps_a, q (lists), q_peak [Pa], eps_at_peak, iterations, seconds.
+max_strain, timestep [s], record_every (100), max_vel (1.0 m/s), stress_damping (0.25),
+timestepper_safety (none: the fixed step).
+Result (JSON): code, yade_version, eps_a, q (lists), q_peak [Pa], eps_at_peak, iterations, seconds, dt_final [s].
 """
 
 import json
@@ -39,6 +42,7 @@ from yade.wrapper import (
     Bo1_Sphere_Aabb,
     CohFrictMat,
     ForceResetter,
+    GlobalStiffnessTimeStepper,
     Ig2_Box_Sphere_ScGeom6D,
     Ig2_Sphere_Sphere_ScGeom6D,
     InsertionSortCollider,
@@ -98,6 +102,10 @@ def main():
         NewtonIntegrator(damping=p["damping"], gravity=(0, 0, 0)),
     ]
     O.dt = float(p["timestep"])
+    if p.get("timestepper_safety") is not None:
+        O.engines = O.engines[:3] + [GlobalStiffnessTimeStepper(
+            timestepSafetyCoefficient=float(p["timestepper_safety"]), timeStepUpdateInterval=100)] + O.engines[3:]
+        O.dynDt = True
 
     def height():
         return (O.bodies[5].state.pos[2] - O.bodies[4].state.pos[2]) - t
@@ -116,7 +124,8 @@ def main():
     k = max(range(len(q)), key=lambda i: q[i])
     import yade.config
     res = {"code": "yade", "yade_version": getattr(yade.config, "version", "?"), "eps_a": eps, "q": q,
-           "q_peak": q[k], "eps_at_peak": eps[k], "iterations": O.iter, "seconds": time.time() - t0}
+           "q_peak": q[k], "eps_at_peak": eps[k], "iterations": O.iter, "seconds": time.time() - t0,
+           "dt_final": O.dt}
     with open(p["output"], "w") as f:
         json.dump(res, f)
     print("TRIAXIAL_RESULT " + json.dumps({k: res[k] for k in ("q_peak", "eps_at_peak", "iterations", "seconds")}))

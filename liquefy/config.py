@@ -88,20 +88,48 @@ def _flat(cfg: dict, prefix=()) -> dict:
 
 
 def config_differences(old: dict, new: dict) -> list[str]:
-    """The keys (``[section] key`` with old -> new values) in which two configs differ, except
-    those in ``RESUME_FREE``."""
+    """The keys (``[section] key`` with old -> new values, as written) in which two configs differ,
+    except those in ``RESUME_FREE``. Keys are compared by what they mean, not how they are written:
+    ``young = "500 MPa"`` and ``young = 5e8``, or a key left out and the same key at its default,
+    do not differ (both configs parsed by their kind's :meth:`ProtocolSpec.parse`; where the old
+    one no longer parses, by their text)."""
     a = _flat(json.loads(json.dumps(old, default=str)))
     b = _flat(json.loads(json.dumps(new, default=str)))
+    pa, pb = _parsed_or_none(old), _parsed_or_none(new)
     diffs = []
     for key in sorted(set(a) | set(b), key=str):
         if key in RESUME_FREE or a.get(key, _MISSING) == b.get(key, _MISSING):
             continue
+        if pa is not None and pb is not None:
+            ma = _meaning(pa, key)
+            if ma is not _MISSING and ma == _meaning(pb, key):
+                continue
         sec = "[" + ".".join(key[:-1]) + "] " if len(key) > 1 else ""
         diffs.append(f"{sec}{key[-1]} ({a.get(key, 'not set')!r} -> {b.get(key, 'not set')!r})")
     return diffs
 
 
 _MISSING = object()
+
+
+def _parsed_or_none(cfg: dict):
+    try:
+        return protocols.get(cfg["test"]["kind"]).parse(cfg)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _meaning(parsed: dict, key: tuple):
+    """The value in force for ``key`` = (section, name) or ("model", "params", name) of a parsed config."""
+    from .laws import ContactModel
+
+    if key[0] == "model":
+        model = ContactModel.from_dict(parsed["model"])
+        if len(key) == 3 and key[1] == "params":
+            return model.params.get(key[2], _MISSING)
+        return model.names().get(key[1], _MISSING) if len(key) == 2 else _MISSING
+    obj = parsed.get(key[0])
+    return getattr(obj, key[1], _MISSING) if obj is not None and len(key) == 2 else _MISSING
 
 
 def _in_file(path, exc: ValueError) -> ValueError:

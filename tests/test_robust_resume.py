@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from liquefy import cli, io
+from liquefy import cli, io, protocols
 from liquefy.checkpoint import Checkpointer
 from liquefy.cyclic import cyclic_biaxial
 from liquefy.driver import session
@@ -201,3 +201,16 @@ def test_resume_with_another_config_is_refused_naming_the_keys(samples, tmp_path
     before = (tmp_path / "run" / "history.csv").read_bytes()
     _run_inprocess(same, tmp_path / "run", "--resume")
     assert (tmp_path / "run" / "history.csv").read_bytes() == before
+    # keys compare by meaning: the default amplitude written out with a unit is the same config
+    cyc = protocols.get("cyclic_biaxial").config_class()
+    assert cyc.q_amp == 10e3, "the default amplitude changed: write the new one below"
+    spelled = _config(tmp_path, CYCLIC.replace("record_every = 50", 'record_every = 50\nq_amp = "10 kPa"'),
+                      "spelled", cache=samples / "cyc.npz", cycles=0.5)
+    _run_inprocess(spelled, tmp_path / "run", "--resume")
+    assert (tmp_path / "run" / "history.csv").read_bytes() == before
+    # and a different amplitude, however written, is a difference
+    capsys.readouterr()
+    louder = _config(tmp_path, CYCLIC.replace("record_every = 50", 'record_every = 50\nq_amp = "12 kPa"'),
+                     "louder", cache=samples / "cyc.npz", cycles=0.5)
+    assert cli.main(["run", str(louder), "--out", str(tmp_path / "run"), "--resume"]) == 2
+    assert "[loading] q_amp ('not set' -> '12 kPa')" in capsys.readouterr().err

@@ -24,8 +24,8 @@ the other (never side by side):
 
 liquefy's time is that of ``src3d.triaxial.drained_triaxial`` (history rows, servo, everything; numba
 compiled beforehand); YADE's is its own loop timer (``O.run`` blocks and the recording, without YADE's
-start-up). Both CPU times are printed too (liquefy: process_time; YADE: the child's rusage), which a
-loaded machine disturbs less than the wall clock. Prints one JSON line per run and a summary line with
+start-up). Both CPU times are printed too (liquefy: process_time; YADE: the child's rusage, its start-up of
+about 2 s included), which a loaded machine disturbs less than the wall clock. Prints one JSON line per run and a summary line with
 the ratios YADE / liquefy (> 1: liquefy is faster) and both q_peak.
 Without YADE it says so and exits with status 2.
 """
@@ -157,12 +157,16 @@ def main(argv=None):
                "liquefy_wall_s": best["liquefy"]["wall_s"], "liquefy_steps": best["liquefy"]["steps"],
                "yade_same_dt_wall_s": best["yade_same_dt"]["wall_s"],
                "ratio_yade_over_liquefy_same_dt": round(best["yade_same_dt"]["wall_s"] / best["liquefy"]["wall_s"], 2),
+               "cpu_ratio_yade_over_liquefy_same_dt": round(best["yade_same_dt"]["cpu_s_process"]
+                                                            / best["liquefy"]["cpu_s"], 2),
                "q_peak_kPa": {k: r["q_peak_kPa"] for k, r in best.items()}, "load": round(os.getloadavg()[0], 1)}
     if "yade_stepper" in best:
         summary["yade_stepper_wall_s"] = best["yade_stepper"]["wall_s"]
         summary["yade_stepper_steps"] = best["yade_stepper"]["steps"]
         summary["ratio_yade_over_liquefy_own_steps"] = round(best["yade_stepper"]["wall_s"]
                                                              / best["liquefy"]["wall_s"], 2)
+        summary["cpu_ratio_yade_over_liquefy_own_steps"] = round(best["yade_stepper"]["cpu_s_process"]
+                                                                 / best["liquefy"]["cpu_s"], 2)
     print(json.dumps(summary))
     return 0
 

@@ -326,6 +326,30 @@ DRAINED_COMPARED = ("E50", "q_peak", "eps_a_peak", "phi_peak_deg", "dilatancy_ma
                     "eps_v_max", "phi_end_deg")
 
 
+def _field(obj, *names):
+    """The first of ``names`` that ``obj`` (a mapping, a structured array or an object with
+    attributes) has, else None."""
+    for n in names:
+        if isinstance(obj, Mapping):
+            if n in obj:
+                return obj[n]
+        elif isinstance(obj, np.ndarray) and obj.dtype.names:
+            if n in obj.dtype.names:
+                return obj[n]
+        elif hasattr(obj, n):
+            return getattr(obj, n)
+    return None
+
+
+def _sim_lab_error(out: dict, sim: dict, lab: dict, keys) -> dict:
+    """Add '<key>_sim', '<key>_lab' and '<key>_error' (= sim - lab) of every key to ``out``."""
+    for k in keys:
+        out[f"{k}_sim"] = sim[k]
+        out[f"{k}_lab"] = lab[k]
+        out[f"{k}_error"] = sim[k] - lab[k]
+    return out
+
+
 def _curve_of(obj, label):
     """(eps_a, q, eps_v, p or None, sigma3 or None) of a curve given in one of the accepted forms."""
     if isinstance(obj, tuple):
@@ -334,16 +358,7 @@ def _curve_of(obj, label):
         return obj[0], obj[1], obj[2], obj[3], None
 
     def get(*names):
-        for n in names:
-            if isinstance(obj, Mapping):
-                if n in obj:
-                    return obj[n]
-            elif isinstance(obj, np.ndarray) and obj.dtype.names:
-                if n in obj.dtype.names:
-                    return obj[n]
-            elif hasattr(obj, n):
-                return getattr(obj, n)
-        return None
+        return _field(obj, *names)
 
     ea, q, ev = get("eps_a", "eps1"), get("q"), get("eps_v", "epsv")
     for name, v in (("eps_a (or eps1)", ea), ("q", q), ("eps_v (or epsv)", ev)):
@@ -395,10 +410,7 @@ def compare_drained(model, measured, *, window: float = 0.01, smooth: float = 0.
            "nrmse_q": nq["nrmse"], "nrmse_eps_v": nv["nrmse"]}
     fs = drained_features(ea_s, q_s, ev_s, p_s, window=window, end=hi, smooth=smooth)
     fl = drained_features(ea_l, q_l, ev_l, p_l, window=window, end=hi, smooth=smooth)
-    for k in DRAINED_COMPARED:
-        out[f"{k}_sim"] = fs[k]
-        out[f"{k}_lab"] = fl[k]
-        out[f"{k}_error"] = fs[k] - fl[k]
+    _sim_lab_error(out, fs, fl, DRAINED_COMPARED)
     out["q_peak_rel_error"] = (out["q_peak_error"] / fl["q_peak"] if fl["q_peak"] != 0
                                else float("nan"))
     out["sim_peak_at_end"] = bool(fs["eps_a_peak"] >= ea_s[-1] - window)
@@ -425,11 +437,27 @@ def error_table(metrics, digits: int = 3) -> str:
     friction angle [deg], axial strain at peak [%], max dilatancy rate [-], max contraction
     [%] and end-of-test friction angle [deg]. digits : significant digits, >= 1.
     """
-    if isinstance(metrics, Mapping) and "nrmse_q" in metrics:
+    def head(name, r):
+        lo, hi = r["eps_a_range"]
+        return [(f"NRMSE q(eps_a), eps_a {100 * lo:.3g}-{100 * hi:.3g} %", r["nrmse_q"]),
+                ("NRMSE eps_v(eps_a)", r["nrmse_eps_v"])]
+
+    def tail(name, r):
+        return [f"| {name} | note: DEM q still at its maximum at the end of the run |  |  |  |  |"] \
+            if r.get("sim_peak_at_end") else []
+
+    return _markdown_table(metrics, digits, "compare_drained", ("eps_a_range", "nrmse_q", "nrmse_eps_v"),
+                           head, _ROWS, tail)
+
+
+def _markdown_table(metrics, digits: int, producer: str, required: tuple, head, rows, tail=None) -> str:
+    """The markdown table of :func:`error_table` and :func:`undrained_error_table`: per test the
+    rows ``head(name, result)`` gives ((label, NRMSE) pairs), then DEM, lab and DEM - lab of every
+    feature of ``rows`` ((key, label, unit, factor)) the result has, then ``tail(name, result)``."""
+    if isinstance(metrics, Mapping) and required[-1] in metrics:
         metrics = {"": metrics}
     if not isinstance(metrics, Mapping) or not metrics:
-        raise ValueError("metrics must be a compare_drained result or a non-empty mapping "
-                         "name -> result")
+        raise ValueError(f"metrics must be a {producer} result or a non-empty mapping name -> result")
     if int(digits) < 1:
         raise ValueError(f"digits must be >= 1, got {digits!r}")
 
@@ -438,21 +466,15 @@ def error_table(metrics, digits: int = 3) -> str:
 
     lines = ["| test | quantity | unit | DEM | lab | DEM - lab |", "|---|---|---|---|---|---|"]
     for name, r in metrics.items():
-        missing = [k for k in ("eps_a_range", "nrmse_q", "nrmse_eps_v") if k not in r]
+        missing = [k for k in required if k not in r]
         if missing:
-            raise ValueError(f"metrics[{name!r}] is not a compare_drained result: no {missing}")
-        lo, hi = r["eps_a_range"]
-        lines.append(f"| {name} | NRMSE q(eps_a), eps_a {100 * lo:.3g}-{100 * hi:.3g} % | - |  |  "
-                     f"| {fmt(r['nrmse_q'])} |")
-        lines.append(f"| {name} | NRMSE eps_v(eps_a) | - |  |  | {fmt(r['nrmse_eps_v'])} |")
-        for key, label, unit, f in _ROWS:
-            if key + "_sim" not in r:
-                continue
-            lines.append(f"| {name} | {label} | {unit} | {fmt(r[key + '_sim'] * f)} | "
-                         f"{fmt(r[key + '_lab'] * f)} | {fmt(r[key + '_error'] * f)} |")
-        if r.get("sim_peak_at_end"):
-            lines.append(f"| {name} | note: DEM q still at its maximum at the end of the run "
-                         "|  |  |  |  |")
+            raise ValueError(f"metrics[{name!r}] is not a {producer} result: no {missing}")
+        lines += [f"| {name} | {label} | - |  |  | {fmt(v)} |" for label, v in head(name, r)]
+        for key, label, unit, f in rows:
+            if key + "_sim" in r:
+                lines.append(f"| {name} | {label} | {unit} | {fmt(r[key + '_sim'] * f)} | "
+                             f"{fmt(r[key + '_lab'] * f)} | {fmt(r[key + '_error'] * f)} |")
+        lines += tail(name, r) if tail is not None else []
     return "\n".join(lines) + "\n"
 
 
@@ -605,13 +627,7 @@ UNDRAINED_COMPARED = ("q_pt", "p_pt", "eps_a_pt", "q_peak_pre_pt", "phi_pt_deg",
 
 def _undrained_curve_of(obj, label):
     def get(*names):
-        for n in names:
-            if isinstance(obj, Mapping):
-                if n in obj:
-                    return obj[n]
-            elif hasattr(obj, n):
-                return getattr(obj, n)
-        return None
+        return _field(obj, *names)
 
     ea, q, p = get("eps_a", "eps1", "axial_strain"), get("q"), get("p")
     for name, v in (("eps_a (or eps1)", ea), ("q", q), ("p", p)):
@@ -654,10 +670,7 @@ def compare_undrained(model, measured, *, smooth: float = 0.002, window: float =
            "nrmse_path": path["nrmse"], "direction": "compression" if sg > 0 else "extension"}
     fm = undrained_features(ea_m, q_m, p_m, sign=sg, smooth=smooth, end=hi, window=window)
     fl = undrained_features(ea_l, q_l, p_l, sign=sg, smooth=smooth, end=hi, window=window)
-    for k in UNDRAINED_COMPARED:
-        out[f"{k}_sim"] = fm[k]
-        out[f"{k}_lab"] = fl[k]
-        out[f"{k}_error"] = fm[k] - fl[k]
+    _sim_lab_error(out, fm, fl, UNDRAINED_COMPARED)
     out["p0_sim"], out["p0_lab"] = fm["p0"], fl["p0"]
     return out
 
@@ -682,31 +695,13 @@ def undrained_error_table(metrics, digits: int = 3) -> str:
     q(eps_a), p'(eps_a) and of the stress path, then DEM, lab and DEM - lab of every feature of
     :data:`UNDRAINED_COMPARED` (kPa, %, deg). digits : significant digits, >= 1.
     """
-    if isinstance(metrics, Mapping) and "nrmse_path" in metrics:
-        metrics = {"": metrics}
-    if not isinstance(metrics, Mapping) or not metrics:
-        raise ValueError("metrics must be a compare_undrained result or a non-empty mapping name -> result")
-    if int(digits) < 1:
-        raise ValueError(f"digits must be >= 1, got {digits!r}")
-
-    def fmt(v):
-        return "nan" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}g}"
-
-    lines = ["| test | quantity | unit | DEM | lab | DEM - lab |", "|---|---|---|---|---|---|"]
-    for name, r in metrics.items():
-        missing = [k for k in ("eps_a_range", "nrmse_q", "nrmse_p", "nrmse_path") if k not in r]
-        if missing:
-            raise ValueError(f"metrics[{name!r}] is not a compare_undrained result: no {missing}")
+    def head(name, r):
         lo, hi = r["eps_a_range"]
-        lines.append(f"| {name} | NRMSE q(eps_a), eps_a {100 * lo:.3g} to {100 * hi:.3g} % | - |  |  "
-                     f"| {fmt(r['nrmse_q'])} |")
-        lines.append(f"| {name} | NRMSE p'(eps_a) | - |  |  | {fmt(r['nrmse_p'])} |")
-        lines.append(f"| {name} | NRMSE stress path q(p') | - |  |  | {fmt(r['nrmse_path'])} |")
-        for key, label, unit, f in _UNDRAINED_ROWS:
-            if key + "_sim" in r:
-                lines.append(f"| {name} | {label} | {unit} | {fmt(r[key + '_sim'] * f)} | "
-                             f"{fmt(r[key + '_lab'] * f)} | {fmt(r[key + '_error'] * f)} |")
-    return "\n".join(lines) + "\n"
+        return [(f"NRMSE q(eps_a), eps_a {100 * lo:.3g} to {100 * hi:.3g} %", r["nrmse_q"]),
+                ("NRMSE p'(eps_a)", r["nrmse_p"]), ("NRMSE stress path q(p')", r["nrmse_path"])]
+
+    return _markdown_table(metrics, digits, "compare_undrained", ("eps_a_range", "nrmse_q", "nrmse_p", "nrmse_path"),
+                           head, _UNDRAINED_ROWS)
 
 
 # --- cyclic features -----------------------------------------------------------------------------

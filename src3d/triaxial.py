@@ -262,81 +262,166 @@ def _row(sim, axis, h0, v0, l0, sigma3, d50, rate):
     return {**row, "sigma3_error": s_lat / sigma3 - 1.0, "porosity": measure.porosity(sim)}
 
 
-class DrainedTriaxialTest(Protocol):
-    """The protocol: lateral walls on the servo at sigma3, axial walls at the strain rate, one row
-    every ``record_every`` of axial strain, stop at ``max_strain`` (module docstring)."""
+class ShearTest(Protocol):
+    """What the drained and the undrained triaxial tests share: the loading axis, the consolidation
+    before shearing, the strain rate from the inertial number, the start geometry and the history
+    cadence, a snapshot every ``snapshot_every`` of |eps_a|, and the time step re-estimated every 50
+    rows (contacts change the stiffness it depends on). Subclasses set ``kind``, ``columns`` and
+    ``bar_format`` and write the walls of a block (:meth:`next_block`) and a row (:meth:`_record`).
+    ``self.strain`` is the strain the test runs to max_strain in (|eps_a|)."""
 
-    kind = "drained_triaxial"
-    columns = COLUMNS
     shear_test = True
     stop_reasons = {"max_strain": "the axial strain reached max_strain"}
     bar_unit = "%"
-    bar_format = "{l_bar}{bar}| {n:.2f}/{total} % eps_a [{elapsed}<{remaining}{postfix}]"
+    #: the largest relative deviation of a wall stress from the target of a consolidated sample
+    consolidated_tol = 0.01
 
-    def __init__(self, loading: DrainedTriaxial):
+    def __init__(self, loading):
         self.c = loading
         self.bar_total = round(100 * loading.max_strain, 3)
 
-    def begin(self, sim) -> Outcome:
-        c = self.c
-        axis = sim.dim - 1 if c.axis is None else c.axis
+    def _axis(self, sim) -> int:
+        axis = sim.dim - 1 if self.c.axis is None else self.c.axis
         if not 0 <= axis < sim.dim:
             raise ValueError(f"[loading] axis = {axis!r} must be an integer in [0, {sim.dim - 1}]")
-        self.kind = "drained_triaxial" if sim.dim == 3 else "drained_biaxial"
         self.axis = axis
-        sigma3 = c.sigma3
+        return axis
+
+    def _consolidate(self, sim, stress: float, name: str) -> None:
+        """Bring the sample to ``stress`` [Pa] on every wall first, unless ``consolidate`` is off or
+        it is there already (a fresh sample, nstep 0, always is consolidated)."""
+        if not self.c.consolidate:
+            return
+        s = measure.wall_stresses(sim)
+        if sim.nstep == 0 or not np.all(np.abs(s / stress - 1.0) < self.consolidated_tol):
+            res = isotropic_compression(sim, stress)
+            if not res.converged:
+                raise RuntimeError(f"could not consolidate the sample at {name} = {stress:g} Pa: {res}")
+
+    def _set_rate(self, sim, stress: float) -> None:
+        """The strain rate [1/s]: ``strain_rate``, or the one of ``inertial_number`` at ``stress`` [Pa]."""
+        c = self.c
         self.d50 = d50 = median_diameter(sim.particles.radius)
         rho = sim.particles.density
         if c.strain_rate is None:
-            self.rate = inertial_strain_rate(c.inertial_number, d50, rho, sigma3)
+            self.rate = inertial_strain_rate(c.inertial_number, d50, rho, stress)
             self.inertial_number = c.inertial_number
         else:
             self.rate = c.strain_rate
-            self.inertial_number = _inertial_number(self.rate, d50, rho, sigma3)
-        if c.consolidate:
-            s = measure.wall_stresses(sim)
-            if sim.nstep == 0 or not np.all(np.abs(s / sigma3 - 1.0) < 0.01):
-                res = isotropic_compression(sim, sigma3)
-                if not res.converged:
-                    raise RuntimeError(f"could not consolidate the sample at sigma3 = {sigma3:g} Pa: {res}")
+            self.inertial_number = _inertial_number(self.rate, d50, rho, stress)
+
+    def _start_geometry(self, sim) -> None:
+        """The time step, the box at the start of shearing and the steps between rows."""
         sim.dt = sim.estimate_timestep()
-        w = sim.walls
-        self.l0 = w.lengths.copy()
-        self.h0 = float(self.l0[axis])
-        self.v0 = w.volume()
-        self.lat_walls = [k for k in range(2 * sim.dim) if k // 2 != axis]
-        self._set_lateral(sim)
-        self.steps_per_record = max(1, int(math.ceil(c.record_every / (self.rate * sim.dt))))
-        self.block = min(self.steps_per_record, int(c.max_block))
-        info = {"sigma3": sigma3, "strain_rate": self.rate, "rate_mode": c.rate_mode,
-                "inertial_number": self.inertial_number, "d50": d50, "density": rho, "axis": axis,
-                "max_strain": c.max_strain, "dt": sim.dt, "n": sim.particles.n, "dim": sim.dim,
-                "model": sim.model.to_dict(), "local_damping": sim.damping, "loading": asdict(c),
-                "steps_per_record": self.steps_per_record, "block": self.block, "H0": self.h0, "V0": self.v0}
-        row = self._record(sim, self.rate)
+        self.l0 = sim.walls.lengths.copy()
+        self.h0 = float(self.l0[self.axis])
+        self.v0 = sim.walls.volume()
+        self._cadence(sim)
+
+    def _cadence(self, sim) -> None:
+        self.steps_per_record = max(1, int(math.ceil(self.c.record_every / (self.rate * sim.dt))))
+        self.block = min(self.steps_per_record, int(self.c.max_block))
+
+    def _first(self, row: dict, info: dict) -> Outcome:
+        """The begin() outcome: the first row, the start snapshot, the counters."""
+        c = self.c
         self.nrows = 1
-        self.eps_a = 0.0
+        self.strain = 0.0
         self.since_record = 0
         self.next_snap = 0.0
         snaps = []
         if c.snapshot_every:
             snaps.append({"eps_a": 0.0, "q": row["q"], "p": row["p"]})
             self.next_snap = c.snapshot_every
-        return Outcome(rows=[row], snapshots=snaps, meta=info)
+        return Outcome(rows=[row], snapshots=[*snaps], meta=info)
+
+    def _block_size(self) -> int:
+        return min(self.block, self.steps_per_record - self.since_record)
+
+    def _after(self, sim, nb: int, eps_a: float, status) -> Outcome:
+        """after_block's common part, with the signed axial strain ``eps_a`` of the walls now:
+        a row (``self._record(sim)``) every ``steps_per_record`` steps and at the end, the progress,
+        ``status(row)`` for the bar, snapshots, the time step refreshed, the stop at max_strain."""
+        c = self.c
+        self.since_record += nb
+        self.strain = strain = self.sign * eps_a
+        out = Outcome()
+        done = strain >= c.max_strain - 1e-9
+        if self.since_record >= self.steps_per_record or done:
+            self.since_record = 0
+            row = self._record(sim)
+            out.rows.append(row)
+            self.nrows += 1
+            out.progress = round(100 * min(strain, c.max_strain), 3)
+            out.status = status(row)
+            if c.snapshot_every and strain >= self.next_snap - 1e-12:
+                out.snapshots.append({"eps_a": eps_a, "q": row["q"], "p": row["p"]})
+                while self.next_snap <= strain + 1e-12:
+                    self.next_snap += c.snapshot_every
+            if self.nrows % 50 == 0:
+                sim.dt = sim.estimate_timestep()
+                self._cadence(sim)
+        if done:
+            out.stop = "max_strain"
+        return out
+
+    def finish(self, sim, stopped: str) -> Outcome:
+        """The end snapshot (unless one was just taken or the test was interrupted); walls at rest."""
+        out = Outcome()
+        c = self.c
+        if stopped != "interrupted" and c.snapshot_every and self.next_snap - c.snapshot_every < self.strain - 1e-9:
+            out.snapshots.append({"eps_a": self.sign * self.strain, "q": self.last["q"], "p": self.last["p"]})
+        for k in self._walls_to_stop(sim):
+            sim.walls.set_velocity(k, 0.0)
+        return out
+
+    def _walls_to_stop(self, sim):
+        """The walls set at rest when the test ends (all of them; a servo test keeps its servo)."""
+        return range(2 * sim.dim)
+
+
+class DrainedTriaxialTest(ShearTest):
+    """The protocol: lateral walls on the servo at sigma3, axial walls at the strain rate, one row
+    every ``record_every`` of axial strain, stop at ``max_strain`` (module docstring)."""
+
+    kind = "drained_triaxial"
+    columns = COLUMNS
+    bar_format = "{l_bar}{bar}| {n:.2f}/{total} % eps_a [{elapsed}<{remaining}{postfix}]"
+    sign = 1.0  # compression
+
+    def begin(self, sim) -> Outcome:
+        c = self.c
+        axis = self._axis(sim)
+        self.kind = "drained_triaxial" if sim.dim == 3 else "drained_biaxial"
+        sigma3 = c.sigma3
+        self._set_rate(sim, sigma3)
+        self._consolidate(sim, sigma3, "sigma3")
+        self._start_geometry(sim)
+        self.lat_walls = [k for k in range(2 * sim.dim) if k // 2 != axis]
+        info = {"sigma3": sigma3, "strain_rate": self.rate, "rate_mode": c.rate_mode,
+                "inertial_number": self.inertial_number, "d50": self.d50, "density": sim.particles.density,
+                "axis": axis, "max_strain": c.max_strain, "dt": sim.dt, "n": sim.particles.n, "dim": sim.dim,
+                "model": sim.model.to_dict(), "local_damping": sim.damping, "loading": asdict(c),
+                "steps_per_record": self.steps_per_record, "block": self.block, "H0": self.h0, "V0": self.v0}
+        return self._first(self._record(sim), info)
 
     def _set_lateral(self, sim):
         lengths = sim.walls.lengths
         for k in self.lat_walls:
             sim.walls.set_stress(k, self.c.sigma3, self.c.servo_cap * self.rate * lengths[k // 2])
 
-    def _record(self, sim, rate):
+    def _record(self, sim):
+        h = float(sim.walls.lengths[self.axis])
+        rate = self.rate if self.c.rate_mode == "true" else self.rate * self.h0 / h  # true strain rate now
         self.last = _row(sim, self.axis, self.h0, self.v0, self.l0, self.c.sigma3, self.d50, rate)
+        # at every row, keep the servo cap proportional to the current box
+        self._set_lateral(sim)
         return self.last
 
     def next_block(self, sim) -> int:
         c, axis, h0, rate, w = self.c, self.axis, self.h0, self.rate, sim.walls
         h = float(w.lengths[axis])
-        nb = min(self.block, self.steps_per_record - self.since_record)
+        nb = self._block_size()
         # shorten the last block so that it ends on max_strain at the full rate
         h_end = h0 * (1.0 - c.max_strain)
         dh_step = h * -math.expm1(-rate * sim.dt) if c.rate_mode == "true" else rate * h0 * sim.dt
@@ -358,39 +443,14 @@ class DrainedTriaxialTest(Protocol):
         if c.servo_follow:  # the lateral servo's feed-forward: each wall's mean velocity over this block
             for k in self.lat_walls:
                 w.follow(k, float(w.pos[k] - self.block_start[k]), nb, sim.dt)
-        self.since_record += nb
-        self.eps_a = eps_a = (self.h0 - float(w.lengths[self.axis])) / self.h0
-        out = Outcome()
-        done = eps_a >= c.max_strain - 1e-9
-        if self.since_record >= self.steps_per_record or done:
-            self.since_record = 0
-            true_rate = self.rate if c.rate_mode == "true" else self.rate * self.h0 / float(w.lengths[self.axis])
-            row = self._record(sim, true_rate)
-            out.rows.append(row)
-            self.nrows += 1
-            out.progress = round(100 * min(eps_a, c.max_strain), 3)
-            out.status = f"p={row['p'] / 1e3:.1f} kPa q={row['q'] / 1e3:.1f} kPa ev={100 * row['eps_v']:.2f}%"
-            if c.snapshot_every and eps_a >= self.next_snap - 1e-12:
-                out.snapshots.append({"eps_a": eps_a, "q": row["q"], "p": row["p"]})
-                while self.next_snap <= eps_a + 1e-12:
-                    self.next_snap += c.snapshot_every
-            # keep the servo cap proportional to the current box and the time step current
-            self._set_lateral(sim)
-            if self.nrows % 50 == 0:
-                sim.dt = sim.estimate_timestep()
-                self.steps_per_record = max(1, int(math.ceil(c.record_every / (self.rate * sim.dt))))
-                self.block = min(self.steps_per_record, int(c.max_block))
-        if done:
-            out.stop = "max_strain"
-        return out
+        return self._after(sim, nb, (self.h0 - float(w.lengths[self.axis])) / self.h0, lambda row: (
+            f"p={row['p'] / 1e3:.1f} kPa q={row['q'] / 1e3:.1f} kPa ev={100 * row['eps_v']:.2f}%"))
+
+    def _walls_to_stop(self, sim):
+        return (2 * self.axis, 2 * self.axis + 1)
 
     def finish(self, sim, stopped: str) -> Outcome:
-        out = Outcome()
-        c = self.c
-        if stopped != "interrupted" and c.snapshot_every and self.next_snap - c.snapshot_every < self.eps_a - 1e-9:
-            out.snapshots.append({"eps_a": self.eps_a, "q": self.last["q"], "p": self.last["p"]})
-        for k in (2 * self.axis, 2 * self.axis + 1):
-            sim.walls.set_velocity(k, 0.0)
+        out = super().finish(sim, stopped)
         for k in self.lat_walls:  # a plain servo again (the sample is left at rest)
             sim.walls.feed[k] = 0.0
         return out

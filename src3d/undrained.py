@@ -63,15 +63,12 @@ from typing import ClassVar
 import numpy as np
 
 from liquefy import constant_volume, measure
-from liquefy.driver import Outcome, Protocol, RunRecord, run_protocol
-from liquefy.inertial import inertial_number as _inertial_number
-from liquefy.inertial import inertial_strain_rate, median_diameter
+from liquefy.driver import Outcome, RunRecord, run_protocol
 from liquefy.laws import ContactModel
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
-from liquefy.prepare import isotropic_compression
 from liquefy.protocols import ProtocolSpec, register
 
-from .triaxial import TriaxialSample, prepare_from_section, shear_row
+from .triaxial import ShearTest, TriaxialSample, prepare_from_section, shear_row
 
 COLUMNS = ("step", "time", "eps_a", "eps_v", "eps_lat", "s_a", "s_lat1", "s_lat2", "q", "p", "u", "u_cell", "ru",
            "eta", "e", "Z", "Zm", "unbalanced", "I", "rate", "volume")
@@ -152,71 +149,35 @@ def _row(sim, axis, h0, v0, l0, p0, d50, rate):
     return {**row, "u": p0 - p, "u_cell": p0 - s_lat, "ru": (p0 - p) / p0}
 
 
-class UndrainedTriaxialTest(Protocol):
+class UndrainedTriaxialTest(ShearTest):
     """The protocol: axial walls at the true strain rate (compression or extension), lateral walls
     keeping the volume, one row every ``record_every`` of |eps_a|, stop at ``max_strain`` (module doc)."""
 
     kind = "undrained_triaxial"
     columns = COLUMNS
-    shear_test = True
-    stop_reasons = {"max_strain": "the axial strain reached max_strain"}
-    bar_unit = "%"
     bar_format = "{l_bar}{bar}| {n:.2f}/{total} % |eps_a| [{elapsed}<{remaining}{postfix}]"
-
-    def __init__(self, loading: UndrainedTriaxial):
-        self.c = loading
-        self.bar_total = round(100 * loading.max_strain, 3)
+    consolidated_tol = CONSOLIDATED_TOL
 
     def begin(self, sim) -> Outcome:
         c = self.c
-        axis = sim.dim - 1 if c.axis is None else c.axis
-        if not 0 <= axis < sim.dim:
-            raise ValueError(f"[loading] axis = {axis!r} must be an integer in [0, {sim.dim - 1}]")
-        self.axis = axis
-        if c.consolidate:
-            s = measure.wall_stresses(sim)
-            if sim.nstep == 0 or not np.all(np.abs(s / c.p0 - 1.0) < CONSOLIDATED_TOL):
-                res = isotropic_compression(sim, c.p0)
-                if not res.converged:
-                    raise RuntimeError(f"could not consolidate the sample at p0 = {c.p0:g} Pa: {res}")
+        axis = self._axis(sim)
+        self._consolidate(sim, c.p0, "p0")
         # u is counted from the mean effective stress at the start of shearing
         self.p0 = p0 = measure.mean_stress(sim)
         if not p0 > 0:
             raise ValueError("the sample carries no stress: prepare it isotropically before undrained shearing")
-        self.d50 = d50 = median_diameter(sim.particles.radius)
-        rho = sim.particles.density
-        if c.strain_rate is None:
-            self.rate = inertial_strain_rate(c.inertial_number, d50, rho, p0)
-            self.inertial_number = c.inertial_number
-        else:
-            self.rate = c.strain_rate
-            self.inertial_number = _inertial_number(self.rate, d50, rho, p0)
+        self._set_rate(sim, p0)
         self.sign = 1.0 if c.direction == "compression" else -1.0
-        sim.dt = sim.estimate_timestep()
-        w = sim.walls
-        self.l0 = w.lengths.copy()
-        self.h0 = float(self.l0[axis])
-        self.v0 = w.volume()
-        self.steps_per_record = max(1, int(math.ceil(c.record_every / (self.rate * sim.dt))))
-        self.block = min(self.steps_per_record, int(c.max_block))
+        self._start_geometry(sim)
         info = {"p0": p0, "direction": c.direction, "strain_rate": self.rate, "inertial_number": self.inertial_number,
-                "d50": d50, "density": rho, "axis": axis, "max_strain": c.max_strain, "dt": sim.dt,
-                "n": sim.particles.n, "dim": sim.dim, "model": sim.model.to_dict(), "damping": sim.damping,
-                "loading": asdict(c), "steps_per_record": self.steps_per_record, "block": self.block, "H0": self.h0,
-                "V0": self.v0}
-        row = self._record(sim, self.rate)
-        self.nrows = 1
-        self.strain = 0.0  # |eps_a|
-        self.since_record = 0
-        self.next_snap = 0.0
-        snaps = []
-        if c.snapshot_every:
-            snaps.append({"eps_a": 0.0, "q": row["q"], "p": row["p"]})
-            self.next_snap = c.snapshot_every
-        return Outcome(rows=[row], snapshots=snaps, meta=info)
+                "d50": self.d50, "density": sim.particles.density, "axis": axis, "max_strain": c.max_strain,
+                "dt": sim.dt, "n": sim.particles.n, "dim": sim.dim, "model": sim.model.to_dict(),
+                "damping": sim.damping, "loading": asdict(c), "steps_per_record": self.steps_per_record,
+                "block": self.block, "H0": self.h0, "V0": self.v0}
+        return self._first(self._record(sim), info)
 
-    def _record(self, sim, rate):
-        self.last = _row(sim, self.axis, self.h0, self.v0, self.l0, self.p0, self.d50, rate)
+    def _record(self, sim):
+        self.last = _row(sim, self.axis, self.h0, self.v0, self.l0, self.p0, self.d50, self.rate)
         return self.last
 
     def _height_at_end(self) -> float:
@@ -225,7 +186,7 @@ class UndrainedTriaxialTest(Protocol):
     def next_block(self, sim) -> int:
         w, rate, dt = sim.walls, self.rate, sim.dt
         h = float(w.lengths[self.axis])
-        nb = min(self.block, self.steps_per_record - self.since_record)
+        nb = self._block_size()
         # shorten the last block so that it ends on max_strain at the full rate
         log_left = abs(math.log(self._height_at_end() / h))
         nb = max(1, min(nb, int(math.ceil(log_left / (rate * dt) - 1e-9))))
@@ -235,40 +196,10 @@ class UndrainedTriaxialTest(Protocol):
         return nb
 
     def after_block(self, sim, nb: int) -> Outcome:
-        c, w = self.c, sim.walls
+        w = sim.walls
         constant_volume.close_volume(w, self.axis, self.v0)
-        self.since_record += nb
-        eps_a = (self.h0 - float(w.lengths[self.axis])) / self.h0
-        self.strain = self.sign * eps_a
-        out = Outcome()
-        done = self.strain >= c.max_strain - 1e-9
-        if self.since_record >= self.steps_per_record or done:
-            self.since_record = 0
-            row = self._record(sim, self.rate)
-            out.rows.append(row)
-            self.nrows += 1
-            out.progress = round(100 * min(self.strain, c.max_strain), 3)
-            out.status = f"p={row['p'] / 1e3:.1f} kPa q={row['q'] / 1e3:.1f} kPa u={row['u'] / 1e3:.1f} kPa"
-            if c.snapshot_every and self.strain >= self.next_snap - 1e-12:
-                out.snapshots.append({"eps_a": eps_a, "q": row["q"], "p": row["p"]})
-                while self.next_snap <= self.strain + 1e-12:
-                    self.next_snap += c.snapshot_every
-            if self.nrows % 50 == 0:  # contacts change the stiffness the step depends on
-                sim.dt = sim.estimate_timestep()
-                self.steps_per_record = max(1, int(math.ceil(c.record_every / (self.rate * sim.dt))))
-                self.block = min(self.steps_per_record, int(c.max_block))
-        if done:
-            out.stop = "max_strain"
-        return out
-
-    def finish(self, sim, stopped: str) -> Outcome:
-        out = Outcome()
-        c = self.c
-        if stopped != "interrupted" and c.snapshot_every and self.next_snap - c.snapshot_every < self.strain - 1e-9:
-            out.snapshots.append({"eps_a": self.sign * self.strain, "q": self.last["q"], "p": self.last["p"]})
-        for k in range(2 * sim.dim):
-            sim.walls.set_velocity(k, 0.0)
-        return out
+        return self._after(sim, nb, (self.h0 - float(w.lengths[self.axis])) / self.h0, lambda row: (
+            f"p={row['p'] / 1e3:.1f} kPa q={row['q'] / 1e3:.1f} kPa u={row['u'] / 1e3:.1f} kPa"))
 
     def summary(self, wallclock_s: float) -> dict:
         return {"p0": self.p0, "direction": self.c.direction}

@@ -175,6 +175,11 @@ class CompareSection(Options):
     lab: str | None = option(None, type=str, doc="KFS drained test name, e.g. TMD17")
 
 
+def history_column(name: str) -> property:
+    """A read-only attribute of a result that is the column ``name`` of its ``history`` ((K,) array)."""
+    return property(lambda self: self.history[name], doc=f"history['{name}'] ((K,) array)")
+
+
 @dataclass
 class TriaxialResult:
     """Outcome of :func:`drained_triaxial`. history: {column: (K,) array} (see module docstring);
@@ -208,21 +213,10 @@ class TriaxialResult:
                              title=title or f"drained test, sigma3 = {self.sigma3 / 1e3:g} kPa")
 
     # the curve interface of calibrate.features.compare_drained
-    @property
-    def eps_a(self) -> np.ndarray:
-        return self.history["eps_a"]
-
-    @property
-    def eps_v(self) -> np.ndarray:
-        return self.history["eps_v"]
-
-    @property
-    def q(self) -> np.ndarray:
-        return self.history["q"]
-
-    @property
-    def p(self) -> np.ndarray:
-        return self.history["p"]
+    eps_a = history_column("eps_a")
+    eps_v = history_column("eps_v")
+    q = history_column("q")
+    p = history_column("p")
 
 
 def mechanical_coordination(sim) -> float:

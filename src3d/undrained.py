@@ -68,7 +68,7 @@ from liquefy.laws import ContactModel
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.protocols import ProtocolSpec, register
 
-from .triaxial import ShearTest, TriaxialSample, prepare_from_section, shear_row
+from .triaxial import ShearTest, TriaxialSample, history_column, prepare_from_section, shear_row
 
 COLUMNS = ("step", "time", "eps_a", "eps_v", "eps_lat", "s_a", "s_lat1", "s_lat2", "q", "p", "u", "u_cell", "ru",
            "eta", "e", "Z", "Zm", "unbalanced", "I", "rate", "volume")
@@ -126,21 +126,10 @@ class UndrainedResult:
     cpu_s: float = math.nan
 
     # the curve interface of calibrate.features.compare_undrained
-    @property
-    def eps_a(self) -> np.ndarray:
-        return self.history["eps_a"]
-
-    @property
-    def q(self) -> np.ndarray:
-        return self.history["q"]
-
-    @property
-    def p(self) -> np.ndarray:
-        return self.history["p"]
-
-    @property
-    def u(self) -> np.ndarray:
-        return self.history["u"]
+    eps_a = history_column("eps_a")
+    q = history_column("q")
+    p = history_column("p")
+    u = history_column("u")
 
 
 def _row(sim, axis, h0, v0, l0, p0, d50, rate):

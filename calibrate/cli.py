@@ -11,21 +11,19 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .executor import add_batch_arguments, positive_int
+
 
 def _parser(cmd: str) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=f"liquefy {cmd}", description=__doc__.splitlines()[0])
     ap.add_argument("model", help="MODEL.toml: [model], [free], [sample], [engine], [loading], [diagnose]")
     ap.add_argument("measurements", help="MEASUREMENTS.toml: [material] and [[tests]]")
-    ap.add_argument("--out", required=True, help="output folder (summary.json, report.md, PNGs, cache/)")
-    ap.add_argument("--workers", type=int, default=None, help="local worker processes (default: the cores)")
-    ap.add_argument("--scheduler", default=None, help="Dask scheduler address (then --workers is ignored)")
-    ap.add_argument("--cache", default=None, help="run and sample cache folder (default OUT/cache)")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_batch_arguments(ap, "summary.json, report.md, PNGs")
     if cmd == "calibrate":
         g = ap.add_mutually_exclusive_group(required=True)
         g.add_argument("--add", metavar="EFFECT", help="the effect to add (a registered sub-model name)")
         g.add_argument("--auto", action="store_true", help="diagnose -> add -> fit until adequate or nothing helps")
-        ap.add_argument("--max-effects", type=int, default=3,
+        ap.add_argument("--max-effects", type=positive_int, default=3,
                         help="--auto adds at most this many effects (default 3)")
     return ap
 
@@ -35,9 +33,6 @@ def main(cmd: str, argv) -> int:
     from .measurements import MeasurementError
 
     args = _parser(cmd).parse_args(argv)
-    if args.workers is not None and args.workers < 1:
-        print(f"liquefy {cmd}: --workers = {args.workers} must be >= 1", file=sys.stderr)
-        return 2
     kw = {"workers": args.workers, "scheduler": args.scheduler, "cache": args.cache,
           "progress": not args.no_progress}
     try:
@@ -46,9 +41,6 @@ def main(cmd: str, argv) -> int:
         elif cmd == "diagnose":
             loop.diagnose(args.model, args.measurements, args.out, **kw)
         else:
-            if args.max_effects < 1:
-                print(f"liquefy calibrate: --max-effects = {args.max_effects} must be >= 1", file=sys.stderr)
-                return 2
             loop.calibrate(args.model, args.measurements, args.out, add=args.add, auto=args.auto,
                            max_versions=args.max_effects, **kw)
     except (MeasurementError, ValueError, FileNotFoundError) as exc:

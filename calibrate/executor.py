@@ -26,6 +26,7 @@ programming error, an interrupted worker) still stops the batch and is raised he
 """
 from __future__ import annotations
 
+import argparse
 import concurrent.futures as cf
 import functools
 import hashlib
@@ -42,6 +43,29 @@ import numpy as np
 from tqdm.auto import tqdm
 
 __all__ = ["canonical_json", "job_key", "Job", "Failed", "source_version", "Executor"]
+
+
+def positive_int(s: str) -> int:
+    """argparse type of a count >= 1 (``--workers``, ``--max-effects``)."""
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {s}")
+    return v
+
+
+def add_batch_arguments(ap: argparse.ArgumentParser, outputs: str) -> argparse.ArgumentParser:
+    """The options of a command that runs a cached batch of DEM runs (``liquefy study``, ``compare``,
+    ``diagnose``, ``calibrate``): --out (its help names ``outputs``), --workers, --scheduler, --cache,
+    --no-progress; they map onto :func:`run_jobs`'s arguments."""
+    ap.add_argument("--out", required=True, help=f"output folder ({outputs}, cache/)")
+    ap.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: the cores)")
+    ap.add_argument("--scheduler", default=None, help="Dask scheduler address (then --workers is ignored)")
+    ap.add_argument("--cache", default=None, help="run and sample cache folder (default OUT/cache)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap
 
 
 def _plain(obj):

@@ -146,3 +146,15 @@ def test_on_result_reports_every_job_as_it_comes(tmp_path):
     assert sorted(got) == [(0, 4), (1, 2), (2, 4), (3, 7)]
     assert got[0] == (1, 2)                                 # hits first, before anything is computed
     assert [r["seed"] for r in out] == seeds and ex.hits == 1 and ex.computed == 2
+
+
+@pytest.mark.parametrize("argv", [["study", "s.toml"], ["compare", "m.toml", "x.toml"], ["diagnose", "m.toml", "x.toml"],
+                                  ["calibrate", "m.toml", "x.toml", "--auto"]])
+def test_batch_commands_refuse_a_worker_count_below_one(argv, capsys):
+    """Every command that runs a batch takes the same options (calibrate.executor.add_batch_arguments)."""
+    from liquefy import cli
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*argv, "--out", "o", "--workers", "0"])
+    assert exc.value.code == 2
+    assert "argument --workers: must be >= 1, got 0" in capsys.readouterr().err

@@ -546,39 +546,54 @@ def prepare_from_section(s: TriaxialSample, eng: EngineSection, model: ContactMo
     return sim, info
 
 
+def sample_of_config(sec: dict, dim: int, stress: float, outdir: Path):
+    """The prepared sample of a parsed shear-test config (``[sample]``, ``[engine]``, ``[model]``)
+    at the isotropic ``stress`` [Pa], with ``outdir`` made; returns (sim, sample info)."""
+    import numba
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    if sec["engine"].threads is not None:
+        numba.set_num_threads(sec["engine"].threads)
+    return prepare_from_section(sec["sample"], sec["engine"], ContactModel.from_dict(sec["model"]), dim, stress, outdir)
+
+
+def score_against_lab(sec: dict, res, outdir: Path, drainage: str) -> dict | None:
+    """With ``[compare] lab``: the KFS test of that name scored against ``res`` (``drainage``
+    'drained' or 'undrained'), the error table printed and written to OUTDIR/errors.md; returns
+    {lab name: lab curve}, or None without a lab."""
+    cmp_ = sec.get("compare", CompareSection())
+    if cmp_.lab is None:
+        return None
+    # calibrate sits above src3d: imported here only, for the optional [compare] scoring
+    from calibrate import features
+
+    from . import kfs
+    if drainage == "drained":
+        lab = kfs.read_drained(cmp_.lab)
+        table = features.error_table({lab.name: features.compare_drained(res, lab)})
+    else:
+        lab = kfs.read_undrained(cmp_.lab)
+        table = features.undrained_error_table({lab.name: features.compare_undrained(res, lab)})
+    (outdir / "errors.md").write_text(table)
+    print(table)
+    return {lab.name: lab}
+
+
 def run_triaxial_config(cfg: dict, outdir) -> TriaxialResult:
     """Run the drained triaxial (``kind = "drained_triaxial"``/``"triaxial"``, spheres) or biaxial
     (``"drained_biaxial"``, discs) test a TOML config describes (keys in the module docstring);
     results go to ``outdir``. Returns the :class:`TriaxialResult`."""
-    import numba
-
     kind = cfg.get("test", {}).get("kind", "drained_triaxial")
     spec = SPEC_2D if kind == "drained_biaxial" else SPEC_3D
     dim = 2 if spec is SPEC_2D else 3
     sec = spec.parse(cfg)
-    s, eng, ld = sec["sample"], sec["engine"], sec["loading"]
-    cmp_ = sec.get("compare", CompareSection())
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    if eng.threads is not None:
-        numba.set_num_threads(eng.threads)
-    model = ContactModel.from_dict(sec["model"])
+    ld = sec["loading"]
     sigma3 = ld.sigma3
-    sim, info = prepare_from_section(s, eng, model, dim, sigma3, outdir)
+    outdir = Path(outdir)
+    sim, info = sample_of_config(sec, dim, sigma3, outdir)
     print(f"shearing at sigma3 = {sigma3 / 1e3:g} kPa to eps_a = {100 * ld.max_strain:g} % ...", flush=True)
     res = drained_triaxial(sim, ld, outdir=outdir, meta={"config": cfg, "sample": info})
-    labs = None
-    if cmp_.lab is not None:
-        # calibrate sits above src3d: imported here only, for the optional [compare] scoring
-        from calibrate.features import compare_drained, error_table
-
-        from . import kfs
-        lab = kfs.read_drained(cmp_.lab)
-        labs = {lab.name: lab}
-        metrics = compare_drained(res, lab)
-        table = error_table({lab.name: metrics})
-        (outdir / "errors.md").write_text(table)
-        print(table)
+    labs = score_against_lab(sec, res, outdir, "drained")
     name = "drained triaxial" if dim == 3 else "drained biaxial"
     id_text = f"ID = {info.ID:.2f}" if math.isfinite(info.ID) else f"e0 = {info.e0:.3f}"
     title = sec["test"].title or f"{name}, sigma3 = {sigma3 / 1e3:g} kPa, {id_text}"

@@ -64,11 +64,10 @@ import numpy as np
 
 from liquefy import constant_volume, measure
 from liquefy.driver import Outcome, RunRecord, run_protocol
-from liquefy.laws import ContactModel
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.protocols import ProtocolSpec, register
 
-from .triaxial import ShearTest, TriaxialSample, history_column, prepare_from_section, shear_row
+from .triaxial import ShearTest, TriaxialSample, history_column, sample_of_config, score_against_lab, shear_row
 
 COLUMNS = ("step", "time", "eps_a", "eps_v", "eps_lat", "s_a", "s_lat1", "s_lat2", "q", "p", "u", "u_cell", "ru",
            "eta", "e", "Z", "Zm", "unbalanced", "I", "rate", "volume")
@@ -262,30 +261,14 @@ def plot_undrained(curves: dict, path, labs: dict | None = None, title: str | No
 def run_undrained_config(cfg: dict, outdir) -> UndrainedResult:
     """Run the undrained (constant-volume) triaxial test a TOML config describes (sections in the
     module docstring); results go to ``outdir``. Returns the :class:`UndrainedResult`."""
-    import numba
 
     sec = SPEC.parse(cfg)
-    s, eng, ld = sec["sample"], sec["engine"], sec["loading"]
-    cmp_ = sec.get("compare", CompareSection())
+    ld = sec["loading"]
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    if eng.threads is not None:
-        numba.set_num_threads(eng.threads)
-    model = ContactModel.from_dict(sec["model"])
-    sim, info = prepare_from_section(s, eng, model, 3, ld.p0, outdir)
+    sim, info = sample_of_config(sec, 3, ld.p0, outdir)
     print(f"undrained {ld.direction} from p0 = {ld.p0 / 1e3:g} kPa ...", flush=True)
     res = undrained_triaxial(sim, ld, outdir=outdir, meta={"config": cfg, "sample": info})
-    labs = None
-    if cmp_.lab is not None:
-        # calibrate sits above src3d: imported here only, for the optional [compare] scoring
-        from calibrate.features import compare_undrained, undrained_error_table
-
-        from . import kfs
-        lab = kfs.read_undrained(cmp_.lab)
-        labs = {lab.name: lab}
-        table = undrained_error_table({lab.name: compare_undrained(res, lab)})
-        (outdir / "errors.md").write_text(table)
-        print(table)
+    labs = score_against_lab(sec, res, outdir, "undrained")
     title = sec["test"].title or f"undrained triaxial {ld.direction}, p0 = {ld.p0 / 1e3:g} kPa, ID = {info['ID']:.2f}"
     png = plot_undrained({f"{ld.p0 / 1e3:g} kPa": res}, outdir / "undrained.png", labs=labs, title=title)
     h = res.history

@@ -151,6 +151,35 @@ def test_liquefy_run_with_a_tiny_config(tmp_path):
     assert (tmp_path / "out" / "undrained.png").exists()
 
 
+@pytest.mark.parametrize("kind,lab,stress", [("undrained_triaxial", "TMU12", 'p0 = 50e3\ndirection = "extension"'),
+                                             ("drained_triaxial", "TMD17", "sigma3 = 100e3")])
+def test_a_config_with_a_lab_test_writes_the_error_table(tmp_path, kind, lab, stress):
+    """[compare] lab scores the run against that KFS test (src3d.triaxial.score_against_lab)."""
+    _kfs_or_skip()
+    from liquefy.cli import main
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(textwrap.dedent(f"""
+        [test]
+        kind = "{kind}"
+        [sample]
+        n = 80
+        compaction_friction_deg = 10.0
+        [engine]
+        threads = 1
+        [compare]
+        lab = "{lab}"
+        [loading]
+        max_strain = 0.01
+        record_every = 1e-3
+        snapshot_every = 0.0
+    """) + stress + "\n")
+    assert main(["run", str(cfg), "--out", str(tmp_path / "out")]) == 0
+    table = (tmp_path / "out" / "errors.md").read_text()
+    assert f"| {lab} | NRMSE q(eps_a)" in table
+    assert ("NRMSE stress path" in table) == (kind == "undrained_triaxial")
+    assert ("peak friction angle" in table) == (kind == "drained_triaxial")
+
+
 # ------------------------------------------------------------------------- features
 def _synthetic(sign=1.0, n=2001):
     """p' = p0 - 4e6 s + 1e8 s^2 (minimum at s = 2 %), q = 4e6 s, s = |eps_a| up to 5 %."""

@@ -1,7 +1,7 @@
 """Same features with either time-step rule? A drained triaxial and a cyclic test, seed by seed.
 
 For each seed the whole path (preparation and test) runs twice, once with the rule before
-(``bound``, safety 0.5) and once with YADE's per-axis rule (``per_axis``, safety 0.8, an option;
+(``bound``, safety 0.5) and once with YADE's per-axis rule (``per_axis``, safety 0.8, the default now;
 :meth:`liquefy.simulation.Simulation.estimate_timestep`), via ``Simulation.default_timestep_rule``.
 It prints the features (``calibrate.features.drained_features`` / ``cyclic_features``) of each run,
 then for each feature the mean difference per_axis - bound over the seeds, its standard error,

@@ -19,7 +19,8 @@ Only the tests of ``kfs.TUNING`` may be used to tune anything; Fig. 4's three ar
 
 Caching: limit void ratios (JSON) and prepared samples (.npz, ``liquefy.io.save_state``) are kept
 in ``experiments/out/fig4_cache`` (``--cache``), keyed by N, seed, scale, method, start friction and REFD
-schedule (:func:`liquefy.prepare.preparation_inputs`); a finished triaxial run (OUT/<test>/meta.json with the same settings) is reused,
+schedule (:func:`liquefy.prepare.preparation_inputs`) and time-step rule (named unless "bound", whose
+caches were made before the option); a finished triaxial run (OUT/<test>/meta.json with the same settings) is reused,
 so a re-run only re-plots. ``--force`` re-runs the triaxial tests (samples stay cached).
 
     python experiments/fig4_kfs_triaxial.py --n 1000     # quick version (~2 min on 1 core)
@@ -46,6 +47,7 @@ from liquefy.history import read_history
 from liquefy.laws import ContactModel
 from liquefy.prepare import VoidRatioLimits, compaction_model, limit_void_ratio_curve, preparation_inputs
 from liquefy.sample import prepare_sample
+from liquefy.simulation import Simulation, resolved_timestep_rule, timestep_rule_inputs
 from calibrate.features import compare_drained, error_table
 from src3d import kfs
 from src3d.triaxial import drained_triaxial, plot_triaxial
@@ -54,10 +56,16 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
 
+def rule_tag() -> str:
+    """The time-step rule in force as a cache name's suffix: none for the bound rule (the caches made
+    before the option), "_per_axis" otherwise (:func:`liquefy.simulation.timestep_rule_inputs`)."""
+    return "".join(f"_{v}" for v in timestep_rule_inputs(None).values())
+
+
 def limits_for(pressures, f, model, n, cache_dir):
     """e_min / e_max at every pressure (cached by the settings that determine them)."""
     tag = (f"limits_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}_f{f['friction_min_deg']:g}-"
-           f"{f['friction_max_deg']:g}.json")
+           f"{f['friction_max_deg']:g}{rule_tag()}.json")
     path = cache_dir / tag
     want = [round(p, 3) for p in pressures]
     if path.exists():
@@ -93,6 +101,9 @@ def main(argv=None):
                     help="folder of cached limit void ratios and prepared samples (default experiments/out/fig4_cache)")
     ap.add_argument("--force", action="store_true", help="re-run the triaxial tests even if finished runs exist")
     ap.add_argument("--no-docs", action="store_true", help="do not copy the figure to docs/")
+    ap.add_argument("--rule", choices=("per_axis", "bound"), default=None,
+                    help="time-step rule (default: the config's [engine] timestep_rule, else the code's default; "
+                         "the README's figures were made with bound)")
     args = ap.parse_args(argv)
     with open(args.config, "rb") as fh:
         cfg = tomllib.load(fh)
@@ -101,6 +112,8 @@ def main(argv=None):
          "rate_mode": "true", "record_every": 5e-4, "snapshot_every": 0.05, "n": 8000,
          "tests": list(kfs.FIG4), **cfg.get("fig4", {})}
     eng = cfg.get("engine", {})
+    # one rule for the whole script (samples, limits, tests) and its cache names (rule_tag)
+    Simulation.default_timestep_rule = resolved_timestep_rule(args.rule or eng.get("timestep_rule"))
     numba.set_num_threads(int(eng.get("threads", 1)))
     damping = float(eng.get("damping", 0.2))
     model = ContactModel.from_dict(cfg.get("model", {}))
@@ -131,7 +144,8 @@ def main(argv=None):
         settings = {"n": n, "seed": f["seed"], "scale": f["scale"], "ID0": entry.ID0, "sigma3": s3,
                     "inertial_number": f["inertial_number"], "max_strain": f["max_strain"],
                     "rate_mode": f["rate_mode"], "model": model.to_dict(), "damping": damping,
-                    "friction_start_deg": f["friction_start_deg"], "method": f["method"], **preparation_inputs()}
+                    "friction_start_deg": f["friction_start_deg"], "method": f["method"], **preparation_inputs(),
+                    **timestep_rule_inputs(None)}
         meta_path = tdir / "meta.json"
         done = False
         if meta_path.exists() and not args.force:
@@ -152,7 +166,7 @@ def main(argv=None):
                 3, n, s3, model, log=print, seed=f["seed"], scale=f["scale"], by=f["by"], density=f["density"], damping=damping,
                 method=f["method"], ID0=entry.ID0, limits=lim, friction_start_deg=f["friction_start_deg"],
                 cache=cache / (f"sample_{t}_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}"
-                               f"_f{f['friction_start_deg']:g}{schedule_tag}.npz"))
+                               f"_f{f['friction_start_deg']:g}{schedule_tag}{rule_tag()}.npz"))
             if info.get("loaded_from_cache"):
                 print(f"  sample from cache: {info}")
             res = drained_triaxial(sim, s3, max_strain=f["max_strain"], inertial_number=f["inertial_number"],

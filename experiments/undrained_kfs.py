@@ -59,6 +59,7 @@ from calibrate import dem
 from calibrate.features import compare_drained, compare_undrained, loading_sign, undrained_error_table
 from calibrate.measurements import read_measurements
 from liquefy.laws import ContactModel
+from liquefy.simulation import timestep_rule_inputs
 from src3d import kfs
 
 HERE = Path(__file__).resolve().parent
@@ -135,8 +136,9 @@ def run_cached(runs: Path, tag: str, inputs: dict, fn) -> dict:
 def one_run(model, kind, cond, material, n, seed, engine, loading, sample_dir) -> dict:
     """Prepare (timed) and run (timed) one test on one seed: curves, sample info, wall and CPU clocks."""
     t0, c0 = time.perf_counter(), time.process_time()
+    rule = engine.get("timestep_rule")  # the sample run_test takes: the same rule's
     _, info = dem.prepared_sample(material, kind, cond, n, seed, damping=float(engine.get("damping", 0.2)),
-                                  sample_dir=sample_dir)
+                                  sample_dir=sample_dir, timestep_rule=rule)
     t1, c1 = time.perf_counter(), time.process_time()
     r = dem.run_test(model, kind, cond, material, n, seed, engine, loading, sample_dir)
     t2, c2 = time.perf_counter(), time.process_time()
@@ -145,7 +147,7 @@ def one_run(model, kind, cond, material, n, seed, engine, loading, sample_dir) -
         raise RuntimeError(f"the {kind} test at {cond} (seed {seed}) stopped at |eps_a| = {reached:.4g} before "
                            f"{loading['max_strain']:.4g}")
     lim = dem.limits_path(material, kind, cond, n, seed, damping=float(engine.get("damping", 0.2)),
-                          sample_dir=sample_dir)
+                          sample_dir=sample_dir, timestep_rule=rule)
     limits = json.loads(lim.read_text()) if lim.exists() else {}
     return {"curves": r["curves"], "sample": info, "e_min": limits.get("e_min", math.nan),
             "e_max": limits.get("e_max", math.nan), "prepare_wall_s": t1 - t0, "prepare_cpu_s": c1 - c0,
@@ -238,6 +240,9 @@ def main(argv=None):
     ap.add_argument("--tests", nargs="*", default=None, help="subset of the config's tests")
     ap.add_argument("--out", default=None, help="output folder (default experiments/out/undrained_kfs_n<N>)")
     ap.add_argument("--no-docs", action="store_true", help="do not copy the error table to docs/")
+    ap.add_argument("--rule", choices=("per_axis", "bound"), default=None,
+                    help="time-step rule of every run (default: [engine] timestep_rule of the model's config, else "
+                         "the code's default; the README's figures were made with bound)")
     args = ap.parse_args(argv)
     u, model, engine = load_config(args.config)
     ContactModel.from_dict(model)
@@ -256,6 +261,12 @@ def main(argv=None):
     meas = read_measurements(meas_path)
     material = {"density": float(u["density"]), "gsd": "kfs", "scale": float(u["scale"]), "by": u["by"]}
     engine = {**engine, "threads": int(engine.get("threads", 1))}
+    if args.rule:
+        engine["timestep_rule"] = args.rule
+    # what a run's cache key holds of the engine: the rule that runs, named unless it is "bound" (the
+    # rule of every run cached before the option), never "the default"
+    keyed = {**{k: v for k, v in engine.items() if k != "timestep_rule"},
+             **timestep_rule_inputs(engine.get("timestep_rule"))}
     sample_dir = out / "samples"
     t_start = time.perf_counter()
 
@@ -268,7 +279,7 @@ def main(argv=None):
         loading = {"inertial_number": float(u["inertial_number"]), "max_strain": top * float(u["strain_margin"])}
         for s in seeds_of(t):
             inputs = {"model": model, "cond": dict(spec.conditions), "material": material, "n": n, "seed": s,
-                      "engine": engine, "loading": loading}
+                      "engine": keyed, "loading": loading}
             print(f"{spec.name} seed {s}: p0 = {spec.conditions['p0'] / 1e3:.1f} kPa, {spec.conditions['direction']}, "
                   f"{label(classes[c])}, to |eps_a| = {100 * loading['max_strain']:.2f} % ...", flush=True)
             r = run_cached(out / "runs", f"{spec.name}_s{s}", inputs, lambda: one_run(
@@ -290,7 +301,7 @@ def main(argv=None):
         drained = {"test": name, "seeds": [], "runs": []}
         for s in seeds:
             print(f"drained check {name} seed {s} ...", flush=True)
-            inputs = {"model": model, "cond": cond, "material": material, "n": n, "seed": s, "engine": engine,
+            inputs = {"model": model, "cond": cond, "material": material, "n": n, "seed": s, "engine": keyed,
                       "loading": loading}
             r = run_cached(out / "runs", f"drained_{name}_s{s}", inputs, lambda: one_run(
                 model, "drained_triaxial", cond, material, n, s, engine, loading, sample_dir))
@@ -314,7 +325,7 @@ def main(argv=None):
             loading = {"inertial_number": float(rc["inertial_number"]), "max_strain": top * float(u["strain_margin"])}
             print(f"rate check {name} seed {s} at I = {loading['inertial_number']:g} ...", flush=True)
             inputs = {"model": model, "cond": dict(spec.conditions), "material": material, "n": n, "seed": s,
-                      "engine": engine, "loading": loading}
+                      "engine": keyed, "loading": loading}
             r = run_cached(out / "runs", f"{name}_s{s}_I{loading['inertial_number']:g}", inputs, lambda: one_run(
                 model, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir))
             rate.append({"test": name, "seed": s, "I": loading["inertial_number"], "run": r,
@@ -338,7 +349,7 @@ def main(argv=None):
             loading = {"inertial_number": float(u["inertial_number"]), "max_strain": top * float(u["strain_margin"])}
             print(f"variant ({va['label']}) {name} seed {s} ...", flush=True)
             inputs = {"model": vmodel, "cond": dict(spec.conditions), "material": material, "n": n, "seed": s,
-                      "engine": engine, "loading": loading}
+                      "engine": keyed, "loading": loading}
             r = run_cached(out / "runs", f"{name}_s{s}_variant", inputs, lambda: one_run(
                 vmodel, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir))
             variant["rows"].append({"test": name, "seed": s, "run": r, "base": metrics[t][c][0],

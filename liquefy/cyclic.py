@@ -67,6 +67,7 @@ from .driver import Outcome, Protocol, RunRecord, run_protocol
 from .inertial import inertial_number, inertial_strain_rate, median_diameter
 from .options import CYCLIC_STRAIN, SOIL_STRESS, EngineSection, Options, option
 from .protocols import ProtocolSpec, register
+from .simulation import timestep_rule_inputs
 
 COLUMNS = ("step", "time", "cycle", "direction", "gamma", "eps_h", "eps_v", "s_h", "s_v", "p", "q", "u", "ru",
            "e", "Z", "unbalanced", "area")
@@ -354,7 +355,10 @@ def run_cyclic_config(cfg: dict, outdir) -> CyclicResult:
     outdir = Path(outdir)
     # the prepared sample is cached under a name that depends on everything that shapes it
     shape = {k: v for k, v in asdict(s).items() if k not in ("cache", "e_min", "e_max")}
-    key = hashlib.sha1(json.dumps([shape, model.to_dict(), eng.damping], sort_keys=True,
+    # and the time-step rule, named unless it is the rule of the caches made before it was an option
+    # (their names stay what they were)
+    rule = timestep_rule_inputs(None)
+    key = hashlib.sha1(json.dumps([shape, model.to_dict(), eng.damping] + ([rule] if rule else []), sort_keys=True,
                                   default=str).encode()).hexdigest()[:12]
     cache = Path(s.cache) if s.cache is not None else outdir / f"sample_{key}.npz"
     sim, info = prepare_sample(2, s.n, s.p0, model, seed=s.seed, compaction_friction_deg=s.compaction_friction_deg,

@@ -72,7 +72,7 @@ def load_state(path) -> Simulation:
                          dt=meta["dt"], gravity=meta["gravity"][:dim], skin=meta["skin"],
                          timestep_safety=meta["timestep_safety"], overlap_limit=meta["overlap_limit"],
                          # states saved before the per-axis rule continue with the step rule they had
-                         timestep_rule=meta.get("timestep_rule", "bound"))
+                         timestep_rule=meta.get("timestep_rule", Simulation.LEGACY_TIMESTEP_RULE))
         for k in _SIM:
             if f"sim_{k}" in z.files:
                 setattr(sim, k, np.array(z[f"sim_{k}"]))

@@ -216,6 +216,9 @@ class EngineSection(Options):
     threads: int | None = option(None, type=int, low=1, high=4096, doc="numba threads")
     checkpoint_every_s: float = option(60.0, low=0.0, high=1e9, unit="s",
                                        doc="wall clock between checkpoints of `liquefy run` (0: only at stops)")
+    timestep_rule: str | None = option(None, type=str, choices=("per_axis", "bound"),
+                                       doc="critical time-step rule of every Simulation of the run (None: the default, "
+                                           "per_axis; bound: the rule before, of the figures measured before the switch)")
 
 
 def _model_keys() -> tuple:

@@ -67,8 +67,11 @@ class ProtocolSpec:
     description: str = ""
 
     def run(self, cfg: dict, outdir):
-        """Run a whole TOML config (a dict as :func:`liquefy.config.load` gives) into ``outdir``."""
-        return self.run_config(cfg, outdir)
+        """Run a whole TOML config (a dict as :func:`liquefy.config.load` gives) into ``outdir``,
+        every Simulation of it under ``[engine] timestep_rule`` (absent: the default rule)."""
+        from .simulation import using_timestep_rule
+        with using_timestep_rule((cfg.get("engine") or {}).get("timestep_rule")):
+            return self.run_config(cfg, outdir)
 
     def run_on_sample(self, sim, loading=None, *, outdir=None, progress: bool = False, **overrides):
         """Run the test in-process on the prepared sample ``sim``; ``loading`` is a ``config_class``

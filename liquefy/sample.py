@@ -24,7 +24,7 @@ from .gsd import DEFAULT_SCALE, KFS, SieveCurve, sample_radii
 from .laws import ContactModel
 from .prepare import (VoidRatioLimits, cloud_simulation, compaction_model, compress_to_porosity,
                       isotropic_compression, limit_void_ratio_curve, preparation_inputs)
-from .simulation import Simulation
+from .simulation import Simulation, resolved_timestep_rule
 from .units import SOIL_STRESS, to_unit
 
 #: why ID is unknown, and how to get it (the sample's e_min / e_max)
@@ -86,7 +86,10 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     re-equilibrate at p0 (else only set it: the state is the compacted one). cache: .npz loaded if
     it exists, written otherwise (with a REFD density, beside it ``<cache>.prep.json`` names the
     schedule; a cache made with another schedule, or without that file, i.e. before the secant
-    schedule was the default and so by "factor", is prepared anew and overwritten). progress: passed to the compressions (a tqdm bar); log: a
+    schedule was the default and so by "factor", is prepared anew and overwritten; so is a cache
+    prepared under another time-step rule than the one in force, :func:`liquefy.simulation.resolved_timestep_rule`,
+    a state saved before the rule was an option counting as made under "bound"; a ``limits_cache``
+    likewise names its rule, ``extra["timestep_rule"]``, and is recomputed under another). progress: passed to the compressions (a tqdm bar); log: a
     callable for one-line messages (None: silent).
 
     Returns (sim, info), info a :class:`SampleInfo` (also ``sim.prepared``): e0, porosity, ID
@@ -104,8 +107,13 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     if ID0 is not None and limits is None:
         if limits_cache is not None and Path(limits_cache).exists():
             limits = VoidRatioLimits.load(limits_cache)
+            # limits saved before the rule was an option name none: they were found with the legacy rule
+            made_under = limits.extra.get("timestep_rule", Simulation.LEGACY_TIMESTEP_RULE)
             if abs(limits.pressure / p0 - 1.0) > 1e-6 or limits.n != n:
                 say(f"limits in {limits_cache} are for {limits.n} particles at {limits.pressure:g} Pa: recomputing")
+                limits = None
+            elif made_under != resolved_timestep_rule():
+                say(f"limits in {limits_cache} were found under the {made_under!r} time-step rule: recomputing")
                 limits = None
         if limits is None:
             say(f"e_min / e_max of {n} particles at {p0 / 1e3:g} kPa (friction {friction_min_deg:g} and "
@@ -116,6 +124,7 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                                             friction_min_deg=friction_min_deg, friction_max_deg=friction_max_deg,
                                             method=method, damping=damping, density=density)[0]
             limits.extra["wallclock_s"] = time.perf_counter() - t
+            limits.extra["timestep_rule"] = resolved_timestep_rule()
             if limits_cache is not None:
                 limits.save(limits_cache)
             say(f"  e_min = {limits.e_min:.4f}, e_max = {limits.e_max:.4f} ({time.perf_counter() - t:.0f} s)")
@@ -128,6 +137,13 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
         made_by = json.loads(record.read_text()).get("refd_schedule") if record.exists() else "factor"
         if made_by != schedule:
             say(f"the sample in {cache} was made with the {made_by!r} REFD schedule, not {schedule!r}: preparing anew")
+            cache.unlink()
+    rule = resolved_timestep_rule()
+    if cache is not None and cache.exists():
+        made_under = _load_cache(cache).timestep_rule  # a state saved before the option: the legacy rule
+        if made_under != rule:
+            say(f"the sample in {cache} was prepared under the {made_under!r} time-step rule, not {rule!r}: "
+                "preparing anew")
             cache.unlink()
     if cache is not None and cache.exists():
         sim = _load_cache(cache)
@@ -159,8 +175,13 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
         say(f"compressing {n} particles to {p0 / 1e3:g} kPa at friction {start:g} deg ...")
         res = isotropic_compression(sim, p0, method=method, limits=limits, progress=progress)
     if not res.converged:
-        if (ID0 is not None or porosity is not None) and res.porosity > res.target_porosity:
-            asked = f"ID0 = {ID0:g}, " if ID0 is not None else ""
+        asked = f"ID0 = {ID0:g}, " if ID0 is not None else ""
+        if refd and res.porosity < res.target_porosity and res.friction_deg == start:
+            raise RuntimeError(f"sample preparation: the compression at the start friction {start:g} deg already "
+                               f"gives porosity {res.porosity:.4f}, denser than asked for ({asked}porosity "
+                               f"{res.target_porosity:.4f}) at p0 = {p0 / 1e3:g} kPa; start from a higher "
+                               f"friction_start_deg (the e_max friction, {friction_max_deg:g} deg, reaches any ID0)")
+        if refd and res.porosity > res.target_porosity:
             raise RuntimeError(f"sample preparation did not reach the porosity asked for ({asked}porosity "
                                f"{res.target_porosity:.4f}) at p0 = {p0 / 1e3:g} kPa: with the friction lowered to "
                                f"{res.friction_deg:.3g} deg it stayed at {res.porosity:.4f}; ask for a looser sample "

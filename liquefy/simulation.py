@@ -36,17 +36,19 @@ class Simulation:
     skin: Verlet skin [m] (None: 0.2 x mean radius); overlap_limit: largest allowed
     overlap / min(R1, R2) before the run is declared blown up.
     timestep_rule: None (the rule of :func:`using_timestep_rule` if one is in force in this thread,
-    else the class's ``default_timestep_rule``, "bound"), "per_axis" (YADE's
+    else the class's ``default_timestep_rule``, "per_axis"), "per_axis" (the default, YADE's
     GlobalStiffnessTimeStepper: per-particle, per-axis diagonal stiffness, default safety 0.8) or
-    "bound" (the default: the scalar sum of the normal stiffnesses on every axis, default
-    safety 0.5; about 2.4x smaller steps); see :meth:`estimate_timestep`;
+    "bound" (the rule before, and of every result cached before the option: the scalar sum of the
+    normal stiffnesses on every axis, default safety 0.5; about 2.4x smaller steps); see
+    :meth:`estimate_timestep`;
     timestep_safety: fraction of the critical step taken (None: the rule's default).
     """
 
     #: default safety factor of each time-step rule (YADE's timestepSafetyCoefficient is 0.8)
     TIMESTEP_SAFETY = {"per_axis": 0.8, "bound": 0.5}
-    #: the rule of a Simulation made without ``timestep_rule`` (set it on the class to switch a whole run)
-    default_timestep_rule = "bound"
+    #: the rule of a Simulation made without ``timestep_rule`` (set it on the class to switch a whole
+    #: run); README "time step" says why it is safe
+    default_timestep_rule = "per_axis"
     #: the rule of every state and cached result made before the rule was an option
     LEGACY_TIMESTEP_RULE = "bound"
 
@@ -225,12 +227,12 @@ class Simulation:
         dt = safety sqrt(2) min over free particles of sqrt(m / max_a K_a) and sqrt(I / K_rot,a),
         the eigen-period of each particle on its own contact springs, with its neighbours held.
 
-        ``per_axis`` (an option, safety 0.8 as YADE; README "time step"): ``computeStiffnesses``' diagonal
+        ``per_axis`` (the default, safety 0.8 as YADE; README "time step"): ``computeStiffnesses``' diagonal
         stiffness per axis a, summed over the particle's contacts of normal n:
             K_a = sum kn n_a^2 + kt (1 - n_a^2),
             K_rot,a = sum kt r^2 (1 - n_a^2) + k_roll + k_twist
         (the rolling and twisting springs counted on every axis, a bound YADE leaves out).
-        ``bound`` (default, safety 0.5): every axis gets the whole sum of kn (and of
+        ``bound`` (the rule before, safety 0.5): every axis gets the whole sum of kn (and of
         kt r^2 + k_roll + k_twist); about 2.4x smaller than ``per_axis`` in a packing.
         The stiffnesses are the effects' own (``stiffness`` of the normal, tangential, rolling
         and twisting modules, by the registry). Either rule takes, particle by particle, at least
@@ -352,9 +354,11 @@ def using_timestep_rule(rule: str | None):
         _RULE.reset(token)
 
 
-def timestep_rule_inputs(rule: str) -> dict:
-    """The time-step rule as a cache key's inputs: {} for the rule every result cached before the
-    rule was an option was made with (``LEGACY_TIMESTEP_RULE``, so those results stay found, and
-    only for that rule), {"timestep_rule": rule} otherwise."""
+def timestep_rule_inputs(rule: str | None) -> dict:
+    """The time-step rule as a cache key's inputs. rule: a rule name or None (the rule in force,
+    :func:`resolved_timestep_rule`; the key then names the rule that will run, never "the default").
+    {} for the rule every result cached before the rule was an option was made with
+    (``LEGACY_TIMESTEP_RULE``, "bound", so those results stay found, and only when that rule is
+    asked for), {"timestep_rule": rule} for any other (the default, "per_axis", included)."""
     rule = resolved_timestep_rule(rule)
     return {} if rule == Simulation.LEGACY_TIMESTEP_RULE else {"timestep_rule": rule}

@@ -147,7 +147,8 @@ def run_study(path, out, *, workers: int | None = None, scheduler=None, cache=No
         base_rows.append(row)
     _write_csv(out / "design.csv", base_rows)
     base_model = ContactModel.from_dict(check_model_table(st.base.get("model"))).to_dict()
-    rule = resolved_timestep_rule()   # one rule for the whole study: samples and runs
+    # one rule for the whole study, samples and runs: the base config's [engine] timestep_rule, else the default
+    rule = resolved_timestep_rule((st.base.get("engine") or {}).get("timestep_rule"))
     plans = [runs.sample_plan(st.kind, cfg, base_model, rule) for cfg in cfgs]
     uniq = {}
     for p in plans:

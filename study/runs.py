@@ -19,8 +19,8 @@ and runs the test in-process (:meth:`liquefy.protocols.ProtocolSpec.run_on_sampl
 that make their own sample from a cloud (``isotropic_compression``, ``limit_void_ratios``) run on a
 fresh cloud of the run's seed with the run's law: there the compaction is the test.
 
-**Time step.** Samples and runs are made under one rule (:class:`liquefy.Simulation`, the default
-rule when the study is planned); the plan and every run's cache key name it unless it is the rule
+**Time step.** Samples and runs are made under one rule (:class:`liquefy.Simulation`: the base
+config's ``[engine] timestep_rule``, else the default rule when the study is planned); the plan and every run's cache key name it unless it is the rule
 every cache made before the option was made with (:func:`liquefy.simulation.timestep_rule_inputs`),
 so an old cache is reused only when that rule is asked for; a drained run's key also names its lateral
 servo (:func:`calibrate.dem.servo_inputs`), whose feed-forward is newer than any old cache.

@@ -2,7 +2,8 @@
 
 A result cached before the rule was an option was made with the bound rule and keyed without a rule:
 a key names the rule unless it is that one, so an old cache is found when, and only when, the bound
-rule (the default) is asked for, and a run under the per-axis rule never reuses it. A drained test's
+rule is asked for, and a run under the per-axis rule (the default) never reuses it: a key made
+without a rule names the rule in force, never "the default". A drained test's
 key also names its lateral servo, whose feed-forward changed its results at either rule: no drained
 result cached before is reused.
 """
@@ -13,6 +14,9 @@ import pytest
 from calibrate import dem
 from calibrate.executor import job_key
 from calibrate.loop import Loop
+from liquefy import ContactModel, io
+from liquefy.sample import prepare_sample
+from liquefy.simulation import Simulation, using_timestep_rule
 from calibrate.measurements import Material, MeasurementError
 from study import runs
 
@@ -22,9 +26,13 @@ CONDITIONS = {"sigma3": 1e5, "compaction_friction_deg": 10.0}
 def test_sample_keys_name_the_rule_unless_it_is_the_old_one():
     default = dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2)
     per_axis = dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2, "per_axis")
+    bound = dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2, "bound")
+    assert Simulation.default_timestep_rule == "per_axis" and default == per_axis
     assert per_axis["timestep_rule"] == "per_axis"
-    assert "timestep_rule" not in default   # the bound rule, the default
-    assert {k: v for k, v in per_axis.items() if k != "timestep_rule"} == default
+    assert "timestep_rule" not in bound   # the rule of every sample cached before the option
+    assert {k: v for k, v in per_axis.items() if k != "timestep_rule"} == bound
+    with using_timestep_rule("bound"):   # a key made without a rule names the rule in force
+        assert dem.sample_inputs({}, "drained_biaxial", CONDITIONS, 100, 1, 0.2) == bound
     cfg = {"test": {"kind": "drained_biaxial"}, "sample": {"n": 60}, "loading": {"sigma3": 1e5}}
     assert runs.sample_plan("drained_biaxial", cfg, {}, "per_axis")["timestep_rule"] == "per_axis"
     plan = runs.sample_plan("drained_biaxial", cfg, {}, "bound")
@@ -58,7 +66,9 @@ def test_a_loop_run_is_keyed_by_its_rule_and_runs_under_it(kind, conditions):
     before = _key_before(lp, model, engine)
     new, = _loop({**engine, "timestep_rule": "per_axis"}, kind, conditions).jobs(model, lp.measurements.tests)
     assert new.kwargs["engine"]["timestep_rule"] == "per_axis" and new.key != before
-    old, = lp.jobs(model, lp.measurements.tests)   # the default rule
+    default, = lp.jobs(model, lp.measurements.tests)   # the default rule, per_axis: keyed by its name
+    assert default.kwargs["engine"]["timestep_rule"] == "per_axis" and default.key == new.key
+    old, = _loop({**engine, "timestep_rule": "bound"}, kind, conditions).jobs(model, lp.measurements.tests)
     assert old.kwargs["engine"]["timestep_rule"] == "bound"
     # an old cache serves the bound rule, except a drained test's, whose servo is new
     assert (old.key == before) == (kind == "cyclic_biaxial")
@@ -72,3 +82,33 @@ def test_the_loop_reads_the_rule_from_model_toml(tmp_path):
     p.write_text('[model]\nnormal = "linear"\n[engine]\ntimestep_rule = "small"\n')
     with pytest.raises(MeasurementError, match="timestep_rule.*small"):
         read_model(p)
+
+
+def test_a_sample_cache_is_served_only_under_the_rule_it_was_prepared_under(tmp_path):
+    """prepare_sample's own cache (a .npz the caller names) and its limits cache record their rule
+    (the state's timestep_rule; VoidRatioLimits.extra): under another rule they are made anew."""
+    kw = dict(seed=1, cache=tmp_path / "s.npz", limits_cache=tmp_path / "lim.json", ID0=0.5, friction_start_deg=60.0, settle=False)
+    model = ContactModel(params={"friction_deg": 30.0})
+    with using_timestep_rule("bound"):
+        _, info = prepare_sample(2, 60, 1e5, model, **kw)
+    assert not info.loaded_from_cache and io.load_state(kw["cache"]).timestep_rule == "bound"
+    msgs = []
+    _, info = prepare_sample(2, 60, 1e5, model, log=msgs.append, **kw)   # the default rule, per_axis
+    assert not info.loaded_from_cache and io.load_state(kw["cache"]).timestep_rule == "per_axis"
+    assert any("'bound' time-step rule" in m for m in msgs if m.startswith("limits")), msgs
+    assert any("'bound' time-step rule" in m for m in msgs if m.startswith("the sample")), msgs
+    _, info = prepare_sample(2, 60, 1e5, model, **kw)
+    assert info.loaded_from_cache
+
+
+def test_a_run_config_takes_its_engine_rule(tmp_path):
+    """`liquefy run` / `liquefy study` configs name the rule in [engine] timestep_rule (absent: the default)."""
+    from liquefy import config
+    cfg = {"test": {"kind": "isotropic_compression"}, "sample": {"dim": 2, "n": 40, "seed": 1},
+           "engine": {"timestep_rule": "bound", "threads": 1}, "loading": {"target": 1e5}}
+    config.run(cfg, tmp_path / "bound")
+    assert io.load_state(tmp_path / "bound" / "final_state.npz").timestep_rule == "bound"
+    config.run({**cfg, "engine": {"threads": 1}}, tmp_path / "default")
+    assert io.load_state(tmp_path / "default" / "final_state.npz").timestep_rule == "per_axis"
+    with pytest.raises(ValueError, match="timestep_rule.*small"):
+        config.run({**cfg, "engine": {"timestep_rule": "small"}}, tmp_path / "bad")

@@ -271,15 +271,20 @@ def test_loop_job_and_features_of_an_extension_test(tmp_path):
 
 
 def test_a_loose_relative_density_is_prepared_from_the_e_max_friction(tmp_path):
-    # ID0 = 0.1 lies above the porosity of the 30 deg compaction of these spheres (ID ~ 0.25): REFD
-    # starts again from 60 deg
+    # ID0 = 0.1 lies above the porosity of the 30 deg compaction of this cloud (seed 1: ID 0.27 at the
+    # bound step, 0.15 at the per-axis one), so REFD from 30 deg cannot reach it: it starts again from 60 deg
     material = {"gsd": "kfs", "scale": 10.0, "density": 2660.0}
     path, info = dem.prepared_sample(material, "undrained_triaxial", {"p0": 2e5, "ID0": 0.1}, 300, 1,
                                      sample_dir=tmp_path)
-    assert path.exists() and info["compaction_friction_deg"] > 30.0
-    # looser than the 30 deg compaction of the same cloud (REFD overshoots a little at 300 spheres)
     _, at30 = dem.prepared_sample(material, "undrained_triaxial", {"p0": 2e5, "compaction_friction_deg": 30.0},
                                   300, 1, sample_dir=tmp_path)
     limits = json.loads(dem.limits_path(material, "undrained_triaxial", {"p0": 2e5}, 300, 1,
                                         sample_dir=tmp_path).read_text())
-    assert info["ID"] < (limits["e_max"] - at30["e0"]) / (limits["e_max"] - limits["e_min"])
+    assert (limits["e_max"] - at30["e0"]) / (limits["e_max"] - limits["e_min"]) > 0.1 + 0.01  # the premise
+    assert path.exists() and info["compaction_friction_deg"] > 30.0
+    # where REFD stops (tests/test_prepare.py): within ID_tol (0.01) of ID0 on the loose side, or past
+    # it by a collapse. Seeds 1-8 of these 300 spheres, each rule: REFD to 0.1 ended at ID 0.09-0.18
+    # (bound step) and 0.10-0.19 (per-axis step), and the 30 deg compaction itself scatters from ID
+    # -0.18 to 0.52 at this size, so it is no yardstick for the loose sample
+    # (python benchmarks/refd_overshoot.py --loose --seeds 1 2 3 4 5 6 7 8 --rule bound / per_axis).
+    assert 0.1 - 0.011 <= info["ID"] <= 0.1 + 0.15, info

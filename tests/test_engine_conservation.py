@@ -228,22 +228,23 @@ def test_energy_conserved_at_the_estimated_time_step(dim, rule):
     assert np.abs(np.array(es) / e0 - 1.0).max() < 0.05
 
 
-def test_the_default_time_step_rule_and_the_per_axis_option():
-    """The bound rule at safety 0.5 is what every protocol gets unless it asks for another (README
-    "time step": why YADE's per-axis rule is not the default yet); the per-axis rule at safety 0.8
-    is taken by a Simulation made in a ``using_timestep_rule`` block (this thread only)."""
+def test_the_default_time_step_rule_and_the_bound_option():
+    """The per-axis rule at safety 0.8 is what every protocol gets unless it asks for another (README
+    "time step": why it is safe); the bound rule at safety 0.5, the rule before, is taken by a
+    Simulation made in a ``using_timestep_rule`` block (this thread only)."""
     from liquefy.simulation import timestep_rule_inputs, using_timestep_rule
 
     sim = lattice(2, ContactModel(), speed=0.0)
-    assert Simulation.default_timestep_rule == "bound"
-    assert (sim.timestep_rule, sim.timestep_safety) == ("bound", 0.5)
-    with using_timestep_rule("per_axis"):
+    assert Simulation.default_timestep_rule == "per_axis"
+    assert (sim.timestep_rule, sim.timestep_safety) == ("per_axis", 0.8)
+    with using_timestep_rule("bound"):
         inner = lattice(2, ContactModel(), speed=0.0)
-        assert (inner.timestep_rule, inner.timestep_safety) == ("per_axis", 0.8)
-    assert lattice(2, ContactModel(), speed=0.0).timestep_rule == "bound"
+        assert (inner.timestep_rule, inner.timestep_safety) == ("bound", 0.5)
+        assert timestep_rule_inputs(None) == {}   # the rule in force, not "the default"
+    assert lattice(2, ContactModel(), speed=0.0).timestep_rule == "per_axis"
     # a cache key names the rule unless it is the one every cache made before the option was made with
     assert timestep_rule_inputs("bound") == {}
-    assert timestep_rule_inputs("per_axis") == {"timestep_rule": "per_axis"}
+    assert timestep_rule_inputs("per_axis") == timestep_rule_inputs(None) == {"timestep_rule": "per_axis"}
     with pytest.raises(ValueError, match="timestep_rule"):
         timestep_rule_inputs("yade")
     sim.run(1)  # on the lattice's own contacts

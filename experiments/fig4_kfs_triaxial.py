@@ -25,8 +25,8 @@ Only the tests of ``kfs.TUNING`` may be used to tune anything; Fig. 4's three ar
 
 Processes: with ``--workers 2`` (the default) the e_min and the e_max sample are compressed in two
 processes, then the three tests (sample and triaxial) in the same two (the third waits for a free
-one); one thread each (``[engine] threads``). ``[engine] timestep_rule`` sets the time-step rule of
-every stage (the config: ``per_axis``).
+one); one thread each (``[engine] threads``). ``--rule`` (else ``[engine] timestep_rule``, the
+config's ``per_axis``) sets the time-step rule of every stage.
 
 Caching: limit void ratios (JSON) and prepared samples (.npz, ``liquefy.io.save_state``) are kept
 in ``experiments/out/fig4_cache`` (``--cache``), keyed by N, seed, scale, method, start friction, REFD
@@ -203,6 +203,8 @@ def main(argv=None):
                     help="folder of cached limit void ratios and prepared samples (default experiments/out/fig4_cache)")
     ap.add_argument("--force", action="store_true", help="re-run the triaxial tests even if finished runs exist")
     ap.add_argument("--no-docs", action="store_true", help="do not copy the figure to docs/")
+    ap.add_argument("--rule", choices=("per_axis", "bound"), default=None,
+                    help="time-step rule (default: the config's [engine] timestep_rule, else the code's default)")
     ap.add_argument("--workers", type=int, default=2,
                     help="processes that prepare and shear the tests side by side (one thread each; default 2)")
     args = ap.parse_args(argv)
@@ -231,7 +233,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     prog = kfs.test_programme()
     sig3 = {t: prog[t].sigma3_0 for t in tests}
-    rule = resolved_timestep_rule(eng.get("timestep_rule"))
+    rule = resolved_timestep_rule(args.rule or eng.get("timestep_rule"))
     workers = max(1, args.workers)
     # spawned, not forked: a fork of a process that has run numba kernels may inherit their threads
     pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) if workers > 1 else None

@@ -67,8 +67,11 @@ class ProtocolSpec:
     description: str = ""
 
     def run(self, cfg: dict, outdir):
-        """Run a whole TOML config (a dict as :func:`liquefy.config.load` gives) into ``outdir``."""
-        return self.run_config(cfg, outdir)
+        """Run a whole TOML config (a dict as :func:`liquefy.config.load` gives) into ``outdir``,
+        every Simulation of it under ``[engine] timestep_rule`` (absent: the default rule)."""
+        from .simulation import using_timestep_rule
+        with using_timestep_rule((cfg.get("engine") or {}).get("timestep_rule")):
+            return self.run_config(cfg, outdir)
 
     def run_on_sample(self, sim, loading=None, *, outdir=None, progress: bool = False, **overrides):
         """Run the test in-process on the prepared sample ``sim``; ``loading`` is a ``config_class``
@@ -77,8 +80,9 @@ class ProtocolSpec:
         return self.run_sample(sim, self.loading(loading, **overrides), outdir=outdir, progress=progress)
 
     def history(self, sim, loading=None, **overrides) -> dict:
-        """:meth:`run_on_sample` without output or progress bar; returns {column: (K,) array}."""
-        return self.run_on_sample(sim, loading, **overrides).history
+        """:meth:`run_on_sample` without output or progress bar; returns {column: (K,) array} of a
+        test that ran to its end (a Ctrl-C'd one raises, see :func:`raise_if_interrupted`)."""
+        return raise_if_interrupted(self.run_on_sample(sim, loading, **overrides)).history
 
     def loading(self, loading=None, **overrides):
         """A ``config_class`` instance from an instance, a dict or None, with ``overrides``."""
@@ -108,6 +112,18 @@ class ProtocolSpec:
         for name, cls in self.sections.items():
             parsed[name] = cls.from_section(cfg.get(name), check_plausible=not test.allow_implausible)
         return parsed
+
+
+def raise_if_interrupted(result):
+    """``result``, unless its test was stopped by Ctrl-C / SIGTERM, which raises KeyboardInterrupt.
+
+    The driver ends an interrupted test cleanly and returns its partial history, which is right for
+    a user at a terminal but wrong for a caller that caches results by their inputs (the calibration
+    loop, a study): a partial curve would be stored as the finished test.
+    """
+    if getattr(result, "stopped_because", None) == "interrupted":
+        raise KeyboardInterrupt("the test was interrupted (Ctrl-C or SIGTERM): its partial result is not kept")
+    return result
 
 
 def check_sections(cfg: dict, allowed: dict) -> None:

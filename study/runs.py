@@ -19,8 +19,8 @@ and runs the test in-process (:meth:`liquefy.protocols.ProtocolSpec.run_on_sampl
 that make their own sample from a cloud (``isotropic_compression``, ``limit_void_ratios``) run on a
 fresh cloud of the run's seed with the run's law: there the compaction is the test.
 
-**Time step.** Samples and runs are made under one rule (:class:`liquefy.Simulation`, the default
-rule when the study is planned); the plan and every run's cache key name it unless it is the rule
+**Time step.** Samples and runs are made under one rule (:class:`liquefy.Simulation`: the base
+config's ``[engine] timestep_rule``, else the default rule when the study is planned); the plan and every run's cache key name it unless it is the rule
 every cache made before the option was made with (:func:`liquefy.simulation.timestep_rule_inputs`),
 so an old cache is reused only when that rule is asked for; a drained run's key also names its lateral
 servo (:func:`calibrate.dem.servo_inputs`), whose feed-forward is newer than any old cache.
@@ -223,7 +223,7 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     loading = sec["loading"]
     if kind == "limit_void_ratios" and loading.seed is None:
         loading = loading.replace(seed=sec["sample"].seed)  # the two clouds of the run's seed
-    result = spec.run_on_sample(sim, loading)
+    result = protocols.raise_if_interrupted(spec.run_on_sample(sim, loading))
     feats, curves = features(kind, sec, result, e0)
     return {"features": feats, "curves": curves, "sample": info,
             "stopped_because": str(getattr(result, "stopped_because", "")),

@@ -151,6 +151,35 @@ def test_liquefy_run_with_a_tiny_config(tmp_path):
     assert (tmp_path / "out" / "undrained.png").exists()
 
 
+@pytest.mark.parametrize("kind,lab,stress", [("undrained_triaxial", "TMU12", 'p0 = 50e3\ndirection = "extension"'),
+                                             ("drained_triaxial", "TMD17", "sigma3 = 100e3")])
+def test_a_config_with_a_lab_test_writes_the_error_table(tmp_path, kind, lab, stress):
+    """[compare] lab scores the run against that KFS test (src3d.triaxial.score_against_lab)."""
+    _kfs_or_skip()
+    from liquefy.cli import main
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(textwrap.dedent(f"""
+        [test]
+        kind = "{kind}"
+        [sample]
+        n = 80
+        compaction_friction_deg = 10.0
+        [engine]
+        threads = 1
+        [compare]
+        lab = "{lab}"
+        [loading]
+        max_strain = 0.01
+        record_every = 1e-3
+        snapshot_every = 0.0
+    """) + stress + "\n")
+    assert main(["run", str(cfg), "--out", str(tmp_path / "out")]) == 0
+    table = (tmp_path / "out" / "errors.md").read_text()
+    assert f"| {lab} | NRMSE q(eps_a)" in table
+    assert ("NRMSE stress path" in table) == (kind == "undrained_triaxial")
+    assert ("peak friction angle" in table) == (kind == "drained_triaxial")
+
+
 # ------------------------------------------------------------------------- features
 def _synthetic(sign=1.0, n=2001):
     """p' = p0 - 4e6 s + 1e8 s^2 (minimum at s = 2 %), q = 4e6 s, s = |eps_a| up to 5 %."""
@@ -271,15 +300,20 @@ def test_loop_job_and_features_of_an_extension_test(tmp_path):
 
 
 def test_a_loose_relative_density_is_prepared_from_the_e_max_friction(tmp_path):
-    # ID0 = 0.1 lies above the porosity of the 30 deg compaction of these spheres (ID ~ 0.25): REFD
-    # starts again from 60 deg
+    # ID0 = 0.1 lies above the porosity of the 30 deg compaction of this cloud (seed 1: ID 0.27 at the
+    # bound step, 0.15 at the per-axis one), so REFD from 30 deg cannot reach it: it starts again from 60 deg
     material = {"gsd": "kfs", "scale": 10.0, "density": 2660.0}
     path, info = dem.prepared_sample(material, "undrained_triaxial", {"p0": 2e5, "ID0": 0.1}, 300, 1,
                                      sample_dir=tmp_path)
-    assert path.exists() and info["compaction_friction_deg"] > 30.0
-    # looser than the 30 deg compaction of the same cloud (REFD overshoots a little at 300 spheres)
     _, at30 = dem.prepared_sample(material, "undrained_triaxial", {"p0": 2e5, "compaction_friction_deg": 30.0},
                                   300, 1, sample_dir=tmp_path)
     limits = json.loads(dem.limits_path(material, "undrained_triaxial", {"p0": 2e5}, 300, 1,
                                         sample_dir=tmp_path).read_text())
-    assert info["ID"] < (limits["e_max"] - at30["e0"]) / (limits["e_max"] - limits["e_min"])
+    assert (limits["e_max"] - at30["e0"]) / (limits["e_max"] - limits["e_min"]) > 0.1 + 0.01  # the premise
+    assert path.exists() and info["compaction_friction_deg"] > 30.0
+    # where REFD stops (tests/test_prepare.py): within ID_tol (0.01) of ID0 on the loose side, or past
+    # it by a collapse. Seeds 1-8 of these 300 spheres, each rule: REFD to 0.1 ended at ID 0.09-0.18
+    # (bound step) and 0.10-0.19 (per-axis step), and the 30 deg compaction itself scatters from ID
+    # -0.18 to 0.52 at this size, so it is no yardstick for the loose sample
+    # (python benchmarks/refd_overshoot.py --loose --seeds 1 2 3 4 5 6 7 8 --rule bound / per_axis).
+    assert 0.1 - 0.011 <= info["ID"] <= 0.1 + 0.15, info

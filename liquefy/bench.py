@@ -33,7 +33,7 @@ from . import io, measure
 from .laws import ContactModel
 from .packing import random_cloud
 from .prepare import isotropic_compression
-from .simulation import Simulation
+from .simulation import Simulation, timestep_rule_inputs
 from .state import Particles
 from .walls import Walls
 
@@ -59,8 +59,12 @@ def _load_cached(path: Path, log=None):
 def dense_packing(dim: int, n: int, seed: int = 1, log=None) -> Simulation:
     """The benchmark packing (cached): dim, n particles at 100 kPa, 30 deg friction, damping 0.2.
 
-    The simulation carries ``bench_prep`` (dict: how it was made, compaction steps and seconds)."""
-    path = cache_dir() / f"packing_v{CACHE_VERSION}_{dim}d_{n}_{seed}.npz"
+    The simulation carries ``bench_prep`` (dict: how it was made, compaction steps and seconds).
+    The packing is made, and stepped, with the time-step rule in force; its cache name names the rule
+    unless it is "bound" (:func:`liquefy.simulation.timestep_rule_inputs`), so a warm cache and a
+    fresh machine bench the same step."""
+    rule = timestep_rule_inputs(None).get("timestep_rule")
+    path = cache_dir() / f"packing_v{CACHE_VERSION}_{dim}d_{n}_{seed}{'_' + rule if rule else ''}.npz"
     sim = _load_cached(path, log)
     if sim is not None:
         meta = path.with_suffix(".json")

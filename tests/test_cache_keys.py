@@ -112,3 +112,20 @@ def test_a_run_config_takes_its_engine_rule(tmp_path):
     assert io.load_state(tmp_path / "default" / "final_state.npz").timestep_rule == "per_axis"
     with pytest.raises(ValueError, match="timestep_rule.*small"):
         config.run({**cfg, "engine": {"timestep_rule": "small"}}, tmp_path / "bad")
+
+
+def test_the_bench_packing_is_cached_per_rule(tmp_path, monkeypatch):
+    """`liquefy bench` builds and steps its packing under the rule in force; a packing cached under
+    another rule is not reused (a warm cache and a fresh machine bench the same step)."""
+    from liquefy import bench
+
+    monkeypatch.setenv("LIQUEFY_CACHE", str(tmp_path))
+    sims = {}
+    for rule in ("per_axis", "bound"):
+        with using_timestep_rule(rule):
+            sims[rule] = bench.dense_packing(2, 60, 1)
+            assert sims[rule].timestep_rule == rule
+            assert bench.dense_packing(2, 60, 1).dt == sims[rule].dt  # the second call loads the cache
+    assert sorted(p.name for p in tmp_path.glob("*.npz")) == [
+        f"packing_v{bench.CACHE_VERSION}_2d_60_1.npz", f"packing_v{bench.CACHE_VERSION}_2d_60_1_per_axis.npz"]
+    assert sims["per_axis"].dt > 1.5 * sims["bound"].dt

@@ -31,17 +31,24 @@ def kernels():
     return _kernels()
 
 
-def _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf, tbuf, touch, slide, fnk,
-           ovi, kvi):
+def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf, tbuf, touch, slide, fnk,
+           record, near, apart, ovc, kvc):
     """Contact forces and torques of every pair, summed per particle into fbuf, tbuf (C, N, 3).
 
     The particles are cut into C = fbuf.shape[0] ranges, one per thread, and chunk c adds the
     forces of its pairs (on i and on j) into its own buffer c, so no two threads write to the same
-    memory; the caller sums the C buffers (with C = 1 the buffer is the force array itself). Pairs
-    are sorted by i, so the force and torque of i are summed in registers over its segment and
-    written once. Written as a prange also for C = 1: numba's parallel pass compiles the loop body
-    with no-alias array access, which makes it ~2.8x faster than the same plain loop.
-    ovi, kvi: (N,) scratch for the largest overlap ratio per particle and its pair.
+    memory; the caller sums the C buffers (with C = 1 the buffer is the force array itself).
+    Written as a prange also for C = 1: numba's parallel pass compiles the loop body with no-alias
+    array access, which makes it ~2.8x faster than the same plain loop.
+
+    Each chunk first sorts its pairs, without a branch, into those whose grains touch (or that a
+    bond holds) and the others, then runs the contact law over each group. In a packing about a
+    third of the neighbour pairs are apart, in no order, so a test inside the force loop is
+    mispredicted every few pairs and stalls the pipeline; within a group it is always taken the
+    same way. The pairs of a group run in the list's order, so the sums are deterministic.
+    near, apart: (M,) int32 scratch for the two groups (each chunk uses its own pair range).
+    touch, slide, fnk (M,) are written only when ``record`` (the last step of a call: no one reads
+    them in between). ovc, kvc: (C,) scratch for the largest overlap ratio of each chunk and its pair.
     Returns (largest overlap ratio delta/min(R1, R2), its pair).
     """
     n = radius.shape[0]
@@ -51,50 +58,59 @@ def _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, 
         torque = tbuf[c]
         force[:, :] = 0.0
         torque[:, :] = 0.0
-        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
-            fxi = 0.0
-            fyi = 0.0
-            fzi = 0.0
-            txi = 0.0
-            tyi = 0.0
-            tzi = 0.0
-            om = 0.0
-            km = -1
-            k0 = istart[i]
-            for k in range(k0, istart[i + 1]):
-                j = pj[k]
-                fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
-                    k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+        k0 = istart[c * n // nchunk]
+        k1 = istart[(c + 1) * n // nchunk]
+        nt = 0
+        na = 0
+        for k in range(k0, k1):
+            t = pair_candidate(k, pi[k], pj[k], pos, radius, lp, li, hist)
+            near[k0 + nt] = k
+            apart[k0 + na] = k
+            nt += t
+            na += 1 - t
+        om = 0.0
+        km = -1
+        for q in range(k0, k0 + nt):
+            # unsigned indices: numba then emits no wrap-around test for negative ones
+            k = np.uint64(near[q])
+            i = np.uint64(pi[k])
+            j = np.uint64(pj[k])
+            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
+                k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+            if record:
                 touch[k] = t
                 slide[k] = s
                 fnk[k] = fnv
-                if not t:
-                    continue
-                fxi += fx
-                fyi += fy
-                fzi += fz
-                txi += tix
-                tyi += tiy
-                tzi += tiz
-                force[j, 0] -= fx
-                force[j, 1] -= fy
-                force[j, 2] -= fz
-                torque[j, 0] += tjx
-                torque[j, 1] += tjy
-                torque[j, 2] += tjz
-                if ov > om:
-                    om = ov
-                    km = k
-            force[i, 0] += fxi
-            force[i, 1] += fyi
-            force[i, 2] += fzi
-            torque[i, 0] += txi
-            torque[i, 1] += tyi
-            torque[i, 2] += tzi
-            ovi[i] = om
-            kvi[i] = km
-    i = np.argmax(ovi)
-    return ovi[i], kvi[i]
+            # a pair that gives no force returns zeros: adding them needs no test
+            force[i, 0] += fx
+            force[i, 1] += fy
+            force[i, 2] += fz
+            torque[i, 0] += tix
+            torque[i, 1] += tiy
+            torque[i, 2] += tiz
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            force[j, 2] -= fz
+            torque[j, 0] += tjx
+            torque[j, 1] += tjy
+            torque[j, 2] += tjz
+            # ov / rmin > om without the division (rmin > 0): it is done only for a new largest ratio
+            rmin = min(radius[i], radius[j])
+            if ov > om * rmin:
+                om = ov / rmin
+                km = k
+        for q in range(k0, k0 + na):
+            k = np.uint64(apart[q])
+            # clears the history of a pair that has come apart
+            pair_force(k, np.uint64(pi[k]), np.uint64(pj[k]), pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+            if record:
+                touch[k] = 0
+                slide[k] = 0
+                fnk[k] = 0.0
+        ovc[c] = om
+        kvc[c] = km
+    c = np.argmax(ovc)
+    return ovc[c], kvc[c]
 
 
 def _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
@@ -180,7 +196,8 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     list and history, which are returned because a rebuild replaces them.
 
     Returns (steps done, status, offending particle or pair, max overlap ratio, rebuild count,
-    pi, pj, istart, hist, touch, slide, fnk).
+    pi, pj, istart, hist, touch, slide, fnk); touch, slide, fnk are those of the last step
+    (of none, i.e. zero, after a rebuild if the run stops early at a blow-up).
     status: OK, BLOWUP_OVERLAP (pair index returned), BLOWUP_NONFINITE (particle index returned).
     nthreads: numba threads in use (passed in: reading it inside would stop numba caching this function).
     """
@@ -198,19 +215,23 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     lt = id_tuple(li)  # sub-model ids and history offsets as constants of the loops below
     rebuilds = 0
     worst = 0.0
-    ovi = np.zeros(n)
-    kvi = np.zeros(n, dtype=np.int64)
+    ovc = np.zeros(fbuf.shape[0])
+    kvc = np.zeros(fbuf.shape[0], dtype=np.int64)
+    near = np.empty(pi.shape[0], dtype=np.int32)
+    apart = np.empty(pi.shape[0], dtype=np.int32)
     for step in range(nsteps):
         if must_rebuild:
             pi, pj, istart, hist = rebuild(pos, radius, dim, skin, pi, pj, istart, hist)
             touch = np.zeros(pi.shape[0], dtype=np.int8)
             slide = np.zeros(pi.shape[0], dtype=np.int8)
             fnk = np.zeros(pi.shape[0])
+            near = np.empty(pi.shape[0], dtype=np.int32)
+            apart = np.empty(pi.shape[0], dtype=np.int32)
             pos_ref[:, :] = pos
             must_rebuild = False
             rebuilds += 1
-        omax, kmax = _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
-                            touch, slide, fnk, ovi, kvi)
+        omax, kmax = _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
+                            touch, slide, fnk, step == nsteps - 1, near, apart, ovc, kvc)
         if omax > worst:
             worst = omax
         if omax > overlap_limit:

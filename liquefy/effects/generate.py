@@ -128,13 +128,25 @@ def kernel_source() -> str:
     w('"""li (N_LI,) as a tuple: the loops then test ids held in registers, not loaded from memory."""', 1)
     w("return (" + ", ".join(f"li[{c}]" for c in range(N_LI)) + ")", 1)
     w("\n")
+    # ---------------------------------------------------------------- contact test
+    w('@numba.njit(**KERNEL, inline="always")')
+    w("def pair_candidate(k, i, j, pos, radius, lp, li, hist):")
+    w('''"""True where pair_force of the pair k = (i, j) may give a force: the surfaces touch, or a
+cohesion effect holds them together; False where it only clears the pair's history."""
+dx, dy, dz, d2 = separation(pos, i, j)
+rs = radius[i] + radius[j]
+holds = False''', 1)
+    _chain_partial(w, "cohesion", 1, lambda e, o: f"holds = {_alias('cohesion', e.name)}.holds(hist, k, {_h('cohesion')})")
+    w("return (d2 < rs * rs) | holds", 1)
+    w("\n")
     # ---------------------------------------------------------------- pair kernel
     w('@numba.njit(**KERNEL, inline="always")')
     w("def pair_force(k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt):")
     w('''"""Force on particle i and torques on i and j from their contact; updates hist[k] (M, H).
 
-Returns (fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, overlap ratio delta/min(R1, R2), touching 0/1,
-sliding 0/1, elastic normal force [N]).
+Returns (fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, overlap delta [m], touching 0/1, sliding 0/1,
+elastic normal force [N]). The caller divides delta by min(R1, R2) only for a new largest overlap ratio
+(one division per pair and step fewer).
 """
 dim = lp[0]
 ri = radius[i]
@@ -190,7 +202,7 @@ tjz = g.aj * cz
         _chain_partial(w, slot, 1, lambda e, o, slot=slot: (
             f"mx, my, mz = {_alias(slot, e.name)}.force(lp, {o}, hist, k, {_h(slot)}, g, fn, kt, dt)\n"
             "tix -= mx\ntiy -= my\ntiz -= mz\ntjx += mx\ntjy += my\ntjz += mz"))
-    w("return fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, g.delta / g.rmin, 1, sliding, fn\n", 1)
+    w("return fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, g.delta, 1, sliding, fn\n", 1)
     # ---------------------------------------------------------------- wall law
     w('\n@numba.njit(**KERNEL, inline="always")')
     w("def wall_contact(x, r, m, v, wpos_k, sign, lp, li):")

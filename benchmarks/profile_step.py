@@ -5,7 +5,9 @@
 
 Loads the cached benchmark packing (liquefy/bench.py: builds it if needed) and replays advance()'s
 step in Python, timing each kernel: the pair loop (``_pairs``), the particle update (``_particles``:
-sum of the thread buffers, walls, damped leapfrog), the servo and the neighbour rebuilds. One thread is timed with the thread's CPU time (robust to other jobs on the
+sum of the thread buffers, walls, damped leapfrog), the servo and the neighbour rebuilds. This is the
+step of two or more threads; on one thread advance() runs the same two loops in one parallel region
+(``_step``, one launch fewer), which the last line times as a whole. One thread is timed with the thread's CPU time (robust to other jobs on the
 machine), more threads with the wall clock. py-spy cannot look inside numba-compiled code (it shows
 only ``advance``), hence this script.
 
@@ -37,12 +39,10 @@ def main():
     sim.run(200)
     p, w = sim.particles, sim.walls
     n, dim, thr = p.n, sim.dim, a.threads
-    nchunk = 1 if thr == 1 else 8 * thr
-    ovi, kvi = np.zeros(n), np.zeros(n, dtype=np.int64)
-    if thr == 1:
-        fbuf, tbuf = sim.force.reshape(1, n, 3), sim.torque.reshape(1, n, 3)
-    else:
-        fbuf, tbuf = np.zeros((thr, n, 3)), np.zeros((thr, n, 3))
+    nchunk = 8 * thr
+    ovc, kvc = np.zeros(thr), np.zeros(thr, dtype=np.int64)
+    fbuf, tbuf = np.zeros((thr, n, 3)), np.zeros((thr, n, 3))
+    near, apart = np.empty(sim.pi.size, np.int32), np.empty(sim.pi.size, np.int32)
     clock = time.thread_time if thr == 1 else time.perf_counter
     half_skin2 = 0.25 * sim.skin ** 2
     t = {"pairs": 0.0, "particles": 0.0, "servo": 0.0, "rebuild": 0.0}
@@ -51,8 +51,8 @@ def main():
     lt = kern.id_tuple(sim._li)
     for _ in range(a.steps):
         c0 = clock()
-        kern._pairs(sim.pj, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, lt,
-                      sim.history, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, ovi, kvi)
+        kern._pairs(sim.pj, sim.pi, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, lt,
+                    sim.history, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, True, near, apart, ovc, kvc)
         c1 = clock()
         f, k, _, d2max, _ = kern._particles(fbuf, tbuf, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia,
                                               p.fixed, sim.force, sim.torque, w.pos, dim, sim._lp, lt,
@@ -69,6 +69,7 @@ def main():
                 p.pos, p.radius, dim, sim.skin, sim.pi, sim.pj, sim.istart, sim.history)
             m = sim.pi.size
             sim.touch, sim.slide, sim.fnk = np.zeros(m, np.int8), np.zeros(m, np.int8), np.zeros(m)
+            near, apart = np.empty(m, np.int32), np.empty(m, np.int32)
             sim._pos_ref[:] = p.pos
             rebuilds += 1
         c4 = clock()
@@ -83,6 +84,11 @@ def main():
         print(f"  {key:10s} {v / a.steps * 1e6:9.1f} us/step {v / a.steps / n * 1e9:7.1f} ns/particle {100 * v / tot:5.1f} %")
     print(f"  total      {tot / a.steps * 1e6:9.1f} us/step {tot / a.steps / n * 1e9:7.1f} ns/particle "
           f"-> {n * a.steps / tot:.3g} particle-steps/s")
+    c0 = clock()
+    sim.run(a.steps)  # advance() itself (one thread: the pair and particle loops in one region)
+    t_run = clock() - c0
+    print(f"  advance()  {t_run / a.steps * 1e6:9.1f} us/step {t_run / a.steps / n * 1e9:7.1f} ns/particle "
+          f"-> {n * a.steps / t_run:.3g} particle-steps/s")
 
 
 if __name__ == "__main__":

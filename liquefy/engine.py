@@ -21,7 +21,8 @@ import numpy as np
 OK, BLOWUP_OVERLAP, BLOWUP_NONFINITE = 0, 1, 2
 
 #: the engine loops and their extra numba options, in the order the generator writes them
-LOOPS = {"_pairs": {"parallel": True}, "_particles": {"parallel": True}, "rebuild": {}, "advance": {}}
+LOOPS = {"_chunk": {"inline": "always"}, "_move": {"inline": "always"}, "_step": {"parallel": True},
+         "_pairs": {"parallel": True}, "_particles": {"parallel": True}, "rebuild": {}, "advance": {}}
 
 
 def kernels():
@@ -31,82 +32,163 @@ def kernels():
     return _kernels()
 
 
-def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf, tbuf, touch, slide, fnk,
-           record, near, apart, ovc, kvc):
-    """Contact forces and torques of every pair, summed per particle into fbuf, tbuf (C, N, 3).
+def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque, touch,
+           slide, fnk, record, near, apart):
+    """Contact forces and torques of the pairs of particle range c of nchunk, added into force,
+    torque (N, 3) (zeroed first). Returns (largest overlap ratio delta/min(R1, R2), its pair or -1).
 
-    The particles are cut into C = fbuf.shape[0] ranges, one per thread, and chunk c adds the
-    forces of its pairs (on i and on j) into its own buffer c, so no two threads write to the same
-    memory; the caller sums the C buffers (with C = 1 the buffer is the force array itself).
-    Written as a prange also for C = 1: numba's parallel pass compiles the loop body with no-alias
-    array access, which makes it ~2.8x faster than the same plain loop.
-
-    Each chunk first sorts its pairs, without a branch, into those whose grains touch (or that a
-    bond holds) and the others, then runs the contact law over each group. In a packing about a
-    third of the neighbour pairs are apart, in no order, so a test inside the force loop is
-    mispredicted every few pairs and stalls the pipeline; within a group it is always taken the
-    same way. The pairs of a group run in the list's order, so the sums are deterministic.
-    near, apart: (M,) int32 scratch for the two groups (each chunk uses its own pair range).
+    The pairs are first sorted, without a branch, into those whose grains touch (or that a bond
+    holds) and the others, and the contact law runs over each group. In a packing about a third of
+    the neighbour pairs are apart, in no order, so a test inside the force loop is mispredicted
+    every few pairs and stalls the pipeline; within a group it always goes the same way. The pairs
+    of a group run in the list's order, so the sums are deterministic.
+    near, apart: (M,) int32 scratch for the two groups (the range uses its own pairs' slots).
     touch, slide, fnk (M,) are written only when ``record`` (the last step of a call: no one reads
-    them in between). ovc, kvc: (C,) scratch for the largest overlap ratio of each chunk and its pair.
-    Returns (largest overlap ratio delta/min(R1, R2), its pair).
+    them in between).
     """
     n = radius.shape[0]
+    force[:, :] = 0.0
+    torque[:, :] = 0.0
+    k0 = istart[c * n // nchunk]
+    k1 = istart[(c + 1) * n // nchunk]
+    nt = 0
+    na = 0
+    for k in range(k0, k1):
+        t = pair_candidate(k, pi[k], pj[k], pos, radius, lp, li, hist)
+        near[k0 + nt] = k
+        apart[k0 + na] = k
+        nt += t
+        na += 1 - t
+    om = 0.0
+    km = -1
+    for q in range(k0, k0 + nt):
+        # unsigned indices: numba then emits no wrap-around test for negative ones
+        k = np.uint64(near[q])
+        i = np.uint64(pi[k])
+        j = np.uint64(pj[k])
+        fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
+            k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+        if record:
+            touch[k] = t
+            slide[k] = s
+            fnk[k] = fnv
+        # a pair that gives no force returns zeros: adding them needs no test
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[i, 2] += fz
+        torque[i, 0] += tix
+        torque[i, 1] += tiy
+        torque[i, 2] += tiz
+        force[j, 0] -= fx
+        force[j, 1] -= fy
+        force[j, 2] -= fz
+        torque[j, 0] += tjx
+        torque[j, 1] += tjy
+        torque[j, 2] += tjz
+        # ov / rmin > om without the division (rmin > 0): it is done only for a new largest ratio
+        rmin = min(radius[i], radius[j])
+        if ov > om * rmin:
+            om = ov / rmin
+            km = k
+    for q in range(k0, k0 + na):
+        k = np.uint64(apart[q])
+        # clears the history of a pair that has come apart
+        pair_force(k, np.uint64(pi[k]), np.uint64(pj[k]), pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+        if record:
+            touch[k] = 0
+            slide[k] = 0
+            fnk[k] = 0.0
+    return om, km
+
+
+def _move(i, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity, damping, dt,
+          pos_ref, wf, wk, wn):
+    """Wall and gravity forces on particle i (its pair forces summed in force[i], torque[i]), then its
+    damped leapfrog update; the wall reactions are added into wf, wk, wn (2 dim,).
+    Returns the squared displacement since the last neighbour build (not finite: blown up)."""
+    m = mass[i]
+    r = radius[i]
+    for a in range(dim):
+        for side in range(2):
+            w = 2 * a + side
+            sign = 1.0 if side == 0 else -1.0
+            fw, kw, fe = wall_contact(pos[i, a], r, m, vel[i, a], wpos[w], sign, lp, li)
+            if kw > 0.0:
+                force[i, a] += fw
+                wf[w] += sign * fw
+                wk[w] += kw
+                wn[w] += 1
+    for a in range(3):
+        force[i, a] += m * gravity[a]
+    if fixed[i]:
+        for a in range(3):
+            pos[i, a] += vel[i, a] * dt
+    else:
+        minv = 1.0 / m
+        iinv = 1.0 / inertia[i]
+        for a in range(3):
+            acc = damped(force[i, a] * minv, vel[i, a], damping, dt)
+            vel[i, a] += acc * dt
+            pos[i, a] += vel[i, a] * dt
+            alp = damped(torque[i, a] * iinv, angvel[i, a], damping, dt)
+            angvel[i, a] += alp * dt
+    d2 = 0.0
+    for a in range(3):
+        d = pos[i, a] - pos_ref[i, a]
+        d2 += d * d
+    return d2
+
+
+def _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, li, hist, dt, touch,
+          slide, fnk, record, near, apart, wpos, dim, gravity, damping, pos_ref, overlap_limit, wf, wk, wn, out, iout):
+    """A whole step on one thread: the pair forces (:func:`_chunk` over all particles) and the
+    update of every particle (:func:`_move`), in one parallel region (each region costs a launch).
+
+    A prange over one chunk: numba's parallel pass compiles the body with no-alias array access,
+    which makes it ~2.8x faster than the same plain loop. No particle moves if an overlap ratio
+    exceeds overlap_limit (as on more threads, where the overlap is checked between the two passes).
+    wf, wk, wn (2 dim,): wall forces, stiffness sums and contact counts (zeroed first). Writes into
+    out (2,) the largest overlap ratio and squared displacement since the neighbour build, into
+    iout (2,) the pair of that overlap and the first non-finite particle (-1: none).
+    """
+    n = radius.shape[0]
+    for c in numba.prange(1):
+        om, km = _chunk(0, 1, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque,
+                        touch, slide, fnk, record, near, apart)
+        wf[:] = 0.0
+        wk[:] = 0.0
+        wn[:] = 0
+        dmax = 0.0
+        bad = -1
+        for i in range(n if om <= overlap_limit else 0):
+            d2 = _move(i, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
+                       damping, dt, pos_ref, wf, wk, wn)
+            if d2 > dmax:
+                dmax = d2
+            if not (d2 == d2 and d2 < 1e300) and bad < 0:
+                bad = i
+        # the scalars go out through arrays: numba's parfor pass would take them for reductions
+        out[0] = om
+        out[1] = dmax
+        iout[0] = km
+        iout[1] = bad
+
+
+def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf, tbuf, touch, slide, fnk,
+           record, near, apart, ovc, kvc):
+    """Contact forces and torques of every pair on C = fbuf.shape[0] > 1 threads, summed per
+    particle into fbuf, tbuf (C, N, 3).
+
+    The particles are cut into C ranges, one per thread, and chunk c adds the forces of its pairs
+    (on i and on j) into its own buffer c (:func:`_chunk`), so no two threads write to the same
+    memory; :func:`_particles` sums the C buffers.
+    ovc, kvc: (C,) scratch for the largest overlap ratio of each chunk and its pair.
+    Returns (largest overlap ratio delta/min(R1, R2), its pair).
+    """
     nchunk = fbuf.shape[0]
     for c in numba.prange(nchunk):
-        force = fbuf[c]
-        torque = tbuf[c]
-        force[:, :] = 0.0
-        torque[:, :] = 0.0
-        k0 = istart[c * n // nchunk]
-        k1 = istart[(c + 1) * n // nchunk]
-        nt = 0
-        na = 0
-        for k in range(k0, k1):
-            t = pair_candidate(k, pi[k], pj[k], pos, radius, lp, li, hist)
-            near[k0 + nt] = k
-            apart[k0 + na] = k
-            nt += t
-            na += 1 - t
-        om = 0.0
-        km = -1
-        for q in range(k0, k0 + nt):
-            # unsigned indices: numba then emits no wrap-around test for negative ones
-            k = np.uint64(near[q])
-            i = np.uint64(pi[k])
-            j = np.uint64(pj[k])
-            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
-                k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
-            if record:
-                touch[k] = t
-                slide[k] = s
-                fnk[k] = fnv
-            # a pair that gives no force returns zeros: adding them needs no test
-            force[i, 0] += fx
-            force[i, 1] += fy
-            force[i, 2] += fz
-            torque[i, 0] += tix
-            torque[i, 1] += tiy
-            torque[i, 2] += tiz
-            force[j, 0] -= fx
-            force[j, 1] -= fy
-            force[j, 2] -= fz
-            torque[j, 0] += tjx
-            torque[j, 1] += tjy
-            torque[j, 2] += tjz
-            # ov / rmin > om without the division (rmin > 0): it is done only for a new largest ratio
-            rmin = min(radius[i], radius[j])
-            if ov > om * rmin:
-                om = ov / rmin
-                km = k
-        for q in range(k0, k0 + na):
-            k = np.uint64(apart[q])
-            # clears the history of a pair that has come apart
-            pair_force(k, np.uint64(pi[k]), np.uint64(pj[k]), pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
-            if record:
-                touch[k] = 0
-                slide[k] = 0
-                fnk[k] = 0.0
+        om, km = _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf[c],
+                        tbuf[c], touch, slide, fnk, record, near, apart)
         ovc[c] = om
         kvc[c] = km
     c = np.argmax(ovc)
@@ -115,10 +197,10 @@ def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, 
 
 def _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
                damping, dt, pos_ref, nchunk):
-    """Total force (pairs, walls, gravity) and damped leapfrog update of every particle.
+    """Total force (the per-thread pair sums fbuf, tbuf (C, N, 3) of _pairs, walls, gravity) and damped
+    leapfrog update of every particle (:func:`_move`), in nchunk particle ranges.
 
-    fbuf, tbuf: (C, N, 3) per-thread pair sums from _pairs (C > 1; with C = 1 they are force and
-    torque themselves). Returns wall forces (W,), wall stiffness sums (W,), wall contact counts (W,),
+    Returns wall forces (W,), wall stiffness sums (W,), wall contact counts (W,),
     the largest squared displacement since the last neighbour build and the first non-finite particle (-1).
     """
     n = radius.shape[0]
@@ -131,45 +213,16 @@ def _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force
     nbuf = fbuf.shape[0]
     for c in numba.prange(nchunk):
         for i in range(c * n // nchunk, (c + 1) * n // nchunk):
-            if nbuf > 1:
-                for a in range(3):
-                    fs = 0.0
-                    ts = 0.0
-                    for b in range(nbuf):
-                        fs += fbuf[b, i, a]
-                        ts += tbuf[b, i, a]
-                    force[i, a] = fs
-                    torque[i, a] = ts
-            m = mass[i]
-            r = radius[i]
-            for a in range(dim):
-                for side in range(2):
-                    w = 2 * a + side
-                    sign = 1.0 if side == 0 else -1.0
-                    fw, kw, fe = wall_contact(pos[i, a], r, m, vel[i, a], wpos[w], sign, lp, li)
-                    if kw > 0.0:
-                        force[i, a] += fw
-                        wf[c, w] += sign * fw
-                        wk[c, w] += kw
-                        wn[c, w] += 1
             for a in range(3):
-                force[i, a] += m * gravity[a]
-            if fixed[i]:
-                for a in range(3):
-                    pos[i, a] += vel[i, a] * dt
-            else:
-                minv = 1.0 / m
-                iinv = 1.0 / inertia[i]
-                for a in range(3):
-                    acc = damped(force[i, a] * minv, vel[i, a], damping, dt)
-                    vel[i, a] += acc * dt
-                    pos[i, a] += vel[i, a] * dt
-                    alp = damped(torque[i, a] * iinv, angvel[i, a], damping, dt)
-                    angvel[i, a] += alp * dt
-            d2 = 0.0
-            for a in range(3):
-                d = pos[i, a] - pos_ref[i, a]
-                d2 += d * d
+                fs = 0.0
+                ts = 0.0
+                for b in range(nbuf):
+                    fs += fbuf[b, i, a]
+                    ts += tbuf[b, i, a]
+                force[i, a] = fs
+                torque[i, a] = ts
+            d2 = _move(i, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
+                       damping, dt, pos_ref, wf[c], wk[c], wn[c])
             if d2 > dmax[c]:
                 dmax[c] = d2
             if not (d2 == d2 and d2 < 1e300) and bad[c] < 0:
@@ -204,21 +257,23 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     n = radius.shape[0]
     # the particle loop is cut finer than the pair loop: it has no buffers, and finer chunks
     # balance the threads when one of them is slowed down by another process
-    nchunk = 1 if nthreads == 1 else 8 * nthreads
-    if nthreads == 1:
-        fbuf = force.reshape((1, n, 3))
-        tbuf = torque.reshape((1, n, 3))
-    else:
-        fbuf = np.zeros((nthreads, n, 3))
-        tbuf = np.zeros((nthreads, n, 3))
+    nchunk = 8 * nthreads
+    nbuf = nthreads if nthreads > 1 else 0  # one thread sums into force, torque (_step)
+    fbuf = np.zeros((nbuf, n, 3))
+    tbuf = np.zeros((nbuf, n, 3))
     half_skin2 = 0.25 * skin * skin
     lt = id_tuple(li)  # sub-model ids and history offsets as constants of the loops below
     rebuilds = 0
     worst = 0.0
-    ovc = np.zeros(fbuf.shape[0])
-    kvc = np.zeros(fbuf.shape[0], dtype=np.int64)
+    ovc = np.zeros(max(nbuf, 1))
+    kvc = np.zeros(max(nbuf, 1), dtype=np.int64)
     near = np.empty(pi.shape[0], dtype=np.int32)
     apart = np.empty(pi.shape[0], dtype=np.int32)
+    f = np.zeros(2 * dim)
+    k = np.zeros(2 * dim)
+    c = np.zeros(2 * dim, dtype=np.int64)
+    out = np.zeros(2)
+    iout = np.zeros(2, dtype=np.int64)
     for step in range(nsteps):
         if must_rebuild:
             pi, pj, istart, hist = rebuild(pos, radius, dim, skin, pi, pj, istart, hist)
@@ -230,14 +285,22 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
             pos_ref[:, :] = pos
             must_rebuild = False
             rebuilds += 1
-        omax, kmax = _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
-                            touch, slide, fnk, step == nsteps - 1, near, apart, ovc, kvc)
+        record = step == nsteps - 1
+        if nthreads == 1:
+            _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, lt, hist, dt,
+                  touch, slide, fnk, record, near, apart, wpos, dim, gravity, damping, pos_ref, overlap_limit, f, k, c,
+                  out, iout)
+            omax, kmax, d2max, bad = out[0], iout[0], out[1], iout[1]
+        else:
+            omax, kmax = _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
+                                touch, slide, fnk, record, near, apart, ovc, kvc)
         if omax > worst:
             worst = omax
         if omax > overlap_limit:
             return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hist, touch, slide, fnk
-        f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
-                                         wpos, dim, lp, lt, gravity, damping, dt, pos_ref, nchunk)
+        if nthreads > 1:
+            f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
+                                             wpos, dim, lp, lt, gravity, damping, dt, pos_ref, nchunk)
         if bad >= 0:
             return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk
         wforce[:] = f

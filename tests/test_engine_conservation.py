@@ -248,3 +248,69 @@ def test_the_default_time_step_rule_and_the_per_axis_option():
         timestep_rule_inputs("yade")
     sim.run(1)  # on the lattice's own contacts
     assert sim.estimate_timestep(rule="per_axis") > 1.5 * sim.estimate_timestep(rule="bound")
+
+
+def _state(sim):
+    p = sim.particles
+    return [p.pos, p.vel, p.angvel, sim.force, sim.torque, sim.history, sim.touch, sim.slide, sim.fnk, sim.walls.pos]
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_two_runs_give_identical_arrays(monkeypatch, threads):
+    """The pair loop groups the pairs into touching and apart ones at every step (engine._chunk): the
+    result must still be the same bit for bit from run to run at a given thread count."""
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        pytest.skip(f"numba has {numba.config.NUMBA_NUM_THREADS} thread(s) here, the test needs {threads}")
+    monkeypatch.setattr(Simulation, "parallel_min_particles", 0)  # the threaded path at 2 threads
+    runs = []
+    touches = 0
+    numba.set_num_threads(threads)
+    try:
+        for _ in range(2):
+            s = gas(3, 60, 17, ContactModel(rolling="rolling", twisting="twisting"), gap=0.0)
+            s.dt = 0.1 * math.sqrt(s.particles.mass.min() / (5e8 * R))
+            for _ in range(10):  # several calls: the per-pair records are written at each call's last step
+                s.run(50)
+                touches += int(s.touch.sum())
+            runs.append(_state(s))
+    finally:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    a, b = runs
+    assert touches > 0
+    for x, y in zip(a, b):
+        assert np.array_equal(x, y)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_forces_do_not_depend_on_the_particle_order(dim):
+    """The same grains listed in another order give the same forces (permuted), up to round-off, and
+    the same motion over many steps: neither the neighbour list's order nor the grouping of its pairs
+    into touching and apart ones changes the physics."""
+    model = ContactModel(rolling="rolling")
+    rng = np.random.default_rng(5)
+    x, r, _, _ = random_cloud(rng.uniform(0.7 * R, 1.3 * R, 60), dim, seed=5, gap=0.0,
+                              solid_fraction=0.4 if dim == 3 else 0.7)
+    # pressed: the close neighbours overlap
+    a = Simulation(Particles.create((0.95 if dim == 3 else 0.97) * x, r, 2660.0, velocities=rng.normal(0.0, 0.05, (60, dim))), model=model,
+                   damping=0.0, dt=1.0)
+    a.dt = 0.1 * math.sqrt(a.particles.mass.min() / (5e8 * (1.3 * R if dim == 3 else 1.0)))
+    a.run(20)  # contact history
+    pa = a.particles
+    perm = np.random.default_rng(2).permutation(pa.n)
+
+    def copy(order):
+        p = Particles.create(pa.pos[order, :dim], pa.radius[order], pa.density, velocities=pa.vel[order, :dim])
+        p.angvel[:] = pa.angvel[order]
+        return Simulation(p, model=model, damping=0.0, dt=a.dt)
+
+    b, c = copy(np.arange(pa.n)), copy(perm)
+    b.run(1)
+    c.run(1)
+    assert b.touch.sum() > 10
+    scale = np.abs(b.force).max()
+    assert np.abs(c.force - b.force[perm]).max() < 1e-12 * scale
+    assert np.abs(c.torque - b.torque[perm]).max() < 1e-12 * np.abs(b.torque).max()
+    b.run(500)
+    c.run(500)
+    L = np.ptp(b.particles.pos, axis=0).max()
+    assert np.abs(c.particles.pos - b.particles.pos[perm]).max() < 1e-9 * L

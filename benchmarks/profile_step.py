@@ -11,6 +11,10 @@ step of two or more threads; on one thread advance() runs the same two loops in 
 machine), more threads with the wall clock. py-spy cannot look inside numba-compiled code (it shows
 only ``advance``), hence this script.
 
+``--order morton`` / ``random`` first lists the particles in Morton (Z-curve) order or at random instead of
+the cell order the packing has from its cloud (``liquefy.packing.random_cloud`` sorts by cell), to see what
+the memory order costs; the pairs then start without history.
+
 It calls the kernels' private signatures as of this writing: if engine.advance changes, update it.
 """
 import argparse
@@ -20,6 +24,29 @@ import numba
 import numpy as np
 
 
+def morton_order(x, bits=10):
+    """Indices that sort the points x (N, dim) along the Morton (Z-order) curve of a 2^bits grid."""
+    q = ((x - x.min(axis=0)) / max(np.ptp(x, axis=0).max(), 1e-300) * (2**bits - 1)).astype(np.uint64)
+    code = np.zeros(len(x), dtype=np.uint64)
+    for b in range(bits):
+        for a in range(x.shape[1]):
+            code |= ((q[:, a] >> np.uint64(b)) & np.uint64(1)) << np.uint64(x.shape[1] * b + a)
+    return np.argsort(code, kind="stable")
+
+
+def reorder(sim, order):
+    """List the particles of sim in ``order`` (the neighbour list is rebuilt, without history)."""
+    p = sim.particles
+    for name in ("pos", "vel", "angvel", "radius", "mass", "inertia", "fixed"):
+        v = getattr(p, name)
+        v[:] = v[order]
+    sim._pos_ref[:] = sim._pos_ref[order]
+    sim.pi, sim.pj = np.zeros(0, np.int32), np.zeros(0, np.int32)
+    sim.istart = np.zeros(p.n + 1, np.int64)
+    sim.history = np.zeros((0, sim.history.shape[1]))
+    sim._must_rebuild = True
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-n", type=int, default=8000)
@@ -27,6 +54,8 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin as a fraction of the mean radius")
+    ap.add_argument("--order", choices=("cell", "morton", "random"), default="cell",
+                    help="memory order of the particles (cell: as the packing has it)")
     a = ap.parse_args()
     numba.set_num_threads(a.threads)
     from liquefy import bench, engine
@@ -36,6 +65,9 @@ def main():
     if a.skin is not None:
         sim.skin = a.skin * float(np.mean(sim.particles.radius))
         sim._must_rebuild = True
+    if a.order != "cell":
+        reorder(sim, morton_order(sim.particles.pos[:, :a.dim]) if a.order == "morton"
+                else np.random.default_rng(0).permutation(sim.particles.n))
     sim.run(200)
     p, w = sim.particles, sim.walls
     n, dim, thr = p.n, sim.dim, a.threads
@@ -78,7 +110,7 @@ def main():
         t["servo"] += c3 - c2
         t["rebuild"] += c4 - c3
     tot = sum(t.values())
-    print(f"{dim}D N={n} threads={thr}: {sim.pi.size / n:.2f} neighbour pairs per particle, "
+    print(f"{dim}D N={n} threads={thr} order={a.order}: {sim.pi.size / n:.2f} neighbour pairs per particle, "
           f"{sim.touch.sum() / sim.pi.size:.2f} of them touching, {rebuilds} rebuilds in {a.steps} steps")
     for key, v in t.items():
         print(f"  {key:10s} {v / a.steps * 1e6:9.1f} us/step {v / a.steps / n * 1e9:7.1f} ns/particle {100 * v / tot:5.1f} %")

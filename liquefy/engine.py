@@ -33,63 +33,85 @@ def kernels():
 
 
 def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque, touch,
-           slide, fnk, record, near, apart):
+           slide, fnk, record, near, apart, count):
     """Contact forces and torques of the pairs of particle range c of nchunk, added into force,
     torque (N, 3) (zeroed first). Returns (largest overlap ratio delta/min(R1, R2), its pair or -1).
 
     The pairs are first sorted, without a branch, into those whose grains touch (or that a bond
     holds) and the others, and the contact law runs over each group. In a packing about a third of
     the neighbour pairs are apart, in no order, so a test inside the force loop is mispredicted
-    every few pairs and stalls the pipeline; within a group it always goes the same way. The pairs
-    of a group run in the list's order, so the sums are deterministic.
-    near, apart: (M,) int32 scratch for the two groups (the range uses its own pairs' slots).
+    every few pairs and stalls the pipeline; within a group it always goes the same way. The
+    touching pairs still run row by row (pairs are sorted by i), the force and torque on i summed in
+    registers over its row and added once: the same sums in the same order as one loop over all
+    pairs, so the results are those of that loop bit for bit (a pair that gives no force adds zeros).
+    near, apart: (M,) int32 scratch for the two groups (the range uses its own pairs' slots);
+    count: (N,) int64 scratch, the touching pairs of each row.
     touch, slide, fnk (M,) are written only when ``record`` (the last step of a call: no one reads
     them in between).
     """
     n = radius.shape[0]
     force[:, :] = 0.0
     torque[:, :] = 0.0
-    k0 = istart[c * n // nchunk]
-    k1 = istart[(c + 1) * n // nchunk]
+    p0 = c * n // nchunk
+    p1 = (c + 1) * n // nchunk
+    k0 = istart[p0]
     nt = 0
     na = 0
-    for k in range(k0, k1):
-        t = pair_candidate(k, pi[k], pj[k], pos, radius, lp, li, hist)
-        near[k0 + nt] = k
-        apart[k0 + na] = k
-        nt += t
-        na += 1 - t
+    for i in range(p0, p1):
+        n0 = nt
+        for k in range(istart[i], istart[i + 1]):
+            t = pair_candidate(k, i, pj[k], pos, radius, lp, li, hist)
+            near[k0 + nt] = k
+            apart[k0 + na] = k
+            nt += t
+            na += 1 - t
+        count[i] = nt - n0
     om = 0.0
     km = -1
-    for q in range(k0, k0 + nt):
+    q0 = k0
+    for i0 in range(p0, p1):
         # unsigned indices: numba then emits no wrap-around test for negative ones
-        k = np.uint64(near[q])
-        i = np.uint64(pi[k])
-        j = np.uint64(pj[k])
-        fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
-            k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
-        if record:
-            touch[k] = t
-            slide[k] = s
-            fnk[k] = fnv
-        # a pair that gives no force returns zeros: adding them needs no test
-        force[i, 0] += fx
-        force[i, 1] += fy
-        force[i, 2] += fz
-        torque[i, 0] += tix
-        torque[i, 1] += tiy
-        torque[i, 2] += tiz
-        force[j, 0] -= fx
-        force[j, 1] -= fy
-        force[j, 2] -= fz
-        torque[j, 0] += tjx
-        torque[j, 1] += tjy
-        torque[j, 2] += tjz
-        # ov / rmin > om without the division (rmin > 0): it is done only for a new largest ratio
-        rmin = min(radius[i], radius[j])
-        if ov > om * rmin:
-            om = ov / rmin
-            km = k
+        i = np.uint64(i0)
+        fxi = 0.0
+        fyi = 0.0
+        fzi = 0.0
+        txi = 0.0
+        tyi = 0.0
+        tzi = 0.0
+        for q in range(q0, q0 + count[i]):
+            k = np.uint64(near[q])
+            j = np.uint64(pj[k])
+            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
+                k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+            if record:
+                touch[k] = t
+                slide[k] = s
+                fnk[k] = fnv
+            # a pair that gives no force returns zeros: adding them needs no test
+            fxi += fx
+            fyi += fy
+            fzi += fz
+            txi += tix
+            tyi += tiy
+            tzi += tiz
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            force[j, 2] -= fz
+            torque[j, 0] += tjx
+            torque[j, 1] += tjy
+            torque[j, 2] += tjz
+            # ov / rmin > om without the division (rmin > 0): it is done only for a new largest ratio
+            rmin = min(radius[i], radius[j])
+            if ov > om * rmin:
+                om = ov / rmin
+                km = k
+        q0 += count[i]
+        force[i, 0] += fxi
+        force[i, 1] += fyi
+        force[i, 2] += fzi
+        torque[i, 0] += txi
+        torque[i, 1] += tyi
+        torque[i, 2] += tzi
     for q in range(k0, k0 + na):
         k = np.uint64(apart[q])
         # clears the history of a pair that has come apart
@@ -140,7 +162,8 @@ def _move(i, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos
 
 
 def _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, li, hist, dt, touch,
-          slide, fnk, record, near, apart, wpos, dim, gravity, damping, pos_ref, overlap_limit, wf, wk, wn, out, iout):
+          slide, fnk, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit, wf, wk, wn, out,
+          iout):
     """A whole step on one thread: the pair forces (:func:`_chunk` over all particles) and the
     update of every particle (:func:`_move`), in one parallel region (each region costs a launch).
 
@@ -154,7 +177,7 @@ def _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force,
     n = radius.shape[0]
     for c in numba.prange(1):
         om, km = _chunk(0, 1, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque,
-                        touch, slide, fnk, record, near, apart)
+                        touch, slide, fnk, record, near, apart, count)
         wf[:] = 0.0
         wk[:] = 0.0
         wn[:] = 0
@@ -175,7 +198,7 @@ def _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force,
 
 
 def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf, tbuf, touch, slide, fnk,
-           record, near, apart, ovc, kvc):
+           record, near, apart, count, ovc, kvc):
     """Contact forces and torques of every pair on C = fbuf.shape[0] > 1 threads, summed per
     particle into fbuf, tbuf (C, N, 3).
 
@@ -188,7 +211,7 @@ def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, 
     nchunk = fbuf.shape[0]
     for c in numba.prange(nchunk):
         om, km = _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf[c],
-                        tbuf[c], touch, slide, fnk, record, near, apart)
+                        tbuf[c], touch, slide, fnk, record, near, apart, count)
         ovc[c] = om
         kvc[c] = km
     c = np.argmax(ovc)
@@ -269,6 +292,7 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     kvc = np.zeros(max(nbuf, 1), dtype=np.int64)
     near = np.empty(pi.shape[0], dtype=np.int32)
     apart = np.empty(pi.shape[0], dtype=np.int32)
+    count = np.empty(n, dtype=np.int64)
     f = np.zeros(2 * dim)
     k = np.zeros(2 * dim)
     c = np.zeros(2 * dim, dtype=np.int64)
@@ -288,12 +312,12 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
         record = step == nsteps - 1
         if nthreads == 1:
             _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, lt, hist, dt,
-                  touch, slide, fnk, record, near, apart, wpos, dim, gravity, damping, pos_ref, overlap_limit, f, k, c,
-                  out, iout)
+                  touch, slide, fnk, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit,
+                  f, k, c, out, iout)
             omax, kmax, d2max, bad = out[0], iout[0], out[1], iout[1]
         else:
             omax, kmax = _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
-                                touch, slide, fnk, record, near, apart, ovc, kvc)
+                                touch, slide, fnk, record, near, apart, count, ovc, kvc)
         if omax > worst:
             worst = omax
         if omax > overlap_limit:

@@ -75,6 +75,7 @@ def main():
     ovc, kvc = np.zeros(thr), np.zeros(thr, dtype=np.int64)
     fbuf, tbuf = np.zeros((thr, n, 3)), np.zeros((thr, n, 3))
     near, apart = np.empty(sim.pi.size, np.int32), np.empty(sim.pi.size, np.int32)
+    count = np.empty(n, np.int64)
     clock = time.thread_time if thr == 1 else time.perf_counter
     half_skin2 = 0.25 * sim.skin ** 2
     t = {"pairs": 0.0, "particles": 0.0, "servo": 0.0, "rebuild": 0.0}
@@ -84,7 +85,7 @@ def main():
     for _ in range(a.steps):
         c0 = clock()
         kern._pairs(sim.pj, sim.pi, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, lt,
-                    sim.history, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, True, near, apart, ovc, kvc)
+                    sim.history, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, True, near, apart, count, ovc, kvc)
         c1 = clock()
         f, k, _, d2max, _ = kern._particles(fbuf, tbuf, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia,
                                               p.fixed, sim.force, sim.torque, w.pos, dim, sim._lp, lt,

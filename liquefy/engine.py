@@ -21,7 +21,8 @@ import numpy as np
 OK, BLOWUP_OVERLAP, BLOWUP_NONFINITE = 0, 1, 2
 
 #: the engine loops and their extra numba options, in the order the generator writes them
-LOOPS = {"_pairs": {"parallel": True}, "_particles": {"parallel": True}, "rebuild": {}, "advance": {}}
+LOOPS = {"_chunk": {"inline": "always"}, "_move": {"inline": "always"}, "_step": {"parallel": True},
+         "_pairs": {"parallel": True}, "_particles": {"parallel": True}, "rebuild": {}, "advance": {}}
 
 
 def kernels():
@@ -31,78 +32,198 @@ def kernels():
     return _kernels()
 
 
-def _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf, tbuf, touch, slide, fnk,
-           ovi, kvi):
-    """Contact forces and torques of every pair, summed per particle into fbuf, tbuf (C, N, 3).
+def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque, touch,
+           slide, fnk, record, near, apart, count):
+    """Contact forces and torques of the pairs of particle range c of nchunk, added into force,
+    torque (N, 3) (zeroed first). Returns (largest overlap ratio delta/min(R1, R2), its pair or -1).
 
-    The particles are cut into C = fbuf.shape[0] ranges, one per thread, and chunk c adds the
-    forces of its pairs (on i and on j) into its own buffer c, so no two threads write to the same
-    memory; the caller sums the C buffers (with C = 1 the buffer is the force array itself). Pairs
-    are sorted by i, so the force and torque of i are summed in registers over its segment and
-    written once. Written as a prange also for C = 1: numba's parallel pass compiles the loop body
-    with no-alias array access, which makes it ~2.8x faster than the same plain loop.
-    ovi, kvi: (N,) scratch for the largest overlap ratio per particle and its pair.
-    Returns (largest overlap ratio delta/min(R1, R2), its pair).
+    The pairs are first sorted, without a branch, into those whose grains touch (or that a bond
+    holds) and the others, and the contact law runs over each group. In a packing about a third of
+    the neighbour pairs are apart, in no order, so a test inside the force loop is mispredicted
+    every few pairs and stalls the pipeline; within a group it always goes the same way. The
+    touching pairs still run row by row (pairs are sorted by i), the force and torque on i summed in
+    registers over its row and added once: the same sums in the same order as one loop over all
+    pairs, so the results are those of that loop bit for bit (a pair that gives no force adds zeros).
+    near, apart: (M,) int32 scratch for the two groups (the range uses its own pairs' slots);
+    count: (N,) int64 scratch, the touching pairs of each row.
+    touch, slide, fnk (M,) are written only when ``record`` (the last step of a call: no one reads
+    them in between).
     """
     n = radius.shape[0]
-    nchunk = fbuf.shape[0]
-    for c in numba.prange(nchunk):
-        force = fbuf[c]
-        torque = tbuf[c]
-        force[:, :] = 0.0
-        torque[:, :] = 0.0
-        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
-            fxi = 0.0
-            fyi = 0.0
-            fzi = 0.0
-            txi = 0.0
-            tyi = 0.0
-            tzi = 0.0
-            om = 0.0
-            km = -1
-            k0 = istart[i]
-            for k in range(k0, istart[i + 1]):
-                j = pj[k]
-                fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
-                    k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+    force[:, :] = 0.0
+    torque[:, :] = 0.0
+    p0 = c * n // nchunk
+    p1 = (c + 1) * n // nchunk
+    k0 = istart[p0]
+    nt = 0
+    na = 0
+    for i in range(p0, p1):
+        n0 = nt
+        for k in range(istart[i], istart[i + 1]):
+            t = pair_candidate(k, i, pj[k], pos, radius, lp, li, hist)
+            near[k0 + nt] = k
+            apart[k0 + na] = k
+            nt += t
+            na += 1 - t
+        count[i] = nt - n0
+    om = 0.0
+    km = -1
+    q0 = k0
+    for i0 in range(p0, p1):
+        # unsigned indices: numba then emits no wrap-around test for negative ones
+        i = np.uint64(i0)
+        fxi = 0.0
+        fyi = 0.0
+        fzi = 0.0
+        txi = 0.0
+        tyi = 0.0
+        tzi = 0.0
+        for q in range(q0, q0 + count[i]):
+            k = np.uint64(near[q])
+            j = np.uint64(pj[k])
+            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
+                k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+            if record:
                 touch[k] = t
                 slide[k] = s
                 fnk[k] = fnv
-                if not t:
-                    continue
-                fxi += fx
-                fyi += fy
-                fzi += fz
-                txi += tix
-                tyi += tiy
-                tzi += tiz
-                force[j, 0] -= fx
-                force[j, 1] -= fy
-                force[j, 2] -= fz
-                torque[j, 0] += tjx
-                torque[j, 1] += tjy
-                torque[j, 2] += tjz
-                if ov > om:
-                    om = ov
-                    km = k
-            force[i, 0] += fxi
-            force[i, 1] += fyi
-            force[i, 2] += fzi
-            torque[i, 0] += txi
-            torque[i, 1] += tyi
-            torque[i, 2] += tzi
-            ovi[i] = om
-            kvi[i] = km
-    i = np.argmax(ovi)
-    return ovi[i], kvi[i]
+            # a pair that gives no force returns zeros: adding them needs no test
+            fxi += fx
+            fyi += fy
+            fzi += fz
+            txi += tix
+            tyi += tiy
+            tzi += tiz
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            force[j, 2] -= fz
+            torque[j, 0] += tjx
+            torque[j, 1] += tjy
+            torque[j, 2] += tjz
+            # ov / rmin > om without the division (rmin > 0): it is done only for a new largest ratio
+            rmin = min(radius[i], radius[j])
+            if ov > om * rmin:
+                om = ov / rmin
+                km = k
+        q0 += count[i]
+        force[i, 0] += fxi
+        force[i, 1] += fyi
+        force[i, 2] += fzi
+        torque[i, 0] += txi
+        torque[i, 1] += tyi
+        torque[i, 2] += tzi
+    for q in range(k0, k0 + na):
+        k = np.uint64(apart[q])
+        # clears the history of a pair that has come apart
+        pair_force(k, np.uint64(pi[k]), np.uint64(pj[k]), pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
+        if record:
+            touch[k] = 0
+            slide[k] = 0
+            fnk[k] = 0.0
+    return om, km
+
+
+def _move(i, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity, damping, dt,
+          pos_ref, wf, wk, wn):
+    """Wall and gravity forces on particle i (its pair forces summed in force[i], torque[i]), then its
+    damped leapfrog update; the wall reactions are added into wf, wk, wn (2 dim,).
+    Returns the squared displacement since the last neighbour build (not finite: blown up)."""
+    m = mass[i]
+    r = radius[i]
+    for a in range(dim):
+        for side in range(2):
+            w = 2 * a + side
+            sign = 1.0 if side == 0 else -1.0
+            fw, kw, fe = wall_contact(pos[i, a], r, m, vel[i, a], wpos[w], sign, lp, li)
+            if kw > 0.0:
+                force[i, a] += fw
+                wf[w] += sign * fw
+                wk[w] += kw
+                wn[w] += 1
+    for a in range(3):
+        force[i, a] += m * gravity[a]
+    if fixed[i]:
+        for a in range(3):
+            pos[i, a] += vel[i, a] * dt
+    else:
+        minv = 1.0 / m
+        iinv = 1.0 / inertia[i]
+        for a in range(3):
+            acc = damped(force[i, a] * minv, vel[i, a], damping, dt)
+            vel[i, a] += acc * dt
+            pos[i, a] += vel[i, a] * dt
+            alp = damped(torque[i, a] * iinv, angvel[i, a], damping, dt)
+            angvel[i, a] += alp * dt
+    d2 = 0.0
+    for a in range(3):
+        d = pos[i, a] - pos_ref[i, a]
+        d2 += d * d
+    return d2
+
+
+def _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, li, hist, dt, touch,
+          slide, fnk, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit, wf, wk, wn, out,
+          iout):
+    """A whole step on one thread: the pair forces (:func:`_chunk` over all particles) and the
+    update of every particle (:func:`_move`), in one parallel region (each region costs a launch).
+
+    A prange over one chunk: numba's parallel pass compiles the body with no-alias array access,
+    which makes it ~2.8x faster than the same plain loop. No particle moves if an overlap ratio
+    exceeds overlap_limit (as on more threads, where the overlap is checked between the two passes).
+    wf, wk, wn (2 dim,): wall forces, stiffness sums and contact counts (zeroed first). Writes into
+    out (2,) the largest overlap ratio and squared displacement since the neighbour build, into
+    iout (2,) the pair of that overlap and the first non-finite particle (-1: none).
+    """
+    n = radius.shape[0]
+    for c in numba.prange(1):
+        om, km = _chunk(0, 1, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque,
+                        touch, slide, fnk, record, near, apart, count)
+        wf[:] = 0.0
+        wk[:] = 0.0
+        wn[:] = 0
+        dmax = 0.0
+        bad = -1
+        for i in range(n if om <= overlap_limit else 0):
+            d2 = _move(i, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
+                       damping, dt, pos_ref, wf, wk, wn)
+            if d2 > dmax:
+                dmax = d2
+            if not (d2 == d2 and d2 < 1e300) and bad < 0:
+                bad = i
+        # the scalars go out through arrays: numba's parfor pass would take them for reductions
+        out[0] = om
+        out[1] = dmax
+        iout[0] = km
+        iout[1] = bad
+
+
+def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf, tbuf, touch, slide, fnk,
+           record, near, apart, count, ovc, kvc):
+    """Contact forces and torques of every pair on C = fbuf.shape[0] > 1 threads, summed per
+    particle into fbuf, tbuf (C, N, 3).
+
+    The particles are cut into C ranges, one per thread, and chunk c adds the forces of its pairs
+    (on i and on j) into its own buffer c (:func:`_chunk`), so no two threads write to the same
+    memory; :func:`_particles` sums the C buffers.
+    ovc, kvc: (C,) scratch for the largest overlap ratio of each chunk and its pair.
+    Returns (largest overlap ratio delta/min(R1, R2), its pair).
+    """
+    nchunk = fbuf.shape[0]
+    for c in numba.prange(nchunk):
+        om, km = _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf[c],
+                        tbuf[c], touch, slide, fnk, record, near, apart, count)
+        ovc[c] = om
+        kvc[c] = km
+    c = np.argmax(ovc)
+    return ovc[c], kvc[c]
 
 
 def _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
                damping, dt, pos_ref, nchunk):
-    """Total force (pairs, walls, gravity) and damped leapfrog update of every particle.
+    """Total force (the per-thread pair sums fbuf, tbuf (C, N, 3) of _pairs, walls, gravity) and damped
+    leapfrog update of every particle (:func:`_move`), in nchunk particle ranges.
 
-    fbuf, tbuf: (C, N, 3) per-thread pair sums from _pairs (C > 1; with C = 1 they are force and
-    torque themselves). Returns wall forces (W,), wall stiffness sums (W,), wall contact counts (W,),
+    Returns wall forces (W,), wall stiffness sums (W,), wall contact counts (W,),
     the largest squared displacement since the last neighbour build and the first non-finite particle (-1).
     """
     n = radius.shape[0]
@@ -115,45 +236,16 @@ def _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force
     nbuf = fbuf.shape[0]
     for c in numba.prange(nchunk):
         for i in range(c * n // nchunk, (c + 1) * n // nchunk):
-            if nbuf > 1:
-                for a in range(3):
-                    fs = 0.0
-                    ts = 0.0
-                    for b in range(nbuf):
-                        fs += fbuf[b, i, a]
-                        ts += tbuf[b, i, a]
-                    force[i, a] = fs
-                    torque[i, a] = ts
-            m = mass[i]
-            r = radius[i]
-            for a in range(dim):
-                for side in range(2):
-                    w = 2 * a + side
-                    sign = 1.0 if side == 0 else -1.0
-                    fw, kw, fe = wall_contact(pos[i, a], r, m, vel[i, a], wpos[w], sign, lp, li)
-                    if kw > 0.0:
-                        force[i, a] += fw
-                        wf[c, w] += sign * fw
-                        wk[c, w] += kw
-                        wn[c, w] += 1
             for a in range(3):
-                force[i, a] += m * gravity[a]
-            if fixed[i]:
-                for a in range(3):
-                    pos[i, a] += vel[i, a] * dt
-            else:
-                minv = 1.0 / m
-                iinv = 1.0 / inertia[i]
-                for a in range(3):
-                    acc = damped(force[i, a] * minv, vel[i, a], damping, dt)
-                    vel[i, a] += acc * dt
-                    pos[i, a] += vel[i, a] * dt
-                    alp = damped(torque[i, a] * iinv, angvel[i, a], damping, dt)
-                    angvel[i, a] += alp * dt
-            d2 = 0.0
-            for a in range(3):
-                d = pos[i, a] - pos_ref[i, a]
-                d2 += d * d
+                fs = 0.0
+                ts = 0.0
+                for b in range(nbuf):
+                    fs += fbuf[b, i, a]
+                    ts += tbuf[b, i, a]
+                force[i, a] = fs
+                torque[i, a] = ts
+            d2 = _move(i, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos, dim, lp, li, gravity,
+                       damping, dt, pos_ref, wf[c], wk[c], wn[c])
             if d2 > dmax[c]:
                 dmax[c] = d2
             if not (d2 == d2 and d2 < 1e300) and bad[c] < 0:
@@ -180,43 +272,59 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     list and history, which are returned because a rebuild replaces them.
 
     Returns (steps done, status, offending particle or pair, max overlap ratio, rebuild count,
-    pi, pj, istart, hist, touch, slide, fnk).
+    pi, pj, istart, hist, touch, slide, fnk); touch, slide, fnk are those of the last step
+    (of none, i.e. zero, after a rebuild if the run stops early at a blow-up).
     status: OK, BLOWUP_OVERLAP (pair index returned), BLOWUP_NONFINITE (particle index returned).
     nthreads: numba threads in use (passed in: reading it inside would stop numba caching this function).
     """
     n = radius.shape[0]
     # the particle loop is cut finer than the pair loop: it has no buffers, and finer chunks
     # balance the threads when one of them is slowed down by another process
-    nchunk = 1 if nthreads == 1 else 8 * nthreads
-    if nthreads == 1:
-        fbuf = force.reshape((1, n, 3))
-        tbuf = torque.reshape((1, n, 3))
-    else:
-        fbuf = np.zeros((nthreads, n, 3))
-        tbuf = np.zeros((nthreads, n, 3))
+    nchunk = 8 * nthreads
+    nbuf = nthreads if nthreads > 1 else 0  # one thread sums into force, torque (_step)
+    fbuf = np.zeros((nbuf, n, 3))
+    tbuf = np.zeros((nbuf, n, 3))
     half_skin2 = 0.25 * skin * skin
     lt = id_tuple(li)  # sub-model ids and history offsets as constants of the loops below
     rebuilds = 0
     worst = 0.0
-    ovi = np.zeros(n)
-    kvi = np.zeros(n, dtype=np.int64)
+    ovc = np.zeros(max(nbuf, 1))
+    kvc = np.zeros(max(nbuf, 1), dtype=np.int64)
+    near = np.empty(pi.shape[0], dtype=np.int32)
+    apart = np.empty(pi.shape[0], dtype=np.int32)
+    count = np.empty(n, dtype=np.int64)
+    f = np.zeros(2 * dim)
+    k = np.zeros(2 * dim)
+    c = np.zeros(2 * dim, dtype=np.int64)
+    out = np.zeros(2)
+    iout = np.zeros(2, dtype=np.int64)
     for step in range(nsteps):
         if must_rebuild:
             pi, pj, istart, hist = rebuild(pos, radius, dim, skin, pi, pj, istart, hist)
             touch = np.zeros(pi.shape[0], dtype=np.int8)
             slide = np.zeros(pi.shape[0], dtype=np.int8)
             fnk = np.zeros(pi.shape[0])
+            near = np.empty(pi.shape[0], dtype=np.int32)
+            apart = np.empty(pi.shape[0], dtype=np.int32)
             pos_ref[:, :] = pos
             must_rebuild = False
             rebuilds += 1
-        omax, kmax = _pairs(pj, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
-                            touch, slide, fnk, ovi, kvi)
+        record = step == nsteps - 1
+        if nthreads == 1:
+            _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, lt, hist, dt,
+                  touch, slide, fnk, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit,
+                  f, k, c, out, iout)
+            omax, kmax, d2max, bad = out[0], iout[0], out[1], iout[1]
+        else:
+            omax, kmax = _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
+                                touch, slide, fnk, record, near, apart, count, ovc, kvc)
         if omax > worst:
             worst = omax
         if omax > overlap_limit:
             return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hist, touch, slide, fnk
-        f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
-                                         wpos, dim, lp, lt, gravity, damping, dt, pos_ref, nchunk)
+        if nthreads > 1:
+            f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
+                                             wpos, dim, lp, lt, gravity, damping, dt, pos_ref, nchunk)
         if bad >= 0:
             return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk
         wforce[:] = f

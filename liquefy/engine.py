@@ -272,8 +272,10 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     list and history, which are returned because a rebuild replaces them.
 
     Returns (steps done, status, offending particle or pair, max overlap ratio, rebuild count,
-    pi, pj, istart, hist, touch, slide, fnk); touch, slide, fnk are those of the last step
-    (of none, i.e. zero, after a rebuild if the run stops early at a blow-up).
+    pi, pj, istart, hist, touch, slide, fnk, must_rebuild); touch, slide, fnk are those of the last step
+    (of none, i.e. zero, after a rebuild if the run stops early at a blow-up); must_rebuild: the
+    last step moved a particle more than half the skin, so the next call must rebuild first (a
+    flag dropped here would let particles pass through each other in a loop of run(1) calls).
     status: OK, BLOWUP_OVERLAP (pair index returned), BLOWUP_NONFINITE (particle index returned).
     nthreads: numba threads in use (passed in: reading it inside would stop numba caching this function).
     """
@@ -321,12 +323,12 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
         if omax > worst:
             worst = omax
         if omax > overlap_limit:
-            return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hist, touch, slide, fnk
+            return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hist, touch, slide, fnk, must_rebuild
         if nthreads > 1:
             f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
                                              wpos, dim, lp, lt, gravity, damping, dt, pos_ref, nchunk)
         if bad >= 0:
-            return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk
+            return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, must_rebuild
         wforce[:] = f
         wstiff[:] = k
         wncont[:] = c
@@ -335,4 +337,4 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
             wpos[w] += wvel[w] * dt
         if d2max > half_skin2:
             must_rebuild = True
-    return nsteps, OK, -1, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk
+    return nsteps, OK, -1, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, must_rebuild

@@ -200,8 +200,8 @@ class Simulation:
 
     def _finish(self, res):
         done, status, who, worst, rebuilds = res[:5]
-        (self.pi, self.pj, self.istart, self.history, self.touch, self.slide, self.fnk) = res[5:]
-        self._must_rebuild = False
+        (self.pi, self.pj, self.istart, self.history, self.touch, self.slide, self.fnk, rebuild) = res[5:]
+        self._must_rebuild = bool(rebuild)  # the last step's verdict carries over to the next call
         self.rebuilds += rebuilds
         self.nstep += done
         self.time += done * self.dt

@@ -315,3 +315,22 @@ def test_forces_do_not_depend_on_the_particle_order(dim):
     c.run(500)
     L = np.ptp(b.particles.pos, axis=0).max()
     assert np.abs(c.particles.pos - b.particles.pos[perm]).max() < 1e-9 * L
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_many_short_runs_step_as_one_long_run(dim):
+    """The neighbour list is rebuilt on the same steps however a run is cut into calls: a rebuild the
+    last step of one call asks for is done first in the next (engine.advance returns the flag).
+    Dropped, a loop of run(1) calls would never rebuild and particles would pass through each other."""
+    def fresh():
+        s = gas(dim, 60, 5, speed=5.0)
+        s.dt = s.estimate_timestep()
+        return s
+
+    one, many = fresh(), fresh()
+    one.run(400)
+    for _ in range(400):
+        many.run(1)
+    assert one.rebuilds >= 3 and many.rebuilds == one.rebuilds
+    for name in ("pos", "vel", "angvel"):
+        assert np.array_equal(getattr(one.particles, name), getattr(many.particles, name)), name

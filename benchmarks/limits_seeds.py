@@ -33,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import liquefy.prepare as prepare  # noqa: E402
+from liquefy import prepare  # noqa: E402
 from liquefy.driver import run_protocol  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
 from liquefy.prepare import IsotropicCompressionTest, LimitVoidRatios, LimitVoidRatioStudy  # noqa: E402

@@ -129,11 +129,13 @@ def test_cyclic_killed_resumed_terminated_resumed_is_identical(samples, tmp_path
 
 @pytest.mark.parametrize("kind, n", [("drained_biaxial", 40), ("drained_triaxial", 60)])
 def test_drained_killed_and_resumed_is_identical(samples, tmp_path, kind, n):
-    cfg = _config(tmp_path, DRAINED, kind, kind=kind, n=n, cache=samples / f"{kind}.npz", strain=0.06)
+    # long enough that the kill lands mid-run: about 0.9 s on an idle core at the per-axis step, against
+    # the first checkpoint at 0.2 s and a kill at most 0.1 s after it (to 6 % strain the run ended first)
+    cfg = _config(tmp_path, DRAINED, kind, kind=kind, n=n, cache=samples / f"{kind}.npz", strain=0.3)
     _run_inprocess(cfg, tmp_path / "ref")
     out = tmp_path / "run"
     proc = _start(cfg, out)
-    _, err = _signal_after_first_checkpoint(proc, out, signal.SIGKILL, random.Random(7))
+    _, err = _signal_after_first_checkpoint(proc, out, signal.SIGKILL, random.Random(7), spread=0.1)
     assert proc.returncode == -signal.SIGKILL, err
     assert "stopped_because" not in json.loads((out / "meta.json").read_text())  # killed mid-run
     _run_inprocess(cfg, out, "--resume")

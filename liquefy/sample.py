@@ -144,14 +144,13 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
             say(f"the sample in {cache} was made with the {made_by!r} REFD schedule, not {schedule!r}: preparing anew")
             cache.unlink()
     rule = resolved_timestep_rule()
-    if cache is not None and cache.exists():
-        made_under = _load_cache(cache).timestep_rule  # a state saved before the option: the legacy rule
-        if made_under != rule:
-            say(f"the sample in {cache} was prepared under the {made_under!r} time-step rule, not {rule!r}: "
-                "preparing anew")
-            cache.unlink()
-    if cache is not None and cache.exists():
-        sim = _load_cache(cache)
+    sim = _load_cache(cache) if cache is not None and cache.exists() else None
+    if sim is not None and sim.timestep_rule != rule:  # a state saved before the option: the legacy rule
+        say(f"the sample in {cache} was prepared under the {sim.timestep_rule!r} time-step rule, not {rule!r}: "
+            "preparing anew")
+        cache.unlink()
+        sim = None
+    if sim is not None:
         if sim.particles.n != n or sim.dim != dim:
             raise ValueError(f"the sample cache {cache} holds {sim.particles.n} particles in {sim.dim}D, the config "
                              f"asks for n = {n} in {dim}D: delete the cache or point [sample] cache elsewhere")

@@ -33,7 +33,7 @@ from . import io, measure
 from .laws import ContactModel
 from .packing import random_cloud
 from .prepare import isotropic_compression
-from .simulation import Simulation, timestep_rule_inputs
+from .simulation import Simulation, timestep_rule_inputs, using_timestep_rule
 from .state import Particles
 from .walls import Walls
 
@@ -188,8 +188,15 @@ def _other_cpu(c0, c1, own_cpu, wall):
 
 
 def run(dim: int, n: int, steps: int, threads: int, warmup: int = 200, seed: int = 1, tile: int = 1,
-        relax: int = 500) -> dict:
-    """Time ``steps`` steps of the benchmark packing; returns the JSON record (see module doc)."""
+        relax: int = 500, rule: str | None = None) -> dict:
+    """Time ``steps`` steps of the benchmark packing; returns the JSON record (see module doc).
+    rule: the time-step rule of the packing and of the timed steps (None: the code's default;
+    :func:`liquefy.simulation.using_timestep_rule`)."""
+    with using_timestep_rule(rule):
+        return _run(dim, n, steps, threads, warmup, seed, tile, relax)
+
+
+def _run(dim, n, steps, threads, warmup, seed, tile, relax) -> dict:
     numba.set_num_threads(threads)
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
@@ -221,7 +228,7 @@ def run(dim: int, n: int, steps: int, threads: int, warmup: int = 200, seed: int
         "particle_steps_per_s": round(n * steps / seconds, 1),
         "ns_per_particle_step": round(1e9 * seconds / (n * steps), 2),
         "mean_stress": round(measure.mean_stress(sim), 1), "porosity": round(measure.porosity(sim), 4),
-        "dt": sim.dt, "pairs_per_particle": round(sim.pi.size / n, 3), "rebuilds": sim.rebuilds - r0,
+        "dt": sim.dt, "timestep_rule": sim.timestep_rule, "pairs_per_particle": round(sim.pi.size / n, 3), "rebuilds": sim.rebuilds - r0,
         "setup_seconds": round(t_prep, 2), "peak_rss_mb": round(peak, 1),
         "cpu_seconds": round(own, 4), "other_cpu": _other_cpu(c0, c1, own, seconds),
         "loadavg_before": round(load0, 2), "loadavg_after": round(os.getloadavg()[0], 2),
@@ -231,7 +238,7 @@ def run(dim: int, n: int, steps: int, threads: int, warmup: int = 200, seed: int
 
 def main(args) -> int:
     out = run(args.dim, args.n, args.steps, args.threads, seed=args.seed, tile=args.tile, warmup=args.warmup,
-              relax=args.relax)
+              relax=args.relax, rule=args.rule)
     print(json.dumps(out))
     return 0
 

@@ -102,6 +102,9 @@ def _main(argv) -> int:
                    help="K: build the packing from K^dim mirror images of a compacted one of N/K^dim (for 10^6)")
     b.add_argument("--relax", type=_positive(int), default=500, help="steps to settle a tiled packing")
     b.add_argument("--warmup", type=_positive(int), default=200, help="untimed steps before the timed ones")
+    b.add_argument("--rule", choices=("per_axis", "bound"), default=None,
+                   help="time-step rule of the packing and the timed steps (default: the code's, per_axis); "
+                        "each rule has its own cached packing")
 
     r = sub.add_parser("run", help="run a laboratory test from a TOML config",
                        description="Run the laboratory test a TOML config describes ([test] kind = ...).",

@@ -7,6 +7,7 @@ without a rule names the rule in force, never "the default". A drained test's
 key also names its lateral servo, whose feed-forward changed its results at either rule: no drained
 result cached before is reused.
 """
+import json
 import types
 
 import pytest
@@ -129,3 +130,20 @@ def test_the_bench_packing_is_cached_per_rule(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.glob("*.npz")) == [
         f"packing_v{bench.CACHE_VERSION}_2d_60_1.npz", f"packing_v{bench.CACHE_VERSION}_2d_60_1_per_axis.npz"]
     assert sims["per_axis"].dt > 1.5 * sims["bound"].dt
+
+
+def test_liquefy_bench_rule_option_times_that_rule(tmp_path, monkeypatch, capsys):
+    """`liquefy bench --rule bound` times the bound step on its own cached packing, and says so."""
+    from liquefy import bench
+    from liquefy.cli import main
+
+    monkeypatch.setenv("LIQUEFY_CACHE", str(tmp_path))
+    out = {}
+    for rule in ("bound", "per_axis"):
+        assert main(["bench", "--dim", "2", "-n", "60", "--steps", "20", "--warmup", "5", "--rule", rule]) == 0
+        out[rule] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert out[rule]["timestep_rule"] == rule
+    assert out["per_axis"]["dt"] > 1.5 * out["bound"]["dt"]
+    assert (tmp_path / f"packing_v{bench.CACHE_VERSION}_2d_60_1.npz").exists()
+    assert main(["bench", "--rule", "small"]) == 2
+    assert "--rule" in capsys.readouterr().err

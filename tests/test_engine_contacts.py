@@ -127,6 +127,32 @@ def test_sliding_starts_at_coulomb_limit(dim):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
+def test_a_frictionless_contact_slides_when_dragged_and_carries_no_shear(dim):
+    """Friction 0 (every e_min compression) takes the short path of the Coulomb law: no shear force,
+    no spring, and the contact slides exactly when it is dragged (as the full update says: a
+    non-zero trial spring scaled back to a zero limit); a spring left from a frictional state is
+    cleared on the first step at friction 0."""
+    sim = sliding_setup(dim, phi=0.0)
+    sim.run(20)
+    c = contact_table(sim)
+    assert c["fn"][0] > 0 and np.all(c["ft"][0] == 0.0) and bool(c["sliding"][0])
+    assert np.all(sim.history == 0.0) and np.all(sim.particles.angvel == 0.0)
+    still = sliding_setup(dim, phi=0.0, v=0.0)
+    still.run(20)
+    assert not contact_table(still)["sliding"][0] and np.all(contact_table(still)["ft"][0] == 0.0)
+    loaded = sliding_setup(dim, phi=30.0)
+    loaded.run(20)
+    assert np.linalg.norm(contact_table(loaded)["ft"][0]) > 0
+    loaded.particles.vel[:] = 0.0
+    loaded.set_params(friction_deg=0.0)
+    loaded.run(1)
+    c = contact_table(loaded)
+    assert bool(c["sliding"][0]) and np.all(c["ft"][0] == 0.0) and np.all(loaded.history == 0.0)
+    loaded.run(1)
+    assert not contact_table(loaded)["sliding"][0]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
 def test_rolling_moment_saturates(dim):
     eta, kr_alpha, overlap, dt = 0.5, 0.15, 1e-6, 1e-7
     model = ContactModel(rolling="rolling", params={"friction_deg": 89.0, "rolling_stiffness": kr_alpha,

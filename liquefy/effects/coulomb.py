@@ -35,15 +35,25 @@ def coefficients(params, dim, names):
 @numba.njit(**KERNEL, inline="always")
 def force(lp, o, hist, k, h, g, fn, kt, strength, dt):
     mu = lp[o]
+    fmax = mu * fn + strength
+    if fmax <= 0.0:
+        # no shear force can be carried (friction 0, as in every e_min compression, or a bond
+        # pulled apart): the spring is cleared without the carry and the increment that the full
+        # update below would scale away, and it slides exactly when that update's trial spring is
+        # not zero, i.e. when the old spring or the tangential velocity is not (bit for bit the
+        # same state; the rotation of a zero spring is zero)
+        moving = (hist[k, h] != 0.0 or hist[k, h + 1] != 0.0 or hist[k, h + 2] != 0.0
+                  or (kt * dt != 0.0 and (g.vtx != 0.0 or g.vty != 0.0 or g.vtz != 0.0)))
+        hist[k, h] = 0.0
+        hist[k, h + 1] = 0.0
+        hist[k, h + 2] = 0.0
+        return 0.0, 0.0, 0.0, 1 if moving else 0
     sx, sy, sz = onto_plane(hist[k, h], hist[k, h + 1], hist[k, h + 2], g)
     if g.dim == 3.0:  # no twist in 2D
         sx, sy, sz = turn_about_normal(sx, sy, sz, g)
     sx += kt * g.vtx * dt
     sy += kt * g.vty * dt
     sz += kt * g.vtz * dt
-    fmax = mu * fn + strength
-    if fmax < 0.0:
-        fmax = 0.0
     ft2 = sx * sx + sy * sy + sz * sz
     sliding = 0
     if ft2 > fmax * fmax:

@@ -308,6 +308,16 @@ class IsotropicCompression(Options):
 
 COMPRESSION_COLUMNS = ("step", "time", "phase", "p", "porosity", "e", "Z", "unbalanced")
 
+#: Verlet skin of an isotropic compression, as a multiple of the mean radius (the simulation's own
+#: skin, 0.2 x the mean radius by default, if it is wider), restored at the end. It changes no
+#: result (:meth:`Simulation.set_skin`), only the cost: under compression, and in the creep of a
+#: frictionless packing, the rattlers move fast and a thin skin rebuilds the neighbour list every
+#: ~30 steps (8000 KFS spheres: 2400 rebuilds of 16 ms in the 69 000 steps of the e_min compression,
+#: 98 s of CPU; 940 rebuilds and 78 s at 0.5; the same void ratio to the last bit). 2000 spheres,
+#: frictionless and at 60 deg, were fastest at 0.8 of 0.2 / 0.5 / 0.8 / 1.2 (benchmarks/README.md,
+#: "A wider skin under compression").
+COMPRESSION_SKIN = 0.8
+
 
 class IsotropicCompressionTest(Protocol):
     """Isotropic compression on the driver: phase 0 'growth' (walls still, radii grown by the
@@ -334,6 +344,8 @@ class IsotropicCompressionTest(Protocol):
         c = self.c
         self.sim = sim
         self.start = sim.nstep
+        self.own_skin = sim.skin
+        sim.set_skin(max(sim.skin, COMPRESSION_SKIN * float(np.mean(sim.particles.radius))))
         self.blocks = 0
         self.checks = 0
         self.converged = False
@@ -391,6 +403,10 @@ class IsotropicCompressionTest(Protocol):
             out.progress = self.blocks + self.checks
             out.status = f"p={out.rows[-1]['p'] / 1e3:.2f} kPa n={out.rows[-1]['porosity']:.4f}"
         return out
+
+    def finish(self, sim, stopped: str) -> Outcome:
+        sim.set_skin(self.own_skin)  # before the final state is saved
+        return Outcome()
 
     def result(self, run: RunRecord) -> CompressionResult:
         res = _result(self.sim, self.converged, self.start, self.limits)

@@ -307,6 +307,15 @@ class Simulation:
         self.particles.update_inertia()
         self._must_rebuild = True
 
+    def set_skin(self, skin: float) -> None:
+        """Set the Verlet skin [m] (> 0); the neighbour list is rebuilt before the next step (a list
+        built with a thinner skin does not cover the moves a wider one lets through).
+        The results do not depend on the skin, only the cost does: a pair enters the list before it
+        touches under any skin, and the forces are summed over the touching pairs in (i, j) order
+        either way. A wider skin rebuilds less often and carries more pairs that are apart."""
+        self.skin = check_range("skin", float(skin), 0.0, np.inf, low_open=True)
+        self._must_rebuild = True
+
     def touching(self) -> np.ndarray:
         """(M,) bool mask of neighbour pairs in contact after the last step."""
         return self.touch.astype(bool)

@@ -282,3 +282,25 @@ def test_save_load_gives_identical_continuation(tmp_path):
     assert np.array_equal(sim.walls.pos, twin.walls.pos)
     assert np.array_equal(sim.hs, twin.hs) and np.array_equal(sim.hr, twin.hr)
     assert sim.nstep == twin.nstep and sim.time == twin.time
+
+
+def test_the_compression_skin_changes_no_result_only_the_rebuilds(monkeypatch):
+    """The compression widens the Verlet skin while it runs (prepare.COMPRESSION_SKIN) and gives it
+    back; a frictionless KFS packing compressed under the thin skin and under the wide one ends
+    in the same state bit for bit, with fewer neighbour-list rebuilds under the wide one."""
+    r = sample_radii(KFS, 300, 2, scale=10.0, by="mass", dim=3)
+    runs = {}
+    for ratio in (0.2, prepare.COMPRESSION_SKIN):
+        monkeypatch.setattr(prepare, "COMPRESSION_SKIN", ratio)
+        sim = cloud_simulation(r, 3, 2, ContactModel(params={"friction_deg": 0.0}))
+        skin = sim.skin
+        res = isotropic_compression(sim, 1e5)
+        assert res.converged and sim.skin == skin
+        runs[ratio] = sim
+    thin, wide = runs.values()
+    assert thin.nstep == wide.nstep
+    for name in ("pos", "vel", "angvel"):
+        assert np.array_equal(getattr(thin.particles, name), getattr(wide.particles, name)), name
+    assert wide.rebuilds < 0.7 * thin.rebuilds, (wide.rebuilds, thin.rebuilds)
+    with pytest.raises(ValueError, match="skin"):
+        wide.set_skin(-1.0)

@@ -308,13 +308,17 @@ class Simulation:
         self._must_rebuild = True
 
     def set_skin(self, skin: float) -> None:
-        """Set the Verlet skin [m] (> 0); the neighbour list is rebuilt before the next step (a list
-        built with a thinner skin does not cover the moves a wider one lets through).
+        """Set the Verlet skin [m] (> 0). A wider skin rebuilds the neighbour list before the next
+        step (a list built with a thinner one does not cover the moves a wider one lets through); a
+        thinner one keeps the list, which covers more than it needs until the next rebuild, so
+        nothing that steps only when a rebuild is due (:meth:`bond_contacts`) takes an extra step.
         The results do not depend on the skin, only the cost does: a pair enters the list before it
         touches under any skin, and the forces are summed over the touching pairs in (i, j) order
         either way. A wider skin rebuilds less often and carries more pairs that are apart."""
-        self.skin = check_range("skin", float(skin), 0.0, np.inf, low_open=True)
-        self._must_rebuild = True
+        skin = check_range("skin", float(skin), 0.0, np.inf, low_open=True)
+        if skin > self.skin:
+            self._must_rebuild = True
+        self.skin = skin
 
     def touching(self) -> np.ndarray:
         """(M,) bool mask of neighbour pairs in contact after the last step."""

@@ -302,5 +302,10 @@ def test_the_compression_skin_changes_no_result_only_the_rebuilds(monkeypatch):
     for name in ("pos", "vel", "angvel"):
         assert np.array_equal(getattr(thin.particles, name), getattr(wide.particles, name)), name
     assert wide.rebuilds < 0.7 * thin.rebuilds, (wide.rebuilds, thin.rebuilds)
+    # giving the skin back asks for no rebuild, so bonding right after the compression takes no extra step
+    steps = wide.nstep
+    wide.model = ContactModel(cohesion="bond", params={"friction_deg": 0.0, "normal_cohesion": 1e6,
+                                                      "shear_cohesion": 1e6})
+    assert wide.bond_contacts() > 0 and wide.nstep == steps
     with pytest.raises(ValueError, match="skin"):
         wide.set_skin(-1.0)

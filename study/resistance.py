@@ -83,18 +83,26 @@ def _to_power(c0, c1):
     return 10.0 ** (-c0 / c1), -1.0 / c1
 
 
+#: log sqrt(2 pi), as scipy.stats.norm writes its log density
+_LOG_SQRT_2PI = np.log(np.sqrt(2 * np.pi))
+
+
 def _tobit(x, y, c):
-    from scipy import optimize, stats
+    from scipy import optimize, special
 
     coef, s = _ols(x[~c], y[~c])
     s = max(s, 0.02)
+    xl, yl, xc, yc = x[~c], y[~c], x[c], y[c]
 
     def nll(theta):
+        # the standard normal's log density and log survival function written out as
+        # scipy.stats.norm computes them (-z^2/2 - log sqrt(2 pi); log_ndtr(-z)): the same numbers
+        # without its per-call argument checks, which were 90 % of a study's resistance fit
         c0, c1, ls = theta
         sd = math.exp(ls)
-        mu = c0 + c1 * x
-        z = (y - mu) / sd
-        return -(np.sum(stats.norm.logpdf(z[~c]) - ls) + np.sum(stats.norm.logsf(z[c])))
+        zl = (yl - (c0 + c1 * xl)) / sd
+        zc = (yc - (c0 + c1 * xc)) / sd
+        return -(np.sum((-zl ** 2 / 2.0 - _LOG_SQRT_2PI) - ls) + np.sum(special.log_ndtr(-zc)))
 
     best = None
     for start in ([coef[0], coef[1], math.log(s)], [coef[0], coef[1], math.log(2 * s)]):

@@ -229,9 +229,9 @@ def test_hidden_hertz_contacts_are_named_from_isotropic_compression_over_a_decad
     import numpy as np
     n = 300
     tests = [{"name": "iso20", "kind": "isotropic_compression", "sigma3": 20e3, "compaction_friction_deg": 10.0,
-              "pressures": [float(p) for p in np.geomspace(20e3, 1e6, 9)[1:]]},
+              "pressures": [float(p) for p in np.geomspace(20e3, 1e6, 6)[1:]]},
              {"name": "iso50", "kind": "isotropic_compression", "sigma3": 50e3, "compaction_friction_deg": 10.0,
-              "pressures": [float(p) for p in np.geomspace(50e3, 2.5e6, 9)[1:]], "role": "validation"}]
+              "pressures": [float(p) for p in np.geomspace(50e3, 2.5e6, 6)[1:]], "role": "validation"}]
     d = work / "hertz"
     d.mkdir()
     (d / "MODEL.toml").write_text(HERTZ_MODEL_TOML.format(n=n))

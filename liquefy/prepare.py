@@ -315,7 +315,7 @@ COMPRESSION_COLUMNS = ("step", "time", "phase", "p", "porosity", "e", "Z", "unba
 #: ~30 steps (8000 KFS spheres: 2400 rebuilds of 16 ms in the 69 000 steps of the e_min compression,
 #: 98 s of CPU; 940 rebuilds and 78 s at 0.5; the same void ratio to the last bit). 2000 spheres,
 #: frictionless and at 60 deg, were fastest at 0.8 of 0.2 / 0.5 / 0.8 / 1.2 (benchmarks/README.md,
-#: "A wider skin under compression").
+#: "Fourth round: ... a wider skin under compression").
 COMPRESSION_SKIN = 0.8
 
 

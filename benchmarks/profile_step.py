@@ -99,7 +99,7 @@ def main():
         c3 = clock()
         if d2max > half_skin2:
             (sim.pi, sim.pj, sim.istart, sim.history) = kern.rebuild(
-                p.pos, p.radius, dim, sim.skin, sim.pi, sim.pj, sim.istart, sim.history)
+                p.pos, p.radius, dim, sim.skin, sim.pi, sim.pj, sim.istart, sim.history, lt)
             m = sim.pi.size
             sim.touch, sim.slide, sim.fnk = np.zeros(m, np.int8), np.zeros(m, np.int8), np.zeros(m)
             near, apart = np.empty(m, np.int32), np.empty(m, np.int32)

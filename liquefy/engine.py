@@ -258,10 +258,15 @@ def _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force
     return wf.sum(axis=0), wk.sum(axis=0), wn.sum(axis=0), dmax.max(), first_bad
 
 
-def rebuild(pos, radius, dim, skin, pi, pj, istart, hist):
-    """New neighbour list with the history (M, H) of surviving pairs."""
+def rebuild(pos, radius, dim, skin, pi, pj, istart, hist, li):
+    """New neighbour list with the history (M, H) of surviving pairs. A pair that a cohesion effect
+    holds (``pair_held``) stays in it however far apart its grains are (``keep_pairs``)."""
     npi, npj, nistart = build_pairs(pos, radius, dim, skin)
-    return npi, npj, nistart, carry_history(npi, npj, pj, istart, hist)
+    nhist = carry_history(npi, npj, pj, istart, hist)
+    held = np.zeros(pi.shape[0], dtype=np.bool_)
+    for k in range(pi.shape[0]):
+        held[k] = pair_held(k, hist, li)
+    return keep_pairs(npi, npj, nistart, nhist, pi, pj, istart, hist, held)
 
 
 def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, pos_ref,
@@ -302,7 +307,7 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     iout = np.zeros(2, dtype=np.int64)
     for step in range(nsteps):
         if must_rebuild:
-            pi, pj, istart, hist = rebuild(pos, radius, dim, skin, pi, pj, istart, hist)
+            pi, pj, istart, hist = rebuild(pos, radius, dim, skin, pi, pj, istart, hist, lt)
             touch = np.zeros(pi.shape[0], dtype=np.int8)
             slide = np.zeros(pi.shape[0], dtype=np.int8)
             fnk = np.zeros(pi.shape[0])

@@ -9,7 +9,9 @@ polydispersity (a radius ratio of 3 costs at most 27/8 more candidates per cell 
 History (one flat float row per pair, (M, H): tangential force, rolling moment, bond flag, ...;
 the columns of each effect are laid out by ``liquefy.effects.history_layout``) is stored per pair;
 after a rebuild each new pair takes the history of the same (i, j) pair in the old list (binary search in i's sorted
-segment), so springs survive rebuilds. Pairs are int32 (N < 2^31).
+segment), so springs survive rebuilds. A pair that an effect holds together (a bond) stays in the list however
+far apart it is pulled (:func:`keep_pairs`): dropped, it would lose its bond at the rebuild. Pairs are int32
+(N < 2^31).
 """
 from __future__ import annotations
 
@@ -148,6 +150,65 @@ def build_pairs(pos, radius, dim, skin):
     return pi, pj, istart
 
 
+@numba.njit(**KERNEL, inline="always")
+def _find(pj, istart, i, j):
+    """Index of the pair (i, j) in a list sorted by (i, j), or -1 (binary search in the row of i)."""
+    a = istart[i]
+    b = istart[i + 1]
+    while a < b:
+        mid = (a + b) // 2
+        if pj[mid] < j:
+            a = mid + 1
+        else:
+            b = mid
+    if a < istart[i + 1] and pj[a] == j:
+        return a
+    return -1
+
+
+@numba.njit(**KERNEL)
+def keep_pairs(pi, pj, istart, hist, opi, opj, oistart, ohist, held):
+    """The new list (pi, pj, istart, hist) with every old pair k with held[k] that it lacks put back,
+    with its history: a bonded pair pulled open wider than the skin stays listed.
+
+    opi, opj, oistart, ohist: the old list (sorted by (i, j)); held: (M_old,) bool.
+    Returns (pi, pj, istart, hist), still sorted by (i, j): the same arrays when nothing is missing.
+    """
+    n = istart.shape[0] - 1
+    extra = np.zeros(n + 1, dtype=np.int64)
+    for k in range(opi.shape[0]):
+        if held[k] and _find(pj, istart, opi[k], opj[k]) < 0:
+            extra[opi[k] + 1] += 1
+    if extra.sum() == 0:
+        return pi, pj, istart, hist
+    nistart = istart + np.cumsum(extra)
+    m = nistart[n]
+    npi = np.empty(m, dtype=np.int32)
+    npj = np.empty(m, dtype=np.int32)
+    nhist = np.empty((m, hist.shape[1]))
+    for i in range(n):
+        # merge the new row of i with its missing held pairs (both sorted by j)
+        a = istart[i]
+        q = nistart[i]
+        for k in range(oistart[i], oistart[i + 1]):
+            if not held[k] or _find(pj, istart, i, opj[k]) >= 0:
+                continue
+            while a < istart[i + 1] and pj[a] < opj[k]:
+                npj[q] = pj[a]
+                nhist[q] = hist[a]
+                a += 1
+                q += 1
+            npj[q] = opj[k]
+            nhist[q] = ohist[k]
+            q += 1
+        for b in range(a, istart[i + 1]):
+            npj[q] = pj[b]
+            nhist[q] = hist[b]
+            q += 1
+        npi[nistart[i]:nistart[i + 1]] = i
+    return npi, npj, nistart, nhist
+
+
 @numba.njit(**KERNEL, parallel=True)
 def carry_history(pi, pj, opj, oistart, ohist):
     """History of the new pairs (pi, pj) taken from the old list (sorted by (i, j)).
@@ -160,17 +221,8 @@ def carry_history(pi, pj, opj, oistart, ohist):
     nh = ohist.shape[1]
     hist = np.zeros((m, nh))
     for k in numba.prange(m):
-        i = pi[k]
-        j = pj[k]
-        a = oistart[i]
-        b = oistart[i + 1]
-        while a < b:  # binary search for j in the old segment of i
-            mid = (a + b) // 2
-            if opj[mid] < j:
-                a = mid + 1
-            else:
-                b = mid
-        if a < oistart[i + 1] and opj[a] == j:
+        a = _find(opj, oistart, pi[k], pj[k])
+        if a >= 0:
             for c in range(nh):
                 hist[k, c] = ohist[a, c]
     return hist

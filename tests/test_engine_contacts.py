@@ -251,3 +251,59 @@ def test_blow_up_is_reported():
     sim = Simulation(p, Walls.box([0.0] * 3, [n * 1.98 * R] * 3), damping=0.0, dt=dt)
     with pytest.raises(SimulationBlowUp, match=r"(particles \d+ and \d+ overlap|particle \d+ has a non-finite).*lower dt"):
         sim.run(2000)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_bond_keeps_its_pair_when_pulled_open_wider_than_the_skin(dim):
+    """The neighbour list holds every bonded pair however far apart its grains are pulled: a pair
+    dropped from it at a rebuild would lose its bond (and the force holding the grains) silently.
+    Two free grains bonded at contact fly apart at a speed that stretches the bond to three skins;
+    the bond, far too strong to break, pulls them back: after one period of the bonded spring they
+    are back at contact, closing at the speed they left with."""
+    model = ContactModel(cohesion="bond", params={"normal_cohesion": 1e12, "shear_cohesion": 1e12})
+    x = np.zeros((2, dim))
+    x[1, 1] = 2 * R * (1 - 1e-9)  # touching, with no force to speak of
+    p = Particles.create(x, [R, R], RHO)
+    mstar = 0.5 * p.mass[0]
+    kn = E * R if dim == 3 else E
+    omega = math.sqrt(kn / mstar)
+    skin = 0.02 * R
+    v = 3.0 * skin * omega  # amplitude of the stretch: v / omega = 3 skins
+    period = 2 * math.pi / omega
+    sim = Simulation(p, model=model, damping=0.0, dt=period / 4000, skin=skin)
+    assert sim.bond_contacts() == 1
+    p.vel[0, 1] = -0.5 * v
+    p.vel[1, 1] = 0.5 * v
+    gaps = []
+    for _ in range(400):
+        sim.run(10)
+        gaps.append(p.pos[1, 1] - p.pos[0, 1] - 2 * R)
+    assert max(gaps) > 2.9 * skin  # the pair left the skin, and rebuilds happened out there
+    assert sim.rebuilds > 2
+    assert sim.hb.sum() == 1  # still bonded
+    assert abs(gaps[-1]) < 0.02 * v / omega
+    assert p.vel[1, 1] - p.vel[0, 1] == pytest.approx(v, rel=1e-3)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("direction,v0", [((0.0, 1.0, 0.0), 50.0), ((1.0, 1.0, 0.0), 5.0), ((1.0, 0.7, 0.4), 5.0)])
+def test_a_head_on_collision_carries_no_shear(dim, direction, v0):
+    """Two grains meeting head on have no tangential relative velocity, only its rounding noise
+    (v - (v.n) n is not exactly zero). The shear spring must stay at that noise. Carrying the spring
+    into the new tangent plane rescales it to keep its length; applied to noise lying along n, that
+    rescale blew it up to the Coulomb limit (|Ft| = tan(30 deg) Fn) within the collision, along an
+    axis and along a diagonal alike, before the carry left such vectors unscaled."""
+    d = np.array(direction[:dim])
+    d /= np.linalg.norm(d)
+    x = np.array([-(R + 1e-6) * d, (R + 1e-6) * d])
+    p = Particles.create(x, [R, R], RHO, velocities=np.array([0.5 * v0 * d, -0.5 * v0 * d]))
+    sim = Simulation(p, model=ContactModel(params={"friction_deg": 30.0}), damping=0.0, dt=1e-9)
+    fn, ft = [], []
+    for _ in range(60):
+        sim.run(100)
+        c = contact_table(sim)
+        if c["fn"].size and c["fn"][0] > 0:
+            fn.append(c["fn"][0])
+            ft.append(np.linalg.norm(c["ft"][0]))
+    assert len(fn) > 50  # the contact lasted
+    assert max(ft) < 1e-12 * max(fn)

@@ -114,7 +114,7 @@ def kernel_source() -> str:
     w("from liquefy.numba_options import KERNEL")
     w("from liquefy.effects.geometry import contact, reduced_mass, separation")
     w("from liquefy.integrate import damped")
-    w("from liquefy.neighbours import build_pairs, carry_history")
+    w("from liquefy.neighbours import build_pairs, carry_history, keep_pairs")
     w("from liquefy.walls import servo")
     for slot, models in reg.items():
         for name, e in models.items():
@@ -130,14 +130,20 @@ def kernel_source() -> str:
     w("\n")
     # ---------------------------------------------------------------- contact test
     w('@numba.njit(**KERNEL, inline="always")')
+    w("def pair_held(k, hist, li):")
+    w('''"""True where a cohesion effect holds the pair k together, touching or not (a bond): the
+pair then stays in the neighbour list however far apart its grains are pulled."""
+holds = False''', 1)
+    _chain_partial(w, "cohesion", 1, lambda e, o: f"holds = {_alias('cohesion', e.name)}.holds(hist, k, {_h('cohesion')})")
+    w("return holds", 1)
+    w("\n")
+    w('@numba.njit(**KERNEL, inline="always")')
     w("def pair_candidate(k, i, j, pos, radius, lp, li, hist):")
     w('''"""True where pair_force of the pair k = (i, j) may give a force: the surfaces touch, or a
 cohesion effect holds them together; False where it only clears the pair's history."""
 dx, dy, dz, d2 = separation(pos, i, j)
 rs = radius[i] + radius[j]
-holds = False''', 1)
-    _chain_partial(w, "cohesion", 1, lambda e, o: f"holds = {_alias('cohesion', e.name)}.holds(hist, k, {_h('cohesion')})")
-    w("return (d2 < rs * rs) | holds", 1)
+return (d2 < rs * rs) | pair_held(k, hist, li)''', 1)
     w("\n")
     # ---------------------------------------------------------------- pair kernel
     w('@numba.njit(**KERNEL, inline="always")')
@@ -153,8 +159,7 @@ ri = radius[i]
 rj = radius[j]
 dx, dy, dz, d2 = separation(pos, i, j)
 rs = ri + rj
-holds = False''', 1)
-    _chain_partial(w, "cohesion", 1, lambda e, o: f"holds = {_alias('cohesion', e.name)}.holds(hist, k, {_h('cohesion')})")
+holds = pair_held(k, hist, li)''', 1)
     w("if d2 >= rs * rs and not holds:", 1)
     _clear_history(w, 2)
     w("return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0", 2)

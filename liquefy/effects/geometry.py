@@ -75,13 +75,20 @@ def onto_plane(x, y, z, g):
     The normal component c is removed and the rest rescaled by |old|/|new| = sqrt(1 + c^2/|new|^2),
     taken to second order in the (per-step tiny) rotation angle, which saves two square roots per
     contact and step. A zero vector stays zero.
+
+    A vector whose in-plane part is no longer than its normal part (c^2 >= |new|^2: the plane would
+    have turned by 45 deg or more in one step) is not a spring carried by a turning plane but the
+    rounding noise of a head-on approach (v_t = v - (v.n) n is not exactly zero when v lies along n,
+    e.g. a bond pulled straight open): its in-plane part is kept unscaled. Rescaled, the noise would
+    grow by about c^2/|new|^2 every step, up to the Coulomb limit (it broke a bond held in tension
+    that way). Below 45 deg the rescale is the one above, so no ordinary contact changes.
     """
     c = x * g.nx + y * g.ny + z * g.nz
     x -= c * g.nx
     y -= c * g.ny
     z -= c * g.nz
     m2 = x * x + y * y + z * z
-    if m2 > 0.0:
+    if m2 > c * c:
         scale = 1.0 + 0.5 * c * c / m2
         x *= scale
         y *= scale

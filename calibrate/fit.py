@@ -51,10 +51,12 @@ from scipy.optimize import lsq_linear
 from .executor import Failed
 
 __all__ = ["FD_STEP", "RADIUS", "to_unit", "from_unit", "residuals", "error_noise", "FitResult", "fit",
-           "fd_jacobian", "InfeasibleStart"]
+           "fd_jacobian", "InfeasibleStart", "parameter_intervals", "UNPINNED_SHARE", "TRADE_OFF_CORR"]
 
 FD_STEP = 0.15  #: forward-difference step in the unit cube (fraction of each parameter's range)
 RADIUS = 0.25   #: initial trust-region radius in the unit cube (infinity norm)
+UNPINNED_SHARE = 0.5  #: a parameter whose interval covers more of its calibration range is "not pinned"
+TRADE_OFF_CORR = 0.95  #: |correlation| of two fitted parameters above which the data fix only a combination
 
 EvaluateMany = Callable[[list[dict]], list["Mapping[str, float] | Failed"]]
 
@@ -296,3 +298,79 @@ def fit(evaluate_many: EvaluateMany, free: Sequence, measured: Mapping[str, floa
     params = {**fixed, **exact.get(tuple(u), from_unit(u, free))}
     return FitResult(params, free, u, r, keys, e, J, feats[tuple(u)], history, count["evals"], count["calls"],
                      success, message, list(failures.values()), sorted(frozen))
+
+
+def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = math.inf) -> dict:
+    """How well the data pin each fitted parameter: linearised confidence intervals from the
+    Jacobian at the fit (Bates & Watts 1988, Nonlinear Regression Analysis and Its Applications,
+    Wiley, sec. 2.3: the linear approximation inference region; Seber & Wild 1989, sec. 5.1).
+
+    The residuals are in noise units, so the curvature of error_total / 2 about the fit is about
+    F = J^T J (Gauss-Newton), and cov(u) = s^2 F^-1 in the unit cube, with
+    s^2 = max(1, error_total / (n - p)): a fit whose residuals exceed the noise (a missing effect)
+    widens its intervals by its own misfit rather than claiming a precision the model has not
+    shown. A direction of F with no curvature (an eigenvalue below 1e-10 of the largest: a
+    parameter the data do not see, or a column held by failed runs) gives an infinite variance to
+    every parameter it involves. The half width z sqrt(cov_ii) is taken in u and mapped back, so a
+    log-scale parameter gets a multiplicative interval; it is cut at the calibration bounds. z is
+    the quantile of ``level`` of Student's t with ``noise_dof`` degrees of freedom (the noise
+    estimated from a few seeds is itself uncertain; inf: the normal quantile, for a known noise).
+    J is the finite-difference (or secant) Jacobian of the fit, over steps of FD_STEP, so the
+    intervals carry its noise: they say which parameters the data pin and which they leave free,
+    to within tens of percent, not to the last digit. They are conditional on the noise model:
+    where another preparation of the specimen shifts the features beyond the seed scatter (the
+    report's caveat), the truth can lie outside them.
+
+    Returns {"level", "noise_dof", "quantile" (z), "scale_factor" (s), "parameters": {name: {"value", "low", "high", "share"
+    (of the calibration range, in u, that the interval covers), "pinned" (share <=
+    UNPINNED_SHARE), "at_bound"}}, "trade_offs": [{"a", "b", "correlation"}] (pairs with
+    |correlation| > TRADE_OFF_CORR), "notes": [sentences for the report]}.
+    """
+    from scipy.stats import t as student
+
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level = {level!r} must be in (0, 1)")
+    if not noise_dof > 0:
+        raise ValueError(f"noise_dof = {noise_dof!r} must be > 0 (inf for a known noise)")
+    free = tuple(res.free)
+    p = len(free)
+    J = np.asarray(res.jacobian, dtype=float).reshape(-1, p)
+    n = J.shape[0]
+    s2 = max(1.0, res.error_total / (n - p)) if n > p else 1.0
+    lam, V = np.linalg.eigh(J.T @ J) if p else (np.zeros(0), np.zeros((0, 0)))
+    null = lam <= 1e-10 * max(float(lam.max()) if p else 0.0, 1e-300)
+    inv = np.where(null, 0.0, 1.0 / np.where(null, 1.0, lam))
+    cov = s2 * (V * inv) @ V.T
+    # a parameter with a share in a flat direction is not determined at all
+    free_dir = (np.abs(V[:, null]) > 1e-8).any(axis=1) if null.any() else np.zeros(p, dtype=bool)
+    var = np.where(free_dir, np.inf, np.diag(cov))
+    z = float(student.ppf(0.5 + 0.5 * level, noise_dof))
+    hw = z * np.sqrt(var)
+    u = np.asarray(res.u, dtype=float)
+    lo_u, hi_u = np.clip(u - hw, 0.0, 1.0), np.clip(u + hw, 0.0, 1.0)
+    lows, highs = from_unit(lo_u, free), from_unit(hi_u, free)
+    out, notes = {}, []
+    for k, q in enumerate(free):
+        share = float(hi_u[k] - lo_u[k])
+        at_bound = bool(u[k] <= 1e-9 or u[k] >= 1.0 - 1e-9)
+        out[q.name] = {"value": float(res.params[q.name]), "low": lows[q.name], "high": highs[q.name],
+                       "share": share, "pinned": share <= UNPINNED_SHARE, "at_bound": at_bound}
+        if share > UNPINNED_SHARE:
+            notes.append(f"{q.name} is not pinned by these data: its {100 * level:.0f} % interval "
+                         f"[{lows[q.name]:.4g}, {highs[q.name]:.4g}] covers {100 * share:.0f} % of its calibration range")
+        if at_bound:
+            notes.append(f"{q.name} = {res.params[q.name]:.4g} sits at a bound of its calibration range "
+                         f"[{q.low:.4g}, {q.high:.4g}]: the data would take it further, so its interval is one-sided")
+    trade = []
+    sd = np.sqrt(np.diag(cov))
+    for a in range(p):
+        for b in range(a + 1, p):
+            if free_dir[a] or free_dir[b] or sd[a] == 0.0 or sd[b] == 0.0:
+                continue
+            c = float(cov[a, b] / (sd[a] * sd[b]))
+            if abs(c) > TRADE_OFF_CORR:
+                trade.append({"a": free[a].name, "b": free[b].name, "correlation": c})
+                notes.append(f"{free[a].name} and {free[b].name} trade off against each other (correlation "
+                             f"{c:+.2f}): these data fix a combination of the two, not each one")
+    return {"level": level, "noise_dof": float(noise_dof), "quantile": z, "scale_factor": math.sqrt(s2),
+            "parameters": out, "trade_offs": trade, "notes": notes}

@@ -45,7 +45,7 @@ from liquefy.simulation import timestep_rule_inputs
 from . import dem
 from .diagnose import Candidate, diagnose as rank_candidates
 from .executor import Executor, Failed, Job
-from .fit import fit
+from .fit import fit, parameter_intervals
 from .measurements import FreeParam, Measurements, ModelSpec, read_measurements, read_model
 from .noise import adequacy, declared_noise, estimate_noise
 
@@ -457,6 +457,9 @@ def _fit_notes(loop: Loop, version: Version, res) -> None:
     if res.frozen:
         loop.notes.append(f"fit of {name}: {', '.join(res.frozen)} held for an iteration (both finite-difference "
                           "steps failed)")
+    # how well the data pin each fitted parameter (the report's "Fitted parameters" sections say it too)
+    for n in parameter_intervals(res, noise_dof=loop.noise_dof)["notes"]:
+        loop.log(f"note: fit of {name}: {n}")
 
 
 def _design_start(loop: Loop, version: Version, start: dict, n_points: int | None = None, seed: int = 0) -> dict:
@@ -586,14 +589,16 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
         plot_signatures(loop.out / "signatures.png", dict(zip(keys, res.residual)), d["ranking"],
                         title="what the model must change (-residual) and what each candidate changes")
         figs.append("signatures.png")
+    intervals = parameter_intervals(res, noise_dof=loop.noise_dof)
     summary = {"command": "diagnose", "adequate": d["adequate"], "missing": d["missing"],
                "error_total": d["error_total"], "ranking": d["ranking"], "fitted_model": fitted.model(),
+               "fitted_parameters": intervals,
                "fit_history": res.history, "adequacy": d.get("adequacy"), "identifiability": d.get("identifiability"),
                "dropped": d.get("dropped", []), "notes": (d.get("notes") or []) + loop.notes,
                "dem_runs": loop.dem_runs}
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"diagnose: {loop.measurements.title}", rows=rows, adequacy=d.get("adequacy"),
-                 diagnosis=d, figures=figs, notes=loop.notes)
+                 diagnosis=d, parameters={"fitted model": intervals}, figures=figs, notes=loop.notes)
     from .report import terminal_table
     loop.log(terminal_table([{k: e.get(k) for k in ("effect", "predicted_error", "achieved_error", "delta_bic")}
                              for e in d["ranking"]], ("effect", "predicted_error", "achieved_error", "delta_bic")))
@@ -652,7 +657,8 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     verr, _ = _validation(loop, fitted, label)
     versions.append({"added": None, "model": fitted.model(), "error_total": res.error_total, "validation_error": verr,
                      "iterations": len(res.history), "dem_runs": runs,
-                     "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label)})
+                     "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label),
+                     "parameters": parameter_intervals(res, noise_dof=loop.noise_dof)})
     histories[label] = res.history
     adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
     todo = [add] if add else []
@@ -699,7 +705,8 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
         verr, _ = _validation(loop, fitted, label)
         versions.append({"added": name, "model": fitted.model(), "error_total": res.error_total,
                          "validation_error": verr, "iterations": len(res.history), "dem_runs": runs,
-                         "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label)})
+                         "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label),
+                         "parameters": parameter_intervals(res, noise_dof=loop.noise_dof)})
         histories[label] = res.history
         adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
         loop.log(f"  error_total {versions[-2]['error_total']:.4g} -> {res.error_total:.4g}"
@@ -718,7 +725,9 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
                "adequacy": adeq, "diagnoses": diagnoses, "dem_runs": loop.dem_runs, "notes": loop.notes}
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"calibrate: {loop.measurements.title}", rows=rows, validation_rows=vrows,
-                 adequacy=adeq, versions=versions, figures=figs, notes=loop.notes)
+                 adequacy=adeq, versions=versions,
+                 parameters={v["added"] or "fitted start": v["parameters"] for v in versions}, figures=figs,
+                 notes=loop.notes)
     from .report import terminal_table
     loop.log(terminal_table(versions, ("added", "error_total", "validation_error", "iterations", "dem_runs")))
     loop.log(f"calibrated model: {loop.out / 'model.toml'}; adequate: {adeq['adequate']}")

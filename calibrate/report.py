@@ -145,13 +145,15 @@ RANK_COLUMNS = ("effect", "predicted_error", "achieved_error", "delta_bic", "evi
 def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
                  adequacy: Mapping | None = None, diagnosis: Mapping | None = None,
                  versions: Sequence[Mapping] | None = None, validation_rows: Sequence[Mapping] | None = None,
-                 figures: Sequence[str] = (), notes: Sequence[str] = ()) -> Path:
+                 parameters: Mapping[str, Mapping] | None = None, figures: Sequence[str] = (),
+                 notes: Sequence[str] = ()) -> Path:
     """Write ``out_dir/report.md``.
 
     rows : `error_rows` of the calibration tests; validation_rows : those of the validation tests
     (prediction errors). adequacy : `calibrate.noise.adequacy` dict. diagnosis : the dict of
     `calibrate.diagnose.diagnose`. versions : calibrate's versions ({"added", "error_total",
-    "validation_error", "iterations", "dem_runs"}). figures : PNG file names in out_dir.
+    "validation_error", "iterations", "dem_runs"}). parameters : label -> `calibrate.fit.parameter_intervals`
+    of that fit (how well the data pin each fitted parameter). figures : PNG file names in out_dir.
     """
     md = [f"# {title}", ""]
     if rows:
@@ -178,6 +180,17 @@ def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
     if versions:
         md += ["## Model versions", "", markdown_table(
             versions, ("added", "error_total", "validation_error", "iterations", "dem_runs")), ""]
+    for label, iv in (parameters or {}).items():
+        prm = [{"parameter": k, **v} for k, v in iv["parameters"].items()]
+        if not prm:
+            continue
+        md += [f"## Fitted parameters: {label}", "",
+               f"{100 * iv['level']:.0f} % intervals from the Jacobian at the fit (linearised, t quantile "
+               f"{iv['quantile']:.3g} for the noise's {iv['noise_dof']:.3g} degrees of freedom, widened by the misfit "
+               f"factor {iv['scale_factor']:.3g}); share: of the calibration range. They hold under the noise model "
+               "(the seed scatter): see the caveat.", "",
+               markdown_table(prm, ("parameter", "value", "low", "high", "share", "pinned", "at_bound")), ""]
+        md += [f"- {n}" for n in iv["notes"]] + ([""] if iv["notes"] else [])
     for f in figures:
         md += [f"![{Path(f).stem}]({f})", ""]
     md += ["## Caveat", "", CAVEAT, ""] + [f"- {n}" for n in notes]

@@ -79,7 +79,11 @@ def _check_calibration(work: Path, name: str, c: dict, effect: str):
     assert v1["validation_error"] < v0["validation_error"], c["versions"]
     for v in (v0, v1):      # each version is also judged against its own seed scatter
         assert v["adequacy_own_noise"]["dof"] > 0 and 0 <= v["adequacy_own_noise"]["p_value"] <= 1
+        # ... and says how well the data pin each fitted parameter
+        assert v["parameters"]["parameters"] and all(
+            q["low"] <= q["value"] <= q["high"] and 0.0 <= q["share"] <= 1.0 for q in v["parameters"]["parameters"].values())
     out = work / f"{name}_calibrate"
+    assert f"## Fitted parameters: {effect}" in (out / "report.md").read_text()
     for f in ("summary.json", "report.md", "error_history.png", "model.toml"):
         assert (out / f).exists(), f
     spec = read_model(out / "model.toml")            # the calibrated model reads back ...

@@ -321,9 +321,9 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
     where another preparation of the specimen shifts the features beyond the seed scatter (the
     report's caveat), the truth can lie outside them.
 
-    Returns {"level", "noise_dof", "quantile" (z), "scale_factor" (s), "parameters": {name: {"value", "low", "high", "share"
-    (of the calibration range, in u, that the interval covers), "pinned" (share <=
-    UNPINNED_SHARE), "at_bound"}}, "trade_offs": [{"a", "b", "correlation"}] (pairs with
+    Returns {"level", "noise_dof", "quantile" (z), "scale_factor" (s), "parameters": {name: {"value",
+    "low", "high", "share" (of the calibration range, in u, that the interval covers), "pinned"
+    (share <= UNPINNED_SHARE), "at_bound"}}, "trade_offs": [{"a", "b", "correlation"}] (pairs with
     |correlation| > TRADE_OFF_CORR), "notes": [sentences for the report]}.
     """
     from scipy.stats import t as student
@@ -357,10 +357,12 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
                        "share": share, "pinned": share <= UNPINNED_SHARE, "at_bound": at_bound}
         if share > UNPINNED_SHARE:
             notes.append(f"{q.name} is not pinned by these data: its {100 * level:.0f} % interval "
-                         f"[{lows[q.name]:.4g}, {highs[q.name]:.4g}] covers {100 * share:.0f} % of its calibration range")
+                         f"[{lows[q.name]:.4g}, {highs[q.name]:.4g}] covers {100 * share:.0f} % of its "
+                         "calibration range")
         if at_bound:
             notes.append(f"{q.name} = {res.params[q.name]:.4g} sits at a bound of its calibration range "
-                         f"[{q.low:.4g}, {q.high:.4g}]: the data would take it further, so its interval is one-sided")
+                         f"[{q.low:.4g}, {q.high:.4g}]: the data would take it further, so its interval is "
+                         "one-sided")
     trade = []
     sd = np.sqrt(np.diag(cov))
     for a in range(p):

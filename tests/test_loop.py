@@ -80,8 +80,9 @@ def _check_calibration(work: Path, name: str, c: dict, effect: str):
     for v in (v0, v1):      # each version is also judged against its own seed scatter
         assert v["adequacy_own_noise"]["dof"] > 0 and 0 <= v["adequacy_own_noise"]["p_value"] <= 1
         # ... and says how well the data pin each fitted parameter
-        assert v["parameters"]["parameters"] and all(
-            q["low"] <= q["value"] <= q["high"] and 0.0 <= q["share"] <= 1.0 for q in v["parameters"]["parameters"].values())
+        fitted = v["parameters"]["parameters"]
+        assert fitted and all(q["low"] <= q["value"] <= q["high"] and 0.0 <= q["share"] <= 1.0
+                              for q in fitted.values())
     out = work / f"{name}_calibrate"
     assert f"## Fitted parameters: {effect}" in (out / "report.md").read_text()
     for f in ("summary.json", "report.md", "error_history.png", "model.toml"):

@@ -314,14 +314,16 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
     every parameter it involves. The half width z sqrt(cov_ii) is taken in u and mapped back, so a
     log-scale parameter gets a multiplicative interval; it is cut at the calibration bounds. z is
     the quantile of ``level`` of Student's t with ``noise_dof`` degrees of freedom (the noise
-    estimated from a few seeds is itself uncertain; inf: the normal quantile, for a known noise).
+    estimated from a few seeds is itself uncertain; inf: the normal quantile, for a known noise; 0:
+    a noise of one seed, taken as known, and said so). When the misfit sets the scale (s^2 > 1) the
+    quantile takes the residuals' n - p degrees of freedom where they are fewer.
     J is the finite-difference (or secant) Jacobian of the fit, over steps of FD_STEP, so the
     intervals carry its noise: they say which parameters the data pin and which they leave free,
     to within tens of percent, not to the last digit. They are conditional on the noise model:
     where another preparation of the specimen shifts the features beyond the seed scatter (the
     report's caveat), the truth can lie outside them.
 
-    Returns {"level", "noise_dof", "quantile" (z), "scale_factor" (s), "parameters": {name: {"value",
+    Returns {"level", "dof" (of the quantile), "quantile" (z), "scale_factor" (s), "parameters": {name: {"value",
     "low", "high", "share" (of the calibration range, in u, that the interval covers), "pinned"
     (share <= UNPINNED_SHARE), "at_bound"}}, "trade_offs": [{"a", "b", "correlation"}] (pairs with
     |correlation| > TRADE_OFF_CORR), "notes": [sentences for the report]}.
@@ -330,13 +332,24 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
 
     if not 0.0 < level < 1.0:
         raise ValueError(f"level = {level!r} must be in (0, 1)")
-    if not noise_dof > 0:
-        raise ValueError(f"noise_dof = {noise_dof!r} must be > 0 (inf for a known noise)")
+    if noise_dof < 0:
+        raise ValueError(f"noise_dof = {noise_dof!r} must be >= 0 (0: not known, inf: a known noise)")
     free = tuple(res.free)
     p = len(free)
-    J = np.asarray(res.jacobian, dtype=float).reshape(-1, p)
-    n = J.shape[0]
-    s2 = max(1.0, res.error_total / (n - p)) if n > p else 1.0
+    n = len(res.residual)
+    J = np.asarray(res.jacobian, dtype=float).reshape(n, p)
+    notes = []
+    s2, dof = 1.0, float(noise_dof)
+    if n > p and res.error_total / (n - p) > 1.0:
+        # the scale is then the residuals' own, estimated from n - p degrees of freedom
+        s2, dof = res.error_total / (n - p), min(dof, float(n - p)) if dof > 0 else float(n - p)
+    elif n <= p and p:
+        notes.append(f"{n} residuals for {p} parameters: no degrees of freedom are left to measure the misfit, "
+                     "so it cannot widen these intervals")
+    if not dof > 0:  # 0 or nan: a noise from one seed, with no degrees of freedom of its own
+        dof = math.inf
+        notes.append("the noise has no degrees of freedom of its own (one seed): the intervals take the normal "
+                     "quantile, as if the noise were known, and are too narrow by as much as it is uncertain")
     lam, V = np.linalg.eigh(J.T @ J) if p else (np.zeros(0), np.zeros((0, 0)))
     null = lam <= 1e-10 * max(float(lam.max()) if p else 0.0, 1e-300)
     inv = np.where(null, 0.0, 1.0 / np.where(null, 1.0, lam))
@@ -344,12 +357,12 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
     # a parameter with a share in a flat direction is not determined at all
     free_dir = (np.abs(V[:, null]) > 1e-8).any(axis=1) if null.any() else np.zeros(p, dtype=bool)
     var = np.where(free_dir, np.inf, np.diag(cov))
-    z = float(student.ppf(0.5 + 0.5 * level, noise_dof))
+    z = float(student.ppf(0.5 + 0.5 * level, dof))
     hw = z * np.sqrt(var)
     u = np.asarray(res.u, dtype=float)
     lo_u, hi_u = np.clip(u - hw, 0.0, 1.0), np.clip(u + hw, 0.0, 1.0)
     lows, highs = from_unit(lo_u, free), from_unit(hi_u, free)
-    out, notes = {}, []
+    out = {}
     for k, q in enumerate(free):
         share = float(hi_u[k] - lo_u[k])
         at_bound = bool(u[k] <= 1e-9 or u[k] >= 1.0 - 1e-9)
@@ -374,5 +387,5 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
                 trade.append({"a": free[a].name, "b": free[b].name, "correlation": c})
                 notes.append(f"{free[a].name} and {free[b].name} trade off against each other (correlation "
                              f"{c:+.2f}): these data fix a combination of the two, not each one")
-    return {"level": level, "noise_dof": float(noise_dof), "quantile": z, "scale_factor": math.sqrt(s2),
+    return {"level": level, "dof": dof, "quantile": z, "scale_factor": math.sqrt(s2),
             "parameters": out, "trade_offs": trade, "notes": notes}

@@ -185,10 +185,11 @@ def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
         if not prm:
             continue
         md += [f"## Fitted parameters: {label}", "",
-               f"{100 * iv['level']:.0f} % intervals from the Jacobian at the fit (linearised, t quantile "
-               f"{iv['quantile']:.3g} for the noise's {iv['noise_dof']:.3g} degrees of freedom, widened by the misfit "
-               f"factor {iv['scale_factor']:.3g}); share: of the calibration range. They hold under the noise model "
-               "(the seed scatter): see the caveat.", "",
+               f"{100 * iv['level']:.0f} % intervals from the Jacobian at the fit (linearised; "
+               + (f"Student's t quantile {iv['quantile']:.3g} for {iv['dof']:.3g} degrees of freedom"
+                  if math.isfinite(iv["dof"]) else f"normal quantile {iv['quantile']:.3g}")
+               + f"; widened by the misfit factor {iv['scale_factor']:.3g}); share: of the calibration range. They "
+               "hold under the noise model (the seed scatter): see the caveat.", "",
                markdown_table(prm, ("parameter", "value", "low", "high", "share", "pinned", "at_bound")), ""]
         md += [f"- {n}" for n in iv["notes"]] + ([""] if iv["notes"] else [])
     for f in figures:

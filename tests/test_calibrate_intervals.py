@@ -15,8 +15,7 @@ from calibrate.measurements import FreeParam
 
 FREE = (FreeParam("a", 10.0, 50.0), FreeParam("b", 1e7, 1e9, "log"))
 KEYS = tuple(f"t/f{i}" for i in range(12))
-RNG = np.random.default_rng(7)
-A = RNG.normal(0.0, 4.0, (len(KEYS), 2))  # d feature / d u: a few noise units per tenth of the range
+A = np.random.default_rng(7).normal(0.0, 4.0, (len(KEYS), 2))  # d feature / d u: a few noise units per tenth
 
 
 def linear_model(A):
@@ -32,12 +31,12 @@ def measured_at(u_true, noise, A=A):
 
 def test_intervals_are_the_least_squares_covariance_mapped_through_the_scales():
     u_true = np.array([0.4, 0.55])
-    meas = measured_at(u_true, RNG.normal(0.0, 1.0, len(KEYS)))
+    meas = measured_at(u_true, 0.5 * np.random.default_rng(3).normal(0.0, 1.0, len(KEYS)))
     res = fit(linear_model(A), FREE, meas, dict.fromkeys(KEYS, 1.0), start={"a": 30.0, "b": 1e8})
     iv = parameter_intervals(res, level=0.9)
-    s = max(1.0, res.error_total / (len(KEYS) - 2))
-    assert iv["scale_factor"] == pytest.approx(math.sqrt(s))
-    hw = norm.ppf(0.95) * math.sqrt(s) * np.sqrt(np.diag(np.linalg.inv(A.T @ A)))
+    assert res.error_total < len(KEYS) - 2  # residuals within the noise: no widening by the misfit
+    assert iv["scale_factor"] == 1.0 and iv["dof"] == math.inf
+    hw = norm.ppf(0.95) * np.sqrt(np.diag(np.linalg.inv(A.T @ A)))
     for k, q in enumerate(FREE):
         p = iv["parameters"][q.name]
         lo, hi = from_unit(res.u - hw, FREE)[q.name], from_unit(res.u + hw, FREE)[q.name]
@@ -76,13 +75,18 @@ def test_a_misfit_widens_the_intervals_by_its_own_size():
     clean = fit(linear_model(A10), FREE, measured_at(u_true, np.zeros(len(KEYS)), A10), sig,
                 start={"a": 30.0, "b": 1e8})
     # a pattern the model cannot produce (orthogonal to both columns of A), 5 noise units per residual
-    q, _ = np.linalg.qr(np.column_stack([A, RNG.normal(size=len(KEYS))]))
+    q, _ = np.linalg.qr(np.column_stack([A, np.random.default_rng(5).normal(size=len(KEYS))]))
     miss = 5.0 * math.sqrt(len(KEYS)) * q[:, 2]
+    assert parameter_intervals(clean)["scale_factor"] == 1.0
     off = fit(linear_model(A10), FREE, measured_at(u_true, miss, A10), sig, start={"a": 30.0, "b": 1e8})
     w_clean = parameter_intervals(clean)["parameters"]["a"]["share"]
     iv = parameter_intervals(off)
-    assert iv["scale_factor"] == pytest.approx(math.sqrt(25.0 * len(KEYS) / (len(KEYS) - 2)), rel=1e-6)
-    assert iv["parameters"]["a"]["share"] == pytest.approx(iv["scale_factor"] * w_clean, rel=1e-6)
+    dof = len(KEYS) - 2
+    assert iv["scale_factor"] == pytest.approx(math.sqrt(25.0 * len(KEYS) / dof), rel=1e-6)
+    # the misfit's scale is estimated from the residuals' n - p degrees of freedom: Student's t for them
+    assert iv["dof"] == dof
+    assert iv["parameters"]["a"]["share"] == pytest.approx(
+        iv["scale_factor"] * student.ppf(0.975, dof) / norm.ppf(0.975) * w_clean, rel=1e-6)
     assert iv["parameters"]["a"]["share"] < 1.0  # not cut at the bounds: the comparison means something
 
 
@@ -110,5 +114,20 @@ def test_a_parameter_the_data_do_not_see_is_not_pinned_and_two_that_trade_off_ar
     assert any("trade off" in n for n in iv["notes"])
     with pytest.raises(ValueError, match=r"level = 1\.5"):
         parameter_intervals(res, level=1.5)
-    with pytest.raises(ValueError, match=r"noise_dof = 0"):
-        parameter_intervals(res, noise_dof=0)
+    with pytest.raises(ValueError, match=r"noise_dof = -1"):
+        parameter_intervals(res, noise_dof=-1)
+
+
+def test_a_noise_of_one_seed_no_free_parameter_and_too_few_residuals_are_said_not_refused():
+    u_true = np.array([0.4, 0.55])
+    meas = measured_at(u_true, np.zeros(len(KEYS)))
+    res = fit(linear_model(A), FREE, meas, dict.fromkeys(KEYS, 1.0), start={"a": 30.0, "b": 1e8})
+    one_seed = parameter_intervals(res, noise_dof=0)  # estimate_noise's dof for one seed
+    assert one_seed["dof"] == math.inf and any("one seed" in n for n in one_seed["notes"])
+    assert one_seed["parameters"]["a"]["share"] == pytest.approx(parameter_intervals(res)["parameters"]["a"]["share"])
+    nothing = fit(linear_model(A), (), meas, dict.fromkeys(KEYS, 1.0), fixed={"a": 30.0, "b": 1e8})
+    assert parameter_intervals(nothing)["parameters"] == {}
+    two = KEYS[:2]
+    short = fit(lambda plist: [{k: v for k, v in f.items() if k in two} for f in linear_model(A)(plist)], FREE,
+                {k: meas[k] for k in two}, dict.fromkeys(two, 1.0), start={"a": 30.0, "b": 1e8})
+    assert any("no degrees of freedom are left" in n for n in parameter_intervals(short)["notes"])

@@ -259,7 +259,7 @@ def test_a_bond_keeps_its_pair_when_pulled_open_wider_than_the_skin(dim):
     dropped from it at a rebuild would lose its bond (and the force holding the grains) silently.
     Two free grains bonded at contact fly apart at a speed that stretches the bond to three skins;
     the bond, far too strong to break, pulls them back: after one period of the bonded spring they
-    are back at contact, closing at the speed they left with."""
+    are back at contact, separating again at the speed they started with."""
     model = ContactModel(cohesion="bond", params={"normal_cohesion": 1e12, "shear_cohesion": 1e12})
     x = np.zeros((2, dim))
     x[1, 1] = 2 * R * (1 - 1e-9)  # touching, with no force to speak of
@@ -292,7 +292,8 @@ def test_a_head_on_collision_carries_no_shear(dim, direction, v0):
     (v - (v.n) n is not exactly zero). The shear spring must stay at that noise. Carrying the spring
     into the new tangent plane rescales it to keep its length; applied to noise lying along n, that
     rescale blew it up to the Coulomb limit (|Ft| = tan(30 deg) Fn) within the collision, along an
-    axis and along a diagonal alike, before the carry left such vectors unscaled."""
+    axis and along a diagonal alike, before the carry left such vectors unscaled. The skew line is
+    the control: there the old carry kept the noise at 1e-15 Fn too."""
     d = np.array(direction[:dim])
     d /= np.linalg.norm(d)
     x = np.array([-(R + 1e-6) * d, (R + 1e-6) * d])
@@ -307,3 +308,34 @@ def test_a_head_on_collision_carries_no_shear(dim, direction, v0):
             ft.append(np.linalg.norm(c["ft"][0]))
     assert len(fn) > 50  # the contact lasted
     assert max(ft) < 1e-12 * max(fn)
+
+
+def test_keep_pairs_puts_missing_held_pairs_back_in_order_with_their_history():
+    """The merge of neighbours.keep_pairs on hand-made lists: held old pairs the new list lacks come
+    back between the new row's pairs, sorted by j, with their old history; pairs in both lists keep
+    the new list's history; a held pair the new list has is not doubled; nothing held: the same arrays."""
+    from liquefy.neighbours import keep_pairs
+
+    def csr(pairs, n):
+        pi = np.array([i for i, _ in pairs], np.int32)
+        pj = np.array([j for _, j in pairs], np.int32)
+        istart = np.searchsorted(pi, np.arange(n + 1)).astype(np.int64)
+        return pi, pj, istart
+
+    n = 6
+    old = [(0, 2), (0, 4), (1, 5), (2, 3), (3, 5)]
+    new = [(0, 1), (0, 3), (0, 5), (2, 3), (4, 5)]
+    opi, opj, oistart = csr(old, n)
+    npi, npj, nistart = csr(new, n)
+    ohist = np.array([[10.0 * k + c for c in range(2)] for k in range(len(old))])
+    nhist = -np.array([[10.0 * k + c for c in range(2)] for k in range(len(new))])
+    held = np.array([True, True, True, True, False])  # (3, 5) not held: it stays out
+    pi, pj, istart, hist = keep_pairs(npi, npj, nistart, nhist, opi, opj, oistart, ohist, held)
+    got = list(zip(pi.tolist(), pj.tolist()))
+    assert got == [(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (1, 5), (2, 3), (4, 5)]
+    assert istart.tolist() == [0, 5, 6, 7, 7, 8, 8] and pi.dtype == np.int32 and pj.dtype == np.int32
+    want = {(0, 2): ohist[0], (0, 4): ohist[1], (1, 5): ohist[2], (2, 3): nhist[3], (0, 1): nhist[0]}
+    for pair, h in want.items():
+        np.testing.assert_array_equal(hist[got.index(pair)], h)
+    same = keep_pairs(npi, npj, nistart, nhist, opi, opj, oistart, ohist, np.zeros(len(old), np.bool_))
+    assert all(a is b for a, b in zip(same, (npi, npj, nistart, nhist)))

@@ -51,22 +51,13 @@ def contact_table(sim) -> dict:
 
 def _wall_overlaps(sim):
     """Particle-wall overlaps: (particle ids (K,), wall index (K,), overlap (K,) [m])."""
-    p, w = sim.particles, sim.walls
-    ids, walls, overlaps = [], [], []
-    for wk in range(2 * sim.dim):
-        a, sign = wk // 2, (1.0 if wk % 2 == 0 else -1.0)
-        delta = p.radius - sign * (p.pos[:, a] - w.pos[wk])
-        hit = np.nonzero(delta > 0)[0]
-        ids.append(hit)
-        walls.append(np.full(hit.size, wk, dtype=np.int64))
-        overlaps.append(delta[hit])
-    return np.concatenate(ids).astype(np.int64), np.concatenate(walls), np.concatenate(overlaps)
+    return sim.walls.overlaps(sim.particles.pos, sim.particles.radius)
 
 
 def wall_contact_forces(sim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Elastic particle-wall forces: (particle ids (K,), wall index (K,), force on particle (K, 3) [N])."""
     ids, walls, delta = _wall_overlaps(sim)
-    fe, _ = engine.kernels().wall_forces(sim._lp, sim._li, delta, sim.particles.radius[ids])
+    fe, _, _ = engine.kernels().wall_forces(sim._lp, sim._li, delta, sim.particles.radius[ids])
     vec = np.zeros((ids.size, 3))
     axis = walls // 2
     vec[np.arange(ids.size), axis] = np.where(walls % 2 == 0, 1.0, -1.0) * fe
@@ -164,5 +155,5 @@ def elastic_energy(sim) -> float:
     e = float(k.contact_energy(sim._lp, sim._li, r[i], r[j], delta, sim.fnk[mask],
                                np.ascontiguousarray(sim.history[mask])).sum())
     ids, _, dw = _wall_overlaps(sim)
-    _, ew = k.wall_forces(sim._lp, sim._li, dw, r[ids])
+    _, ew, _ = k.wall_forces(sim._lp, sim._li, dw, r[ids])
     return e + float(ew.sum())

@@ -235,7 +235,8 @@ class Simulation:
         ``bound`` (the rule before, safety 0.5): every axis gets the whole sum of kn (and of
         kt r^2 + k_roll + k_twist); about 2.4x smaller than ``per_axis`` in a packing.
         The stiffnesses are the effects' own (``stiffness`` of the normal, tangential, rolling
-        and twisting modules, by the registry). Either rule takes, particle by particle, at least
+        and twisting modules, by the registry); a wall contact adds the tangent stiffness of the
+        normal law's ``wall_force`` along its axis (walls are frictionless). Either rule takes, particle by particle, at least
         the stiffness of 2*dim contacts along the axes with an equal grain (overlap 1 % of the
         radius for Hertz), so that a loose cloud still gets a step that stays stable once it is
         compressed; per axis that is 2 kn + 2 (dim - 1) kt and 4 kt r^2 + 2 dim k_rot
@@ -263,6 +264,10 @@ class Simulation:
         else:
             ksum = 2 * dim * kn_self
             rsum = 2 * dim * (kt_self * r**2 + kr_self)
+        # the contacts' stiffness along each axis (per_axis) or in all (bound); walls are frictionless
+        # grains of the normal law, so a wall contact adds its normal stiffness along its own axis
+        kc = np.zeros((n, dim) if per_axis else n)
+        krot = np.zeros((n, 3 if dim == 3 else 1) if per_axis else n)
         if self.touch.size and np.any(self.touch):
             mask = self.touch.astype(bool)
             i, j = self.pi[mask], self.pj[mask]
@@ -272,25 +277,26 @@ class Simulation:
             kn, kt, kr = k.contact_stiffness(self._lp, self._li, r[i], r[j], delta)
             if per_axis:
                 n2 = (dx / np.maximum(d, 1e-300)[:, None]) ** 2  # (C, dim) squared normal components
-                kc = np.zeros((n, dim))
                 kax = (kn - kt)[:, None] * n2 + kt[:, None]
                 np.add.at(kc, i, kax)
                 np.add.at(kc, j, kax)
                 # rotation axes: only z turns a disc; a sphere turns about x, y, z
                 m2 = 1.0 - (n2 if dim == 3 else np.zeros((n2.shape[0], 1)))
-                krot = np.zeros((n, m2.shape[1]))
                 np.add.at(krot, i, kt[:, None] * r[i, None] ** 2 * m2 + kr[:, None])
                 np.add.at(krot, j, kt[:, None] * r[j, None] ** 2 * m2 + kr[:, None])
-                kc, krot = kc.max(axis=1), krot.max(axis=1)
             else:
-                kc = np.zeros(n)
                 np.add.at(kc, i, kn)
                 np.add.at(kc, j, kn)
-                krot = np.zeros(n)
                 np.add.at(krot, i, kt * r[i] ** 2 + kr)
                 np.add.at(krot, j, kt * r[j] ** 2 + kr)
-            ksum = np.maximum(ksum, kc)
-            rsum = np.maximum(rsum, krot)
+        ids, walls, dw = self.walls.overlaps(p.pos, r)
+        if ids.size:
+            kw = k.wall_forces(self._lp, self._li, dw, r[ids])[2]
+            np.add.at(kc, (ids, walls // 2) if per_axis else ids, kw)
+        if per_axis:
+            kc, krot = kc.max(axis=1), krot.max(axis=1)
+        ksum = np.maximum(ksum, kc)
+        rsum = np.maximum(rsum, krot)
         free = ~p.fixed
         dtc = critical_timestep(p.mass[free], p.inertia[free], r[free], ksum[free], rsum[free])
         if not math.isfinite(dtc):

@@ -102,6 +102,19 @@ class Walls:
         """(W,) face areas [m^2] (length x 1 m in 2D)."""
         return face_areas(self.pos, self.dim)
 
+    def overlaps(self, pos: np.ndarray, radius: np.ndarray):
+        """Particle-wall contacts: (particle ids (K,) int64, wall index (K,) int64, overlap (K,) [m]).
+        pos (N, 3) [m], radius (N,) [m]; wall w = 2 a + side lies across axis a (side 0: lower)."""
+        ids, walls, overlaps = [], [], []
+        for wk in range(2 * self.dim):
+            a, sign = wk // 2, (1.0 if wk % 2 == 0 else -1.0)
+            delta = radius - sign * (pos[:, a] - self.pos[wk])
+            hit = np.nonzero(delta > 0)[0]
+            ids.append(hit)
+            walls.append(np.full(hit.size, wk, dtype=np.int64))
+            overlaps.append(delta[hit])
+        return np.concatenate(ids).astype(np.int64), np.concatenate(walls), np.concatenate(overlaps)
+
     def stresses(self) -> np.ndarray:
         """(dim,) mean normal stress on each axis from the wall forces [Pa], compression positive."""
         a = self.areas()

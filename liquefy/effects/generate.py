@@ -268,16 +268,24 @@ def contact_energy(lp, li, ri, rj, delta, fn, hist):
 
 @numba.njit(**KERNEL)
 def wall_forces(lp, li, delta, r):
-    """Elastic force [N] and stored energy [J] of particle-wall contacts (K,) of overlap delta and radius r."""
+    """Elastic force [N], stored energy [J] and tangent stiffness dF/ddelta [N/m] of particle-wall
+    contacts (K,) of overlap delta and radius r. The stiffness is a central difference over 1e-4 of
+    the overlap (exact for a linear law, to 1e-8 for Hertz), so that any normal law's wall_force
+    gives it without declaring it (the time-step estimate needs it)."""
     dim = lp[0]
     n = r.shape[0]
     fe = np.zeros(n)
     u = np.zeros(n)
-    for c in range(n):''')
+    kt = np.zeros(n)
+    for c in range(n):
+        h = 1e-4 * delta[c]''')
     _chain(w, "normal", 2, lambda e, o: (
         f"fe[c], kw = {_alias('normal', e.name)}.wall_force(lp, {o}, dim, delta[c], r[c])\n"
-        f"u[c] = {_alias('normal', e.name)}.wall_energy(lp, {o}, dim, delta[c], r[c])"))
-    w("return fe, u", 1)
+        f"u[c] = {_alias('normal', e.name)}.wall_energy(lp, {o}, dim, delta[c], r[c])\n"
+        f"fa, ka = {_alias('normal', e.name)}.wall_force(lp, {o}, dim, delta[c] + h, r[c])\n"
+        f"fb, kb = {_alias('normal', e.name)}.wall_force(lp, {o}, dim, delta[c] - h, r[c])\n"
+        "kt[c] = (fa - fb) / (2.0 * h)"))
+    w("return fe, u, kt", 1)
     # ---------------------------------------------------------------- engine loops
     for name, opts in engine.LOOPS.items():
         extra = "".join(f", {k}={v!r}" for k, v in opts.items())

@@ -273,6 +273,12 @@ class Loop:
         mnoise = declared_noise(self.measurements.tests, keys)
         nz = estimate_noise(per_seed, self.measured, mnoise)
         self.sigma, self.noise_dof = dict(nz.sigma), nz.dof
+        if nz.n_seeds == 1 and not mnoise:
+            note = ("one seed ([sample] seeds) and no measurement noise: the model's noise is the 1 % floor alone, "
+                    "far below what another packing changes, so every misfit looks significant and the fit chases "
+                    "the packing; give seeds = [1, 2, 3] or more, or the tests' own noise")
+            self.notes.append(note)
+            self.log(f"note: {note}")
         # the model mean over n seeds carries seed**2 / n of sigma**2: the noise of one evaluation
         self.eval_noise = {k: nz.seed[k] ** 2 / nz.n_seeds / nz.sigma[k] ** 2 for k in keys}
 

@@ -196,6 +196,8 @@ def test_a_candidate_whose_runs_fail_does_not_stop_the_diagnosis(work, monkeypat
     assert any(n.startswith(note) for n in s["notes"])
     assert note in (d / "diagnose" / "report.md").read_text()
     assert json.loads((d / "diagnose" / "summary.json").read_text())["dropped"][0]["effect"] == "viscous"
+    # one seed: the report says the noise is the floor alone
+    assert any(n.startswith("one seed ([sample] seeds)") for n in s["notes"])
 
     def viscous_bug(model, *a, **k):
         if model.get("damping") == "viscous":

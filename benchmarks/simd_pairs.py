@@ -14,9 +14,12 @@ on the cached 8000-sphere bench packing (linear + Coulomb, 30 deg):
   compute the contact law over those arrays (AVX: 4 contacts at a time), then scatter the forces row
   by row as the engine sums them and write the springs back. Its results must be the engine's bit
   for bit (checked);
+* ``law (scalar)``: the gathered pass's contact law compiled without numba's parallel pass (no
+  no-alias guarantee, so LLVM keeps it scalar): what vectorising the law gains;
 * ``in-loop gathers``: the contact law over all listed pairs, reading i's and j's data through the
   pair indices (AVX gather instructions) and writing forces to contiguous arrays; it leaves out the
-  spring write-back (which stops LLVM vectorising), so it is a lower bound of that design's cost.
+  spring write-back (which stops LLVM vectorising) and sums no forces per particle, so it is not a
+  whole pass.
 
 For each it prints ns per particle (best of ``--rounds``) and whether LLVM vectorised the contact law
 (ymm/zmm registers, gather instructions in its machine code). The contact law here is a copy of
@@ -228,6 +231,8 @@ def main():
                                                     apart, count, G, nn),
              "law (vectorised)": lambda h: compute(nn, G, O, *coef),
              "scatter": lambda h: scatter(nn, near, apart, count, sim.pj, O, h, fg, tg)}
+    # the same loop compiled without the parallel pass: no no-alias guarantee, so LLVM keeps it scalar
+    compute_scalar = numba.njit(**KERNEL)(compute.py_func)
     Ol = np.empty((12, m))
 
     def in_loop(h):
@@ -254,12 +259,14 @@ def main():
 
     best = {}
     for _ in range(a.rounds):
-        for name, f in [("engine", engine_pass), *parts.items(), ("in-loop gathers", in_loop)]:
+        for name, f in [("engine", engine_pass), *parts.items(), ("in-loop gathers", in_loop),
+                        ("law (scalar)", lambda h: compute_scalar(nn, G, O, *coef))]:
             best[name] = min(best.get(name, math.inf), timed(f))
     g = sum(best[k] for k in parts)
     print(f"ns per particle (best of {a.rounds} x {a.repeat} passes, thread CPU time):")
     print(f"  engine pair pass      {best['engine']:7.1f}")
     print(f"  gathered, in all      {g:7.1f} = " + " + ".join(f"{k} {best[k]:.1f}" for k in parts))
+    print(f"  the law alone, scalar {best['law (scalar)']:7.1f} (the vectorised loop without numba's parallel pass)")
     print(f"  in-loop gathers       {best['in-loop gathers']:7.1f} (without the spring write-back)")
     if not same:
         raise SystemExit("the gathered pass does not reproduce the engine: the copy of the law has drifted")

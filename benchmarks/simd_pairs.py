@@ -232,7 +232,9 @@ def main():
              "law (vectorised)": lambda h: compute(nn, G, O, *coef),
              "scatter": lambda h: scatter(nn, near, apart, count, sim.pj, O, h, fg, tg)}
     # the same loop compiled without the parallel pass: no no-alias guarantee, so LLVM keeps it scalar
-    compute_scalar = numba.njit(**KERNEL)(compute.py_func)
+    # (uncached: numba's cache keys a function by its signature, not by its options, and would hand
+    # back the parallel compilation)
+    compute_scalar = numba.njit(**{**KERNEL, "cache": False})(compute.py_func)
     Ol = np.empty((12, m))
 
     def in_loop(h):
@@ -247,6 +249,9 @@ def main():
     print(f"3D N={n}: {m / n:.2f} listed pairs and {nn[0] / n:.2f} touching per particle")
     print(f"gathered pass gives the engine's forces, torques and springs bit for bit: {same}")
     in_loop_args = (sim.pi, sim.pj, p.pos, p.vel, p.angvel, p.radius, sim.history.copy(), *coef, Ol)
+    compute_scalar(nn, G, O, *coef)
+    asm = "".join(compute_scalar.inspect_asm().values())
+    print(f"law compiled without the parallel pass: ymm {asm.count('ymm')}, zmm {asm.count('zmm')}")
     print(f"law over gathered arrays: {vector_registers(compute, nn, G, O, *coef)}; with in-loop gathers: "
           f"{vector_registers(in_loop_gathers, *in_loop_args)}")
 

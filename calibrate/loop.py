@@ -47,7 +47,7 @@ from .diagnose import Candidate, diagnose as rank_candidates
 from .executor import Executor, Failed, Job
 from .fit import fit, parameter_intervals
 from .measurements import FreeParam, Measurements, ModelSpec, read_measurements, read_model
-from .noise import adequacy, declared_noise, estimate_noise
+from .noise import REL_FLOOR, adequacy, declared_noise, estimate_noise
 
 __all__ = ["Loop", "compare", "diagnose", "calibrate", "effect_by_name", "write_model_toml"]
 
@@ -273,10 +273,12 @@ class Loop:
         mnoise = declared_noise(self.measurements.tests, keys)
         nz = estimate_noise(per_seed, self.measured, mnoise)
         self.sigma, self.noise_dof = dict(nz.sigma), nz.dof
-        if nz.n_seeds == 1 and not mnoise:
-            note = ("one seed ([sample] seeds) and no measurement noise: the model's noise is the 1 % floor alone, "
-                    "far below what another packing changes, so every misfit looks significant and the fit chases "
-                    "the packing; give seeds = [1, 2, 3] or more, or the tests' own noise")
+        bare = [k for k in keys if k not in mnoise]
+        if nz.n_seeds == 1 and bare:
+            note = (f"one seed ([sample] seeds) and no measurement noise for {len(bare)} of {len(keys)} residuals: "
+                    f"their noise rests on the {100 * REL_FLOOR:g} % floor alone (times sqrt(2)), far below what "
+                    "another packing changes, so a misfit looks significant and the fit chases the packing; give "
+                    "seeds = [1, 2, 3] or more, or the tests' own noise")
             self.notes.append(note)
             self.log(f"note: {note}")
         # the model mean over n seeds carries seed**2 / n of sigma**2: the noise of one evaluation

@@ -251,25 +251,28 @@ def test_the_default_time_step_rule_and_the_bound_option():
     assert sim.estimate_timestep(rule="per_axis") > 1.5 * sim.estimate_timestep(rule="bound")
 
 
-
 @pytest.mark.parametrize("wall", [True, False])
 def test_the_time_step_counts_a_wall_contact_along_its_axis(wall):
-    """A sphere against the x wall, held by two equal spheres at 33.2 deg off the x axis (n_x^2 = 0.7;
-    they do not touch each other), linear law (kn = kw = E R, kt = 0.1 kn): along x its stiffness is
-    kw + 2 (0.7 kn + 0.3 kt) = 2.46 E R, above the floor of 2 kn + 4 kt = 2.4 E R that a sphere gets
-    without any contact; so dt = 0.8 sqrt(2) sqrt(m / 2.46 E R). With the wall moved away its grains
-    alone (1.46 E R) are below the floor, and dt = 0.8 sqrt(2) sqrt(m / 2.4 E R)."""
+    """A sphere against the upper x wall (wall 1), held by two equal spheres at 33.2 deg off the x axis
+    (n_x^2 = 0.7; they do not touch each other), linear law (kn = kw = E R, kt = 0.1 kn): along x
+    its stiffness is kw + 2 (0.7 kn + 0.3 kt) = 2.46 E R, above the floor of 2 kn + 4 kt = 2.4 E R
+    that a sphere gets without any contact; so dt = 0.8 sqrt(2) sqrt(m / 2.46 E R). The wall counted
+    on the y axis instead (the index of an upper wall is not its axis) would give 1.74 E R there,
+    below the floor. With the wall moved away the grains alone (1.46 E R) are below the floor too,
+    and dt = 0.8 sqrt(2) sqrt(m / 2.4 E R)."""
     E = 5e8
     c, s = math.sqrt(0.7), math.sqrt(0.3)
-    x0 = np.array([R - 1e-7, 0.0, 0.0])
-    x = np.array([x0, x0 + (2 * R - 1e-7) * np.array([c, s, 0.0]), x0 + (2 * R - 1e-7) * np.array([c, -s, 0.0])])
+    x0 = np.array([0.5 - R + 1e-7, 0.0, 0.0])
+    x = np.array([x0, x0 - (2 * R - 1e-7) * np.array([c, s, 0.0]), x0 - (2 * R - 1e-7) * np.array([c, -s, 0.0])])
     p = Particles.create(x, [R, R, R], 2660.0)
-    lo = np.array([0.0 if wall else -1.0, -1.0, -1.0])
-    sim = Simulation(p, Walls.box(lo, [1.0, 1.0, 1.0]), ContactModel(params={"young": E}), damping=0.0, dt=1e-12)
+    hi = np.array([0.5 if wall else 2.0, 1.0, 1.0])
+    sim = Simulation(p, Walls.box([-1.0, -1.0, -1.0], hi), ContactModel(params={"young": E}), damping=0.0,
+                     dt=1e-12)
     sim.run(1)
     assert sim.touch.sum() == 2
     k = (2.46 if wall else 2.4) * E * R
     assert sim.estimate_timestep(rule="per_axis") == pytest.approx(0.8 * math.sqrt(2 * p.mass[0] / k), rel=1e-9)
+
 
 def _state(sim):
     p = sim.particles

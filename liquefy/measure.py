@@ -49,14 +49,9 @@ def contact_table(sim) -> dict:
     }
 
 
-def _wall_overlaps(sim):
-    """Particle-wall overlaps: (particle ids (K,), wall index (K,), overlap (K,) [m])."""
-    return sim.walls.overlaps(sim.particles.pos, sim.particles.radius)
-
-
 def wall_contact_forces(sim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Elastic particle-wall forces: (particle ids (K,), wall index (K,), force on particle (K, 3) [N])."""
-    ids, walls, delta = _wall_overlaps(sim)
+    ids, walls, delta = sim.walls.overlaps(sim.particles.pos, sim.particles.radius)
     fe, _, _ = engine.kernels().wall_forces(sim._lp, sim._li, delta, sim.particles.radius[ids])
     vec = np.zeros((ids.size, 3))
     axis = walls // 2
@@ -154,6 +149,6 @@ def elastic_energy(sim) -> float:
     delta = r[i] + r[j] - np.linalg.norm(p.pos[j] - p.pos[i], axis=1)
     e = float(k.contact_energy(sim._lp, sim._li, r[i], r[j], delta, sim.fnk[mask],
                                np.ascontiguousarray(sim.history[mask])).sum())
-    ids, _, dw = _wall_overlaps(sim)
+    ids, _, dw = sim.walls.overlaps(sim.particles.pos, r)
     _, ew, _ = k.wall_forces(sim._lp, sim._li, dw, r[ids])
     return e + float(ew.sum())

@@ -236,10 +236,10 @@ class Simulation:
         kt r^2 + k_roll + k_twist); about 2.4x smaller than ``per_axis`` in a packing.
         The stiffnesses are the effects' own (``stiffness`` of the normal, tangential, rolling
         and twisting modules, by the registry); a wall contact adds the tangent stiffness of the
-        normal law's ``wall_force`` along its axis (walls are frictionless). Either rule takes, particle by particle, at least
-        the stiffness of 2*dim contacts along the axes with an equal grain (overlap 1 % of the
-        radius for Hertz), so that a loose cloud still gets a step that stays stable once it is
-        compressed; per axis that is 2 kn + 2 (dim - 1) kt and 4 kt r^2 + 2 dim k_rot
+        normal law's ``wall_force`` along its axis (walls are frictionless). Either rule takes,
+        particle by particle, at least the stiffness of 2*dim contacts along the axes with an equal
+        grain (overlap 1 % of the radius for Hertz), so that a loose cloud still gets a step that
+        stays stable once it is compressed; per axis that is 2 kn + 2 (dim - 1) kt and 4 kt r^2 + 2 dim k_rot
         ("bound": 2 dim kn and 2 dim (kt r^2 + k_rot)).
         Why sqrt(2): leapfrog is stable for dt < 2 / omega_max, and by Gershgorin omega_max^2 is at
         most twice the largest m^-1 K of one particle on its own springs, so sqrt(2 m / K) is a

@@ -7,7 +7,7 @@ tests with 1000-sphere samples, two seeds, two free parameters and four candidat
 The data are liquefy's own (rolling resistance on, seed 101: a packing the model never uses), so
 the diagnosis has a right answer to find; the cache folder is emptied first, so every run counts.
 Besides the wall clock it prints the CPU seconds of the DEM runs each step computed (every cached
-result records its own, `calibrate.dem.run_test`) and that sum divided by the workers: the wall clock
+result records its own, `liquefy.calibrate.dem.run_test`) and that sum divided by the workers: the wall clock
 the same work takes on an idle machine, which is what to quote when the machine is shared.
 """
 from __future__ import annotations
@@ -20,8 +20,8 @@ import shutil
 import time
 from pathlib import Path
 
-from calibrate import loop
-from calibrate.synthetic import write_measurements
+from liquefy.calibrate import loop
+from liquefy.calibrate.synthetic import write_measurements
 
 MODEL = """[model]
 normal = "linear"

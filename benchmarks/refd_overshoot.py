@@ -11,7 +11,7 @@ ID 0.7 by REFD with each schedule (``factor``: the tutorial's 5 % steps; ``secan
 percent can set off a collapse of the packing that carries it well past the target in one drop.
 
 --loose: the loose sample of tests/test_undrained.py for each seed (300 spheres at 200 kPa, the
-calibration loop's preparation, ``calibrate.dem.prepared_sample``): ID0 = 0.1, the ID it reached and
+calibration loop's preparation, ``liquefy.calibrate.dem.prepared_sample``): ID0 = 0.1, the ID it reached and
 the compaction friction it ended at (above 30 deg: REFD started again from the e_max friction), and
 the ID of the 30 deg compaction of the same cloud.
 """
@@ -35,7 +35,7 @@ MODEL = ContactModel(params={"young": 5e8, "stiffness_ratio": 0.1, "friction_deg
 
 
 def loose(seeds, rule):
-    from calibrate import dem
+    from liquefy.calibrate import dem
     material = {"gsd": "kfs", "scale": 10.0, "density": 2660.0}
     for seed in seeds:
         with tempfile.TemporaryDirectory() as tmp:

@@ -6,7 +6,7 @@ Pa, nu_c 0.1, Coulomb 30 deg, rolling resistance k_r 0.15, eta 0.5, damping 0.2;
 TMU2, TMU6, TMU12 from p0 ~ 200 kPa, compression and extension; TMU-AP1..3, air-pluviated, from 100,
 300 and 500 kPa) becomes a test of kind ``undrained_triaxial`` (``src3d.undrained``), written into
 ``OUT/MEASUREMENTS.toml`` with the ``kfs = "TMUk"`` shorthand and read back with
-``calibrate.measurements`` (so ``liquefy compare OUT/MODEL.toml OUT/MEASUREMENTS.toml`` runs the same
+``liquefy.calibrate.measurements`` (so ``liquefy compare OUT/MODEL.toml OUT/MEASUREMENTS.toml`` runs the same
 comparison through the loop).
 
 Density. The undrained files have no void ratio (``../shared/data/kfs/README.md``: eps1, u, the
@@ -16,9 +16,9 @@ TMD12-14, dense TMD17-19: the mean of their programme ID0), mapped onto the DEM'
 at the test's p0 and reached by REFD, exactly as Fig. 4 maps its ID0. The three densities bracket
 the unknown one; the table gives the errors at each, and no density is picked by the response.
 
-Samples and runs are those of the calibration loop: ``calibrate.dem.prepared_sample`` (compaction
+Samples and runs are those of the calibration loop: ``liquefy.calibrate.dem.prepared_sample`` (compaction
 with linear + Coulomb, density by REFD, e_min / e_max of the same cloud at p0 with 0 and 60 deg)
-and ``calibrate.dem.run_test`` (the model's law set, re-consolidated at p0, the constant-volume
+and ``liquefy.calibrate.dem.run_test`` (the model's law set, re-consolidated at p0, the constant-volume
 test at I = 1e-3 to ``strain_margin`` times the lab's largest |axial strain|, one history row
 every 1/400 of it). ``drained_check`` runs the drained TMD18 the same way at the same size, to set
 the size's effect against Fig. 4's 8000 spheres.
@@ -30,7 +30,7 @@ short TMU tests and one of the 30 % TMU-AP tests (``seeds_for``) at four densiti
 hours of wall clock on the shared 2-core machine. The drained check runs the Fig. 4 model at this size
 against Fig. 4's 8000 spheres, and the two seeds show the scatter.
 
-Scoring: ``calibrate.features.compare_undrained`` on each seed (NRMSE of q(eps_a), p'(eps_a) and
+Scoring: ``liquefy.calibrate.features.compare_undrained`` on each seed (NRMSE of q(eps_a), p'(eps_a) and
 of the stress path in the p'-q plane, q and p' at the phase transformation = the minimum of p',
 the peak q before it, the friction angle there, q and p' at the end of the common strain range).
 
@@ -55,9 +55,9 @@ from pathlib import Path
 
 import numpy as np
 
-from calibrate import dem
-from calibrate.features import compare_drained, compare_undrained, loading_sign, undrained_error_table
-from calibrate.measurements import read_measurements
+from liquefy.calibrate import dem
+from liquefy.calibrate.features import compare_drained, compare_undrained, loading_sign, undrained_error_table
+from liquefy.calibrate.measurements import read_measurements
 from liquefy.laws import ContactModel
 from liquefy.simulation import timestep_rule_inputs
 from src3d import kfs

@@ -141,10 +141,10 @@ def _main(argv) -> int:
 
     if argv[:1] and argv[0] in LOOP_COMMANDS:  # the loop package sits above the engine: found by name
         import importlib
-        return importlib.import_module("calibrate.cli").main(argv[0], argv[1:])
+        return importlib.import_module("liquefy.calibrate.cli").main(argv[0], argv[1:])
     if argv[:1] == ["study"]:  # the study package sits above the loop's executor: found by name as well
         import importlib
-        return importlib.import_module("study.cli").main(argv[1:])
+        return importlib.import_module("liquefy.study.cli").main(argv[1:])
     if argv[:1] == ["fabric"]:  # fabric has its own options (--every, --no-plots, ...)
         from fabric import track
         return track.main(argv[1:]) or 0

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from calibrate.measurements import FreeParam
+from liquefy.calibrate.measurements import FreeParam
 
 SIGMAS = {"s100": 1.0, "s200": 2.0, "s300": 3.0}
 VALIDATION = {"s50": 0.5, "s400": 4.0}   # held-out tests (never fitted)

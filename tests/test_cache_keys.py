@@ -12,14 +12,14 @@ import types
 
 import pytest
 
-from calibrate import dem
-from calibrate.executor import job_key
-from calibrate.loop import Loop
+from liquefy.calibrate import dem
+from liquefy.calibrate.executor import job_key
+from liquefy.calibrate.loop import Loop
 from liquefy import ContactModel, io
 from liquefy.sample import prepare_sample
 from liquefy.simulation import Simulation, using_timestep_rule
-from calibrate.measurements import Material, MeasurementError
-from study import runs
+from liquefy.calibrate.measurements import Material, MeasurementError
+from liquefy.study import runs
 
 CONDITIONS = {"sigma3": 1e5, "compaction_friction_deg": 10.0}
 
@@ -56,7 +56,7 @@ def _key_before(lp: Loop, model: dict, engine: dict) -> str:
     test = lp.measurements.tests[0]
     kw = {"model": model, "kind": test.kind, "conditions": dict(test.conditions),
           "material": lp._material(), "n": 100, "seed": 1, "engine": engine, "loading": lp._loading(test)}
-    return job_key({"fn": "calibrate.dem.run_job", "inputs": kw})
+    return job_key({"fn": "liquefy.calibrate.dem.run_job", "inputs": kw})
 
 
 @pytest.mark.parametrize("kind, conditions", [("cyclic_biaxial", CYCLIC), ("drained_biaxial", CONDITIONS)])
@@ -76,7 +76,7 @@ def test_a_loop_run_is_keyed_by_its_rule_and_runs_under_it(kind, conditions):
 
 
 def test_the_loop_reads_the_rule_from_model_toml(tmp_path):
-    from calibrate.measurements import read_model
+    from liquefy.calibrate.measurements import read_model
     p = tmp_path / "MODEL.toml"
     p.write_text('[model]\nnormal = "linear"\n[engine]\ntimestep_rule = "bound"\n')
     assert read_model(p).engine["timestep_rule"] == "bound"

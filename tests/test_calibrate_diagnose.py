@@ -1,4 +1,4 @@
-"""calibrate.diagnose on an analytic model (tests/calibrate_synthetic.py): a hidden effect is named
+"""liquefy.calibrate.diagnose on an analytic model (tests/calibrate_synthetic.py): a hidden effect is named
 first and adding it cuts the error by half or more (calibration and validation); data from the
 model itself give "none" and an adequate fit; parallel signatures get the identifiability warning."""
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import calibrate_synthetic as S
-from calibrate.diagnose import Candidate, diagnose
-from calibrate.executor import Failed
-from calibrate.fit import fit
-from calibrate.noise import estimate_noise
+from liquefy.calibrate.diagnose import Candidate, diagnose
+from liquefy.calibrate.executor import Failed
+from liquefy.calibrate.fit import fit
+from liquefy.calibrate.noise import estimate_noise
 
 START = {"friction_deg": 30.0, "young": 5e8}
 CANDIDATES = ("rolling", "cohesion", "viscous", "hertz")

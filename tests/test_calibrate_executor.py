@@ -1,4 +1,4 @@
-"""calibrate.executor: same results in-process, through the process pool and a Dask LocalCluster;
+"""liquefy.calibrate.executor: same results in-process, through the process pool and a Dask LocalCluster;
 cache hits on re-run; an interrupted batch resumes from the cache."""
 import os
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calibrate.executor import Executor, Failed, Job, canonical_json, job_key
+from liquefy.calibrate.executor import Executor, Failed, Job, canonical_json, job_key
 
 
 def history_job(seed: int, log_dir: str, fail_on: int | None = None):
@@ -132,7 +132,7 @@ def test_a_programming_error_in_a_job_still_raises(tmp_path):
 
 
 def test_the_default_code_version_follows_the_job_functions_package():
-    from calibrate.executor import source_version
+    from liquefy.calibrate.executor import source_version
     a = source_version(["calibrate"])
     assert a == source_version(["calibrate"]) and a != source_version(["fabric"]) and len(a) == 16
 
@@ -151,7 +151,7 @@ def test_on_result_reports_every_job_as_it_comes(tmp_path):
 @pytest.mark.parametrize("argv", [["study", "s.toml"], ["compare", "m.toml", "x.toml"], ["diagnose", "m.toml", "x.toml"],
                                   ["calibrate", "m.toml", "x.toml", "--auto"]])
 def test_batch_commands_refuse_a_worker_count_below_one(argv, capsys):
-    """Every command that runs a batch takes the same options (calibrate.executor.add_batch_arguments)."""
+    """Every command that runs a batch takes the same options (liquefy.calibrate.executor.add_batch_arguments)."""
     from liquefy import cli
 
     with pytest.raises(SystemExit) as exc:

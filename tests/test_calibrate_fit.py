@@ -1,4 +1,4 @@
-"""calibrate.fit: unit-cube mapping, batched evaluations, recovery of known parameters, history,
+"""liquefy.calibrate.fit: unit-cube mapping, batched evaluations, recovery of known parameters, history,
 a fit interrupted midway resumed from the executor's cache to the same result, failed evaluations
 as infeasible points, and the stop when nothing beyond the noise is left."""
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import calibrate_synthetic as S
-from calibrate.executor import Executor, Failed, Job
-from calibrate.fit import InfeasibleStart, error_noise, fit, from_unit, to_unit
-from calibrate.measurements import FreeParam
-from calibrate.noise import estimate_noise
+from liquefy.calibrate.executor import Executor, Failed, Job
+from liquefy.calibrate.fit import InfeasibleStart, error_noise, fit, from_unit, to_unit
+from liquefy.calibrate.measurements import FreeParam
+from liquefy.calibrate.noise import estimate_noise
 
 
 def test_unit_mapping_lin_and_log():

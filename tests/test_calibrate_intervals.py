@@ -1,4 +1,4 @@
-"""calibrate.fit.parameter_intervals: linearised confidence intervals of the fitted parameters, on a
+"""liquefy.calibrate.fit.parameter_intervals: linearised confidence intervals of the fitted parameters, on a
 model linear in the unit cube, where the exact answer is known: the intervals match the least-squares
 covariance, cover the truth at their level over repeated noisy data, widen with a misfit, and say
 when a parameter is not seen by the data or two of them trade off."""
@@ -10,8 +10,8 @@ import pytest
 from scipy.stats import norm
 from scipy.stats import t as student
 
-from calibrate.fit import TRADE_OFF_CORR, fit, from_unit, parameter_intervals, to_unit
-from calibrate.measurements import FreeParam
+from liquefy.calibrate.fit import TRADE_OFF_CORR, fit, from_unit, parameter_intervals, to_unit
+from liquefy.calibrate.measurements import FreeParam
 
 FREE = (FreeParam("a", 10.0, 50.0), FreeParam("b", 1e7, 1e9, "log"))
 KEYS = tuple(f"t/f{i}" for i in range(12))

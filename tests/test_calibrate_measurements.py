@@ -1,11 +1,11 @@
-"""calibrate.measurements: reading MEASUREMENTS.toml / MODEL.toml and each reading error."""
+"""liquefy.calibrate.measurements: reading MEASUREMENTS.toml / MODEL.toml and each reading error."""
 import textwrap
 
 import numpy as np
 import pytest
 
-from calibrate import measurements as M
-from calibrate.measurements import MeasurementError, read_measurements, read_model
+from liquefy.calibrate import measurements as M
+from liquefy.calibrate.measurements import MeasurementError, read_measurements, read_model
 
 CSV = """# dense sample, drained, 100 kPa
 axial_strain,q_kPa,volumetric_strain

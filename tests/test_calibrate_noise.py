@@ -1,4 +1,4 @@
-"""calibrate.noise: seed-scatter noise with its floor, measurement noise, adequacy test, curves."""
+"""liquefy.calibrate.noise: seed-scatter noise with its floor, measurement noise, adequacy test, curves."""
 import math
 from types import SimpleNamespace
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from calibrate.noise import (REL_FLOOR, adequacy, curve_grid, curve_points, estimate_noise, group_of, nrmse,
+from liquefy.calibrate.noise import (REL_FLOOR, adequacy, curve_grid, curve_points, estimate_noise, group_of, nrmse,
                              repeat_groups, repeat_noise, resample)
 
 
@@ -120,7 +120,7 @@ def test_curve_points_take_the_floor_of_their_curve():
 
 
 def test_declared_noise_maps_onto_residual_keys():
-    from calibrate.noise import declared_noise
+    from liquefy.calibrate.noise import declared_noise
 
     tests = [SimpleNamespace(name="s100", noise={"q_peak": 5e3, "q": 2e3}), SimpleNamespace(name="s200", noise={})]
     got = declared_noise(tests, ["s100/q_peak", "s100/q@0", "s100/q@1", "s100/phi_peak", "s200/q_peak"])

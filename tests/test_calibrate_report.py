@@ -1,14 +1,14 @@
-"""calibrate.report: summary.json, report.md with numbers-built "why" sentences, tables, PNGs."""
+"""liquefy.calibrate.report: summary.json, report.md with numbers-built "why" sentences, tables, PNGs."""
 import json
 
 import numpy as np
 import pytest
 
 import calibrate_synthetic as S
-from calibrate import report as R
-from calibrate.diagnose import Candidate, diagnose
-from calibrate.fit import fit
-from calibrate.noise import estimate_noise
+from liquefy.calibrate import report as R
+from liquefy.calibrate.diagnose import Candidate, diagnose
+from liquefy.calibrate.fit import fit
+from liquefy.calibrate.noise import estimate_noise
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -78,7 +78,7 @@ def test_summary_report_and_figures(tmp_path):
 
 
 def test_signatures_of_many_tests_are_shown_per_feature(tmp_path):
-    from calibrate.report import MAX_SIGNATURE_BARS, plot_signatures
+    from liquefy.calibrate.report import MAX_SIGNATURE_BARS, plot_signatures
     keys = [f"t{i}/{f}" for i in range(MAX_SIGNATURE_BARS) for f in ("q_peak", "E50")]
     residual = {k: (-2.0 if k.endswith("q_peak") else 1.0) for k in keys}
     ranking = [{"effect": "rolling", "cos": 0.9, "signature": {k: 2.0 for k in keys if k.endswith("q_peak")}}]

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from calibrate import loop
-from calibrate.measurements import read_model
-from calibrate.synthetic import write_measurements
+from liquefy.calibrate import loop
+from liquefy.calibrate.measurements import read_model
+from liquefy.calibrate.synthetic import write_measurements
 
 N, DATA_SEED = 100, 101
 LOADING = {"inertial_number": 3e-3, "max_strain": 0.05}
@@ -151,8 +151,8 @@ def test_cli_reports_a_bad_file_in_one_line(work, tmp_path):
 
 
 def test_a_run_that_cannot_start_is_a_failed_record_and_a_bug_still_raises(work, monkeypatch):
-    from calibrate import dem
-    from calibrate.executor import Failed
+    from liquefy.calibrate import dem
+    from liquefy.calibrate.executor import Failed
     kw = dict(kind="drained_biaxial", conditions={"sigma3": 200e3, "compaction_friction_deg": 10.0},
               material={"density": 2660.0, "gsd": "kfs", "scale": 10.0}, n=N, seed=1, engine={"threads": 1},
               loading=LOADING, sample_dir=work / "failed_samples")
@@ -170,7 +170,7 @@ def test_a_run_that_cannot_start_is_a_failed_record_and_a_bug_still_raises(work,
 
 def test_a_candidate_whose_runs_fail_does_not_stop_the_diagnosis(work, monkeypatch):
     """One calibration test, one seed, short fits: the plumbing of a failed candidate, on the DEM."""
-    from calibrate import dem
+    from liquefy.calibrate import dem
     from liquefy.checks import PhysicalMisuse
     d = work / "failing"
     meas = write_measurements(d / "data", {"normal": "linear", "rolling": "rolling",

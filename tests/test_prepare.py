@@ -179,7 +179,7 @@ def test_preparation_inputs_name_the_schedule():
 def test_limits_inputs_name_the_mass_scaling(monkeypatch):
     """True masses add nothing to a key (the limits cached before stay found); a scaling is named, and
     the loop's e_min / e_max file and ID0 sample keys follow it."""
-    from calibrate import dem
+    from liquefy.calibrate import dem
     assert prepare.limits_inputs(0.0) == {}
     assert prepare.limits_inputs(0.5) == {"limits_mass_scaling": 0.5}
     cond = {"sigma3": 1e5, "ID0": 0.8}
@@ -230,9 +230,9 @@ def test_mass_scaling_moves_e_min_only_by_its_scatter():
 
 
 def test_loop_sample_keys_follow_the_schedule(monkeypatch):
-    """The loop's sample key (calibrate.dem.sample_inputs) changes with the schedule for an ID0
+    """The loop's sample key (liquefy.calibrate.dem.sample_inputs) changes with the schedule for an ID0
     sample and stays as before for a compaction-friction sample; e_min / e_max keep their key."""
-    from calibrate import dem
+    from liquefy.calibrate import dem
     cond_id, cond_phi = {"sigma3": 1e5, "ID0": 0.8}, {"sigma3": 1e5, "compaction_friction_deg": 10.0}
     keys = {}
     for schedule in ("factor", "secant"):

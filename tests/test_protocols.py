@@ -179,7 +179,7 @@ def test_ctrl_c_stops_cleanly_and_meta_says_why(cyclic_sample, tmp_path):
 
 def test_history_of_an_interrupted_test_raises(cyclic_sample):
     """A Ctrl-C'd test's partial history must not pass for a finished one where results are cached
-    (calibrate.dem.run_test and study runs call spec.history / raise_if_interrupted)."""
+    (liquefy.calibrate.dem.run_test and study runs call spec.history / raise_if_interrupted)."""
     import dataclasses
 
     def interrupt_at_once(sim_, outcome):

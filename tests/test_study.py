@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study import StudyError, read_study, run_study
-from study import design as dsg
-from study import resistance, sensitivity
+from liquefy.study import StudyError, read_study, run_study
+from liquefy.study import design as dsg
+from liquefy.study import resistance, sensitivity
 
 BASE_BIAXIAL = """
 [base.test]
@@ -155,7 +155,7 @@ def test_a_stiffer_law_than_the_samples_gets_its_own_time_step(tmp_path):
 
 
 def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):
-    from study import runs
+    from liquefy.study import runs
 
     real = runs.run_point
 

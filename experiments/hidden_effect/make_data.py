@@ -7,7 +7,7 @@ with rolling resistance switched on, on a packing (seed 101) the model under tes
 """
 import sys
 
-from calibrate.synthetic import write_measurements
+from liquefy.calibrate.synthetic import write_measurements
 
 HIDDEN = {"normal": "linear", "rolling": "rolling",
           "params": {"friction_deg": 25.0, "rolling_stiffness": 0.5, "rolling_coefficient": 0.3}}

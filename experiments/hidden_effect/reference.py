@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from make_data import HIDDEN  # noqa: E402
 
-from calibrate import loop  # noqa: E402
+from liquefy.calibrate import loop  # noqa: E402
 
 
 def main() -> None:

@@ -5,7 +5,7 @@
     python experiments/kfs_loop/table.py out/kfs_loop [--cache out/kfs_loop/cache]
 
 For each version in OUT/summary.json (the fitted starting model, then each added effect) it writes
-the version's MODEL.toml into OUT/versions/K/ and runs `calibrate.loop.compare` with it on the same
+the version's MODEL.toml into OUT/versions/K/ and runs `liquefy.calibrate.loop.compare` with it on the same
 cache (every run was made by the calibration, so nothing is computed), then prints a markdown table
 per test: peak friction angle (lab, each version; mean over the seeds), q NRMSE on the measured strain
 range (mean over the seeds), and the issue's goals on the validation tests (phi_peak within 1.5 deg,
@@ -17,9 +17,9 @@ import argparse
 import json
 from pathlib import Path
 
-from calibrate import loop
-from calibrate.loop import Version
-from calibrate.measurements import read_model
+from liquefy.calibrate import loop
+from liquefy.calibrate.loop import Version
+from liquefy.calibrate.measurements import read_model
 
 HERE = Path(__file__).resolve().parent
 

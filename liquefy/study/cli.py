@@ -1,6 +1,6 @@
 """``liquefy study STUDY.toml --out DIR [--workers N] [--scheduler ADDRESS] [--cache DIR] [--no-progress]``.
 
-Runs every point of the study on every seed (:func:`study.runner.run_study`); a second invocation
+Runs every point of the study on every seed (:func:`liquefy.study.runner.run_study`); a second invocation
 with the same cache computes only the runs that are missing. A bad study file raises ValueError
 (``liquefy: error: ...``, exit status 2, printed by :mod:`liquefy.cli`).
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from calibrate.executor import add_batch_arguments
+from liquefy.calibrate.executor import add_batch_arguments
 
 
 def parser() -> argparse.ArgumentParser:

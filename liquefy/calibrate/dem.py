@@ -19,7 +19,7 @@ A laboratory test becomes a DEM job in two steps.
    (:mod:`liquefy.protocols`). The job returns the curves (plain lists, a few hundred points).
    As an executor job (:func:`run_job`) a run that fails because of its inputs (start overlaps
    too large for the test, a consolidation that does not converge, a blow-up:
-   :data:`INFEASIBLE`) returns a :class:`calibrate.executor.Failed` record, so one bad parameter
+   :data:`INFEASIBLE`) returns a :class:`liquefy.calibrate.executor.Failed` record, so one bad parameter
    set is an infeasible point of a fit, not the end of a diagnosis; any other exception (a
    programming error) is raised. Failures are cached per :func:`code_version`.
 
@@ -33,13 +33,13 @@ Features of a curve (:func:`test_features`) are computed by the same function fo
 measurement and for the model, so a difference is never a difference of definitions:
 
 * drained_triaxial (3D) / drained_biaxial (2D): E50, q_peak, phi_peak_deg, eps_a_peak,
-  dilatancy_max, eps_v_max, phi_end_deg (:func:`calibrate.features.drained_features`), and the
+  dilatancy_max, eps_v_max, phi_end_deg (:func:`liquefy.calibrate.features.drained_features`), and the
   q and volumetric-strain curves at a few axial strains (``curve points``). 3D: p = sigma3 + q/3,
   sin phi = 3 eta / (6 + eta); 2D: p = sigma3 + q/2, sin phi = eta / 2 (Mohr circle of the
   in-plane stresses).
 * undrained_triaxial (3D, constant volume, compression or extension): q, p' and the axial strain
   at the phase transformation (the minimum of p'), the peak q before it, the friction angle there
-  (:func:`calibrate.features.undrained_features`), and the q and p' curves at a few axial strains,
+  (:func:`liquefy.calibrate.features.undrained_features`), and the q and p' curves at a few axial strains,
   all along s = sign * eps_a (sign +1 compression, -1 extension: the test's ``direction``).
 * cyclic_biaxial: cycles to initial liquefaction (censored at the cycles run when the model
   does not liquefy), the largest pore-pressure ratio, the strain amplitude after liquefaction,
@@ -90,7 +90,7 @@ P0_KINDS = ("cyclic_biaxial", "undrained_triaxial")
 DRAINED_KEYS = ("E50", "q_peak", "phi_peak_deg", "eps_a_peak", "dilatancy_max", "eps_v_max", "phi_end_deg")
 CYCLIC_KEYS = ("cycles_to_liquefaction", "ru_max", "strain_amplitude_after")
 UNDRAINED_KEYS = ("q_pt", "p_pt", "eps_a_pt", "q_peak_pre_pt", "phi_pt_deg")
-#: Curve points per curve (see calibrate.noise: a few, so autocorrelated points do not outvote the features).
+#: Curve points per curve (see liquefy.calibrate.noise: a few, so autocorrelated points do not outvote the features).
 CURVE_POINTS = 8
 #: Most points of a curve a job returns (the history is thinned evenly beyond it).
 MAX_CURVE_POINTS = 400
@@ -374,7 +374,7 @@ def run_job(model: dict, kind: str, conditions: dict, material: dict, n: int, se
 
 @functools.lru_cache(maxsize=None)
 def code_version() -> str:
-    """The version failed runs are cached under: :func:`calibrate.executor.source_version` of the
+    """The version failed runs are cached under: :func:`liquefy.calibrate.executor.source_version` of the
     packages a run executes (liquefy, src3d, calibrate) and of every registered effect's module
     (an effect a user adds as a file of their own)."""
     from liquefy import effects

@@ -12,9 +12,9 @@ Output folder:
   designs of the drained and cyclic tests, ``curves.png`` (the runs' curves, and the measurement
   the base config names in ``[compare] lab``);
 * ``oat_effects.csv`` / ``.md`` (oat), ``sensitivity.csv`` / ``.md`` (lhs: RBD-FAST, morris:
-  Morris; :mod:`study.sensitivity`), ``resistance.png`` / ``.md`` (stress-controlled cyclic tests
+  Morris; :mod:`liquefy.study.sensitivity`), ``resistance.png`` / ``.md`` (stress-controlled cyclic tests
   with a varied ``[loading] q_amp``: the cyclic resistance curve per group of the other
-  parameters, :mod:`study.resistance`);
+  parameters, :mod:`liquefy.study.resistance`);
 * ``summary.json`` and ``report.md``;
 * ``cache/runs`` (every finished run, by the hash of its config: a second invocation computes only
   what is missing) and ``cache/samples`` (the prepared samples, by the hash of what they depend on).
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calibrate.executor import Executor, Job
+from liquefy.calibrate.executor import Executor, Job
 from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
 
 from . import design, plots, runs, sensitivity, tables
@@ -42,7 +42,7 @@ from .spec import Study, read_study
 
 
 def run_job(cfg: dict, plan: dict | None, sample_dir: str, timestep_rule: str | None = None) -> dict:
-    """:func:`study.runs.run_point`, with a failure of the run returned as {"error": message} so that
+    """:func:`liquefy.study.runs.run_point`, with a failure of the run returned as {"error": message} so that
     one bad corner of a design does not stop the others: a RuntimeError (a blow-up, a sample that
     does not consolidate) or a ValueError raised on the way (the configs were checked before any run,
     so it is the physics: e.g. :mod:`liquefy.checks` refusing a state)."""

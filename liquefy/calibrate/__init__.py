@@ -11,7 +11,7 @@ fit          : bounded least squares of noise-scaled residuals with batched eval
 diagnose     : which effect is missing: signatures, predicted and confirmed errors, BIC ranking.
 executor     : batches of independent jobs through a process pool or Dask, cached on disk.
 report       : summary.json, report.md, the terminal table and the PNG figures (import
-               ``calibrate.report`` itself: it loads matplotlib).
+               ``liquefy.calibrate.report`` itself: it loads matplotlib).
 """
 from .diagnose import Candidate, diagnose
 from .executor import Executor, Job, job_key

@@ -161,7 +161,7 @@ class FreeParam:
     """A parameter calibration may change, within [low, high]; scale "lin" or "log" (then low > 0).
 
     ``off`` is the value that switches an effect off (e.g. rolling stiffness 0), used by
-    `calibrate.diagnose` for nested candidates; None for base parameters.
+    `liquefy.calibrate.diagnose` for nested candidates; None for base parameters.
     """
 
     name: str
@@ -315,7 +315,7 @@ def _kfs_default(name: str):
 
 def loading_direction(axial_strain) -> float:
     """+1 (compression) or -1 (extension): the sign of the axial strain of largest magnitude
-    (``calibrate.features.loading_sign``; a lab file may start a little on the other side of zero)."""
+    (``liquefy.calibrate.features.loading_sign``; a lab file may start a little on the other side of zero)."""
     from .features import loading_sign
     return loading_sign(axial_strain)
 

@@ -31,7 +31,7 @@ h, against that noise, falling like 1 / h (More & Wild 2011, ACM TOMS 38:19, "Es
 derivatives of noisy simulations": h ~ 2 sqrt(noise / |f''|), which is of order 0.1-0.5 for a
 noise of one sigma and curvatures of 10-100 sigma per unit of u^2).
 
-Failed evaluations. ``evaluate_many`` may return a `calibrate.executor.Failed` for a parameter
+Failed evaluations. ``evaluate_many`` may return a `liquefy.calibrate.executor.Failed` for a parameter
 set that cannot be run (a DEM test that does not start or consolidate): that point is
 infeasible. A trial point that fails is rejected (its error counts as infinite) and the region
 shrinks; a finite-difference step that fails is taken the other way, and when both fail that

@@ -1,23 +1,23 @@
 """The user's loop over DEM runs: compare, diagnose, calibrate (``--add EFFECT`` or ``--auto``).
 
-Each command reads MEASUREMENTS.toml and MODEL.toml (:mod:`calibrate.measurements`), turns every
-(model version, parameter set, test, seed) into one cached DEM job (:func:`calibrate.dem.run_test`
-on :class:`calibrate.executor.Executor`), and writes ``summary.json``, ``report.md`` and PNG
+Each command reads MEASUREMENTS.toml and MODEL.toml (:mod:`liquefy.calibrate.measurements`), turns every
+(model version, parameter set, test, seed) into one cached DEM job (:func:`liquefy.calibrate.dem.run_test`
+on :class:`liquefy.calibrate.executor.Executor`), and writes ``summary.json``, ``report.md`` and PNG
 figures into its output folder.
 
 Residuals and noise. Every test contributes its features and a few curve points
-(:func:`calibrate.dem.test_features`); each key's noise comes from the scatter over the model's
-seeds at the starting model (:func:`calibrate.noise.estimate_noise`, combined with the
+(:func:`liquefy.calibrate.dem.test_features`); each key's noise comes from the scatter over the model's
+seeds at the starting model (:func:`liquefy.calibrate.noise.estimate_noise`, combined with the
 measurement's own ``noise`` table where given) and stays fixed for the whole command, so errors of
 all versions are in the same units. ``error_total`` = sum over the calibration keys of
 ((model - measured) / sigma)^2; ``validation_error`` the same sum over the validation keys
 (never fitted). Every evaluation of every parameter set uses the same seeds (common random
 numbers, LOOP.md).
 
-Failed runs. A parameter set some of whose runs fail (:func:`calibrate.dem.run_job` returns a
-:class:`calibrate.executor.Failed`) is an infeasible point: ``evaluate`` gives a ``Failed`` for it
+Failed runs. A parameter set some of whose runs fail (:func:`liquefy.calibrate.dem.run_job` returns a
+:class:`liquefy.calibrate.executor.Failed`) is an infeasible point: ``evaluate`` gives a ``Failed`` for it
 instead of its features, the fit penalises it and the diagnosis drops that direction or candidate
-with a note (:mod:`calibrate.fit`, :mod:`calibrate.diagnose`). The starting model must run: its
+with a note (:mod:`liquefy.calibrate.fit`, :mod:`liquefy.calibrate.diagnose`). The starting model must run: its
 failure is an error that names the run.
 
 Candidates. The effects the diagnosis may add are the effect registry's
@@ -285,7 +285,7 @@ class Loop:
         self.eval_noise = {k: nz.seed[k] ** 2 / nz.n_seeds / nz.sigma[k] ** 2 for k in keys}
 
     def evaluate_many(self, version: Version, tests) -> Callable[[list[dict]], list[dict]]:
-        """The ``evaluate_many`` of calibrate.fit for a version: parameter dicts -> mean features."""
+        """The ``evaluate_many`` of liquefy.calibrate.fit for a version: parameter dicts -> mean features."""
         keys = [k for k in self.measured if k.split("/", 1)[0] in {t.name for t in tests}]
 
         def run(param_sets: list[dict]) -> list[dict | Failed]:
@@ -547,7 +547,7 @@ def _start(loop: Loop) -> Version:
 
 def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=None,
               confirm_all: bool = False) -> dict:
-    """`calibrate.diagnose.diagnose` of the candidates ``names`` (default: the model's candidates)
+    """`liquefy.calibrate.diagnose.diagnose` of the candidates ``names`` (default: the model's candidates)
     around the fitted ``base`` (its FitResult ``res``)."""
     keys = loop.keys("calibration")
     tests = loop.measurements.by_role("calibration")
@@ -579,7 +579,7 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
 def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, refit_iterations: int = 8,
              **kw) -> dict:
     """Which effect is missing? Fits the model's free parameters, then ranks every candidate effect
-    (calibrate.diagnose); writes summary.json {"adequate", "missing", "error_total", "ranking"}.
+    (liquefy.calibrate.diagnose); writes summary.json {"adequate", "missing", "error_total", "ranking"}.
     fit_iterations, refit_iterations: residual evaluations of the base fit and of each confirming
     re-fit (scipy least_squares max_nfev)."""
     from .report import plot_signatures, write_report, write_summary
@@ -644,7 +644,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     """Add an effect (``add``) or let the diagnosis choose (``auto``), re-fit, and watch the error fall.
 
     ``auto`` adds at most ``max_versions`` effects. Each added effect's fit goes on from the
-    diagnosis's confirming re-fit of it (`calibrate.diagnose`: from the best of the linearised
+    diagnosis's confirming re-fit of it (`liquefy.calibrate.diagnose`: from the best of the linearised
     optimum and a small Latin hypercube); ``add`` runs that re-fit for its one effect, so after a
     ``diagnose`` with the same cache it costs no new runs. The error history of an added version
     is the re-fit's followed by the fit's.

@@ -1,6 +1,6 @@
 """Which physical effect is missing? Statistics on callables only (no DEM, no rules).
 
-Inputs: the fitted base model (`calibrate.fit.FitResult`: residual r0 = (model - data) / sigma,
+Inputs: the fitted base model (`liquefy.calibrate.fit.FitResult`: residual r0 = (model - data) / sigma,
 shape (n,), and its Jacobian J_theta = d r / d u over the base's free parameters in the unit
 cube), and candidates, each with its parameters (bounds, scale, "off" value) and an
 ``evaluate_many`` of the extended model. For every candidate k:
@@ -21,7 +21,7 @@ cube), and candidates, each with its parameters (bounds, scale, "off" value) and
 5. Identifiability: signatures with the part the base parameters can already produce projected
    out (orthogonal to span J_theta); two candidates whose projected signatures have
    |cos| > PARALLEL_COS cannot be told apart by these data.
-6. Confirmation: a short real re-fit (`calibrate.fit.fit`) of the best ``n_confirm`` candidates
+6. Confirmation: a short real re-fit (`liquefy.calibrate.fit.fit`) of the best ``n_confirm`` candidates
    by predicted error, with base and effect parameters free, from the best of the linearised
    optimum and a small Latin hypercube (p + 1 points, one batch for all candidates): a base
    parameter that stood in for the missing effect (friction raised to the bound for a missing
@@ -39,13 +39,13 @@ cube), and candidates, each with its parameters (bounds, scale, "off" value) and
    (delta chi2 / m_k) / c_k against F(m_k, dof_k) when c_k > 1, else against the noise
    (F(m_k, noise_dof), or chi-square(m_k) for a known noise), p < alpha.
 
-Failed evaluations (``evaluate_many`` or ``batch`` returning a `calibrate.executor.Failed`):
+Failed evaluations (``evaluate_many`` or ``batch`` returning a `liquefy.calibrate.executor.Failed`):
 a candidate whose on point fails is dropped (listed in "dropped" with the reason); a
 finite-difference step that fails drops that parameter's direction from the linearised
 prediction (the parameter stays at its on value); a re-fit that cannot start leaves the
 candidate unconfirmed. Each is a note ("rolling: 1 of 3 design points failed: ...").
 
-``missing`` is "none" when the base is adequate (`calibrate.noise.adequacy`, p > alpha) or no
+``missing`` is "none" when the base is adequate (`liquefy.calibrate.noise.adequacy`, p > alpha) or no
 confirmed candidate has delta_bic < 0 and a significant improvement; otherwise the confirmed
 candidate with the lowest BIC.
 """
@@ -213,7 +213,7 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     ...}], plus "adequacy", "identifiability", "residual", "evaluations", "notes"}.
     ``achieved_error`` is None for candidates not re-fitted; their delta_bic uses the predicted
     error and "confirmed" is False. noise : evaluation-noise variance of each residual, passed to
-    the re-fits (`calibrate.fit.fit`). confirm_all : re-fit the best ``n_confirm`` candidates even
+    the re-fits (`liquefy.calibrate.fit.fit`). confirm_all : re-fit the best ``n_confirm`` candidates even
     when the base is adequate or their predicted error is no lower (``calibrate --add``: the user
     chose the effect). n_design : Latin-hypercube starts tried per re-fit beside
     the linearised optimum (default p + 1 for p free parameters of the extended model). "dropped": [{"effect", "reason"}] for candidates whose on

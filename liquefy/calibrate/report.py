@@ -1,6 +1,6 @@
 """What the loop writes: summary.json, report.md, a terminal table and PNG figures.
 
-Residual keys are flat, 'test/feature' or 'test/column@i' (see `calibrate.noise`); an error "z"
+Residual keys are flat, 'test/feature' or 'test/column@i' (see `liquefy.calibrate.noise`); an error "z"
 is (model - measured) / sigma, in units of the noise. Values are SI as computed; the report
 prints them as they are (the caller converts to kPa for plots of stresses, as the labels say).
 The "why" sentences are built only from computed numbers (signatures, explained share, cosine,
@@ -150,9 +150,9 @@ def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
     """Write ``out_dir/report.md``.
 
     rows : `error_rows` of the calibration tests; validation_rows : those of the validation tests
-    (prediction errors). adequacy : `calibrate.noise.adequacy` dict. diagnosis : the dict of
-    `calibrate.diagnose.diagnose`. versions : calibrate's versions ({"added", "error_total",
-    "validation_error", "iterations", "dem_runs"}). parameters : label -> `calibrate.fit.parameter_intervals`
+    (prediction errors). adequacy : `liquefy.calibrate.noise.adequacy` dict. diagnosis : the dict of
+    `liquefy.calibrate.diagnose.diagnose`. versions : calibrate's versions ({"added", "error_total",
+    "validation_error", "iterations", "dem_runs"}). parameters : label -> `liquefy.calibrate.fit.parameter_intervals`
     of that fit (how well the data pin each fitted parameter). figures : PNG file names in out_dir.
     """
     md = [f"# {title}", ""]

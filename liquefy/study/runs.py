@@ -23,12 +23,12 @@ fresh cloud of the run's seed with the run's law: there the compaction is the te
 config's ``[engine] timestep_rule``, else the default rule when the study is planned); the plan and every run's cache key name it unless it is the rule
 every cache made before the option was made with (:func:`liquefy.simulation.timestep_rule_inputs`),
 so an old cache is reused only when that rule is asked for; a drained run's key also names its lateral
-servo (:func:`calibrate.dem.servo_inputs`), whose feed-forward is newer than any old cache.
+servo (:func:`liquefy.calibrate.dem.servo_inputs`), whose feed-forward is newer than any old cache.
 
-**Features** (:func:`features`), by the functions of :mod:`calibrate.features` (the same ones the
+**Features** (:func:`features`), by the functions of :mod:`liquefy.calibrate.features` (the same ones the
 calibration loop uses): drained triaxial / biaxial E50 [Pa], q_peak [Pa], phi_peak_deg,
 eps_a_peak [-], dilatancy_max [-], eps_v_max [-], phi_end_deg (2D friction angles from the
-Mohr circle of the in-plane stresses, :func:`calibrate.dem.test_features`); cyclic N_liq (cycles
+Mohr circle of the in-plane stresses, :func:`liquefy.calibrate.dem.test_features`); cyclic N_liq (cycles
 to initial liquefaction, NaN when the sample did not liquefy: right-censored at cycles_done),
 liquefied (0 / 1), cycles_done, ru_max, strain_amplitude_after (mean single amplitude of the
 cycles after liquefaction); isotropic compression e, porosity, Z, p [Pa]; e_min / e_max at each
@@ -44,8 +44,8 @@ import os
 import time
 from pathlib import Path
 
-from calibrate.dem import thin
-from calibrate.executor import canonical_json
+from liquefy.calibrate.dem import thin
+from liquefy.calibrate.executor import canonical_json
 
 #: kinds tested on a prepared sample: kind -> dimension of the sample
 SAMPLE_KINDS = {"drained_triaxial": 3, "drained_biaxial": 2, "cyclic_biaxial": 2}
@@ -114,8 +114,8 @@ def sample_plan(kind: str, cfg: dict, base_model: dict, timestep_rule: str | Non
 
 
 def servo_key(cfg: dict) -> dict:
-    """The lateral servo of a run as its cache key's inputs (:func:`calibrate.dem.servo_inputs`)."""
-    from calibrate.dem import servo_inputs
+    """The lateral servo of a run as its cache key's inputs (:func:`liquefy.calibrate.dem.servo_inputs`)."""
+    from liquefy.calibrate.dem import servo_inputs
     from liquefy import protocols
     spec = protocols.get(cfg["test"]["kind"])
     loading = spec.parse(cfg)["loading"]
@@ -195,7 +195,7 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     """
     import numba
 
-    from calibrate.dem import load_consolidated
+    from liquefy.calibrate.dem import load_consolidated
     from liquefy import measure, protocols
     from liquefy.laws import ContactModel
     from liquefy.simulation import resolved_timestep_rule, using_timestep_rule
@@ -246,8 +246,8 @@ def _cloud(kind, sec, model):
 def features(kind: str, sec: dict, result, e0: float) -> tuple[dict, dict]:
     """({feature: float}, thinned curves) of one finished test (module docstring); NaN where a
     feature is not defined for the curve."""
-    from calibrate import dem
-    from calibrate import features as ft
+    from liquefy.calibrate import dem
+    from liquefy.calibrate import features as ft
 
     h = getattr(result, "history", {}) or {}
     nan = math.nan
@@ -282,7 +282,7 @@ def measured_features(kind: str, base: dict, measurement) -> dict:
     """The features of a measured drained curve (``measurement``: eps_a, q, eps_v arrays in SI, e.g. a
     :class:`src3d.kfs.DrainedTest`) by the same functions as the runs', at the base config's sigma3;
     {} for other kinds."""
-    from calibrate import dem
+    from liquefy.calibrate import dem
     from liquefy import protocols
 
     kind = protocols.get(kind).kind

@@ -152,7 +152,7 @@ def estimate_noise(seed_features: Sequence[Mapping[str, float]], measured: Mappi
 def declared_noise(tests, keys) -> dict[str, float]:
     """Measurement noise the tests declare (their ``noise`` tables), for the residual ``keys``:
     'test/feature' takes noise[feature], a curve point 'test/column@i' takes noise[column].
-    ``tests``: objects with name and noise (`calibrate.measurements.TestSpec`)."""
+    ``tests``: objects with name and noise (`liquefy.calibrate.measurements.TestSpec`)."""
     by = {t.name: t.noise for t in tests}
     out = {}
     for k in keys:

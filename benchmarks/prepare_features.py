@@ -6,7 +6,7 @@ from 30 deg, the test law set and settled), once with each friction schedule (``
 tutorial's 5 % steps; ``secant``: :func:`liquefy.prepare.compress_to_porosity`), and a drained
 triaxial test (sigma3 = 100 kPa, I = 1e-3, to ``--max-strain``) runs on each. It prints the state of
 each sample (ID, p, coordination Z, unbalanced force, steps and CPU of the preparation) and the
-test's features (``liquefy.calibrate.features.drained_features``), then for each quantity the mean
+test's features (``liquefy.features.drained_features``), then for each quantity the mean
 difference secant - factor over the seeds, its standard error, the seed-to-seed spread and z:
 the faster schedule gives the same sample when |z| < 2 and the difference is small against the
 spread.
@@ -25,7 +25,7 @@ import numba
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from liquefy.calibrate.features import drained_features  # noqa: E402
+from liquefy.features import drained_features  # noqa: E402
 from liquefy import ContactModel, measure  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
 from liquefy.prepare import compaction_model, limit_void_ratio_curve  # noqa: E402

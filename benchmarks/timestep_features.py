@@ -3,7 +3,7 @@
 For each seed the whole path (preparation and test) runs twice, once with the rule before
 (``bound``, safety 0.5) and once with YADE's per-axis rule (``per_axis``, safety 0.8, the default now;
 :meth:`liquefy.simulation.Simulation.estimate_timestep`), via ``Simulation.default_timestep_rule``.
-It prints the features (``liquefy.calibrate.features.drained_features`` / ``cyclic_features``) of each run,
+It prints the features (``liquefy.features.drained_features`` / ``cyclic_features``) of each run,
 then for each feature the mean difference per_axis - bound over the seeds, its standard error,
 and the seed-to-seed standard deviation under one rule: the rule is harmless when the difference
 is small against the seed-to-seed spread.
@@ -38,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from liquefy.calibrate.features import cyclic_features, drained_features  # noqa: E402
+from liquefy.features import cyclic_features, drained_features  # noqa: E402
 from liquefy import ContactModel  # noqa: E402
 from liquefy.sample import prepare_sample  # noqa: E402
 from liquefy.simulation import Simulation  # noqa: E402

@@ -20,7 +20,7 @@ relative density *measured against the DEM's own limit void ratios*:
   4. drained triaxial compression to 25 % (:func:`src3d.triaxial.drained_triaxial`).
 
 The q - eps_a and eps_v - eps_a curves are overlaid on the measurements (``src3d.kfs.read_drained``)
-and scored with ``liquefy.calibrate.features.compare_drained``; the markdown error table goes to ``OUT/errors.md``.
+and scored with ``liquefy.features.compare_drained``; the markdown error table goes to ``OUT/errors.md``.
 Only the tests of ``kfs.TUNING`` may be used to tune anything; Fig. 4's three are among them.
 
 Processes: with ``--workers 2`` (the default) the e_min and the e_max sample are compressed in two
@@ -69,7 +69,7 @@ from liquefy.prepare import (VoidRatioLimits, compaction_model, limit_void_ratio
                              preparation_inputs)
 from liquefy.sample import prepare_sample
 from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
-from liquefy.calibrate.features import compare_drained, error_table
+from liquefy.features import compare_drained, error_table
 from src3d import kfs
 from src3d.triaxial import drained_triaxial, plot_triaxial
 

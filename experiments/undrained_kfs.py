@@ -30,7 +30,7 @@ short TMU tests and one of the 30 % TMU-AP tests (``seeds_for``) at four densiti
 hours of wall clock on the shared 2-core machine. The drained check runs the Fig. 4 model at this size
 against Fig. 4's 8000 spheres, and the two seeds show the scatter.
 
-Scoring: ``liquefy.calibrate.features.compare_undrained`` on each seed (NRMSE of q(eps_a), p'(eps_a) and
+Scoring: ``liquefy.features.compare_undrained`` on each seed (NRMSE of q(eps_a), p'(eps_a) and
 of the stress path in the p'-q plane, q and p' at the phase transformation = the minimum of p',
 the peak q before it, the friction angle there, q and p' at the end of the common strain range).
 
@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from liquefy.calibrate import dem
-from liquefy.calibrate.features import compare_drained, compare_undrained, loading_sign, undrained_error_table
+from liquefy.features import compare_drained, compare_undrained, loading_sign, undrained_error_table
 from liquefy.calibrate.measurements import read_measurements
 from liquefy.laws import ContactModel
 from liquefy.simulation import timestep_rule_inputs

@@ -19,10 +19,10 @@ and no blank third header line; the void-ratio column is labelled [%] but is dim
 the eta column is rounded to 0.01 in most files, so `DrainedTest.eta` is recomputed as q / p;
 TMD12, TMD17, TMD18 and TMD20 each have one sample where eps1 steps backwards (TMD17: file
 lines 444 and 446 both read eps1 = 22.48585712 %, line 445 22.434 %, with different epsv and
-q). Sort by axial strain before use (liquefy.calibrate.features does).
+q). Sort by axial strain before use (liquefy.features does).
 
 The curve metrics and features (dilatancy rate, E50, q_peak, phi_peak, NRMSE, the error table)
-are in :mod:`liquefy.calibrate.features`, which takes plain arrays; this module only reads data.
+are in :mod:`liquefy.features`, which takes plain arrays; this module only reads data.
 """
 
 from __future__ import annotations

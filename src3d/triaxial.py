@@ -73,7 +73,7 @@ dataclasses below give every default and range
              consolidate (true); servo_follow (true): the lateral servo's feed-forward of each
              wall's motion (false: YADE's servo exactly)
   [compare]  (3D only) lab: name of a KFS drained test (e.g. "TMD17"): overlay it on the plots and
-             write ``OUTDIR/errors.md`` with ``liquefy.calibrate.features.error_table``
+             write ``OUTDIR/errors.md`` with ``liquefy.features.error_table``
 
 Outputs: history.csv, meta.json, snapshots/, final_state.npz, sample.npz and limits.json (the
 caches above, unless pointed elsewhere), triaxial.png (q - eps_a and eps_v - eps_a;
@@ -212,7 +212,7 @@ class TriaxialResult:
         return plot_triaxial({label: self}, path, labs={name: lab} if lab is not None else None,
                              title=title or f"drained test, sigma3 = {self.sigma3 / 1e3:g} kPa")
 
-    # the curve interface of liquefy.calibrate.features.compare_drained
+    # the curve interface of liquefy.features.compare_drained
     eps_a = history_column("eps_a")
     eps_v = history_column("eps_v")
     q = history_column("q")
@@ -471,7 +471,7 @@ def drained_triaxial(sim, sigma3: float | str | DrainedTriaxial | None = None, *
     ``overwrite`` (which clears it); progress: tqdm bar with eps_a, p and q; on_block: driver
     hook; plot: write ``OUTDIR/triaxial.png`` (:meth:`TriaxialResult.plot`).
     Ctrl-C stops the test cleanly (``stopped_because = "interrupted"``).
-    Returns a :class:`TriaxialResult` (its eps_a, eps_v, q, p arrays feed ``liquefy.calibrate.features.compare_drained``).
+    Returns a :class:`TriaxialResult` (its eps_a, eps_v, q, p arrays feed ``liquefy.features.compare_drained``).
     """
     if isinstance(sigma3, DrainedTriaxial):
         loading = sigma3.replace(**params) if params else sigma3
@@ -565,7 +565,7 @@ def score_against_lab(sec: dict, res, outdir: Path, drainage: str) -> dict | Non
     if cmp_.lab is None:
         return None
     # calibrate sits above src3d: imported here only, for the optional [compare] scoring
-    from liquefy.calibrate import features
+    from liquefy import features
 
     from . import kfs
     if drainage == "drained":

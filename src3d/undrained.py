@@ -47,7 +47,7 @@ TOML runner (:func:`run_undrained_config`, ``liquefy run CONFIG.toml`` with ``[t
 n, seed, density control by ID0, porosity or compaction friction, caches), prepared at the
 [loading] p0; [model]; [engine]; [loading] :class:`UndrainedTriaxial`; [compare] lab = the name of a
 KFS undrained test (e.g. "TMU6"): its curves are overlaid and ``OUTDIR/errors.md`` written with
-:func:`liquefy.calibrate.features.undrained_error_table`. Outputs: history.csv, meta.json, snapshots/,
+:func:`liquefy.features.undrained_error_table`. Outputs: history.csv, meta.json, snapshots/,
 final_state.npz, undrained.png (q - eps_a and the effective stress path p' - q).
 
 Sign convention (soil mechanics): compression and contraction positive; 3D p = (s1 + s2 + s3)/3,
@@ -124,7 +124,7 @@ class UndrainedResult:
     history: dict = field(repr=False, default_factory=dict)
     cpu_s: float = math.nan
 
-    # the curve interface of liquefy.calibrate.features.compare_undrained
+    # the curve interface of liquefy.features.compare_undrained
     eps_a = history_column("eps_a")
     q = history_column("q")
     p = history_column("p")
@@ -211,7 +211,7 @@ def undrained_triaxial(sim, loading: UndrainedTriaxial | None = None, *, outdir=
     meta.json, snapshots/, final_state.npz with ``save_final_state``) or None; progress: tqdm bar;
     on_block: driver hook. Ctrl-C stops the test cleanly (``stopped_because = "interrupted"``).
     Returns an :class:`UndrainedResult` (its eps_a, q, p arrays feed
-    ``liquefy.calibrate.features.compare_undrained``).
+    ``liquefy.features.compare_undrained``).
     """
     c = loading.replace(**params) if loading is not None else UndrainedTriaxial(**params)
     return run_protocol(sim, UndrainedTriaxialTest(c), outdir, progress=progress, meta=meta,

@@ -1,4 +1,4 @@
-"""liquefy.calibrate.features on synthetic curves whose features follow from hand formulas.
+"""liquefy.features on synthetic curves whose features follow from hand formulas.
 
 No data folder needed: these tests never skip. (The same functions on the KFS lab curves are in
 test_kfs.py, which needs ../shared/data/kfs.)
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from liquefy.calibrate.features import (DRAINED_COMPARED, compare_drained, curve_nrmse,
+from liquefy.features import (DRAINED_COMPARED, compare_drained, curve_nrmse,
                                 cycles_to_liquefaction, cyclic_features, dilatancy_rate,
                                 drained_features, error_table, phi_from_eta,
                                 pore_pressure_ratio_per_cycle, running_mean,

@@ -1,11 +1,11 @@
 """Tests of src3d.kfs: the KFS readers (values read by eye from the files), and the features of
-liquefy.calibrate.features on the real lab curves. All of them need the data folder and skip visibly
+liquefy.features on the real lab curves. All of them need the data folder and skip visibly
 without it; the feature tests on synthetic curves, which never skip, are in test_features.py."""
 
 import numpy as np
 import pytest
 
-from liquefy.calibrate.features import compare_drained, drained_features
+from liquefy.features import compare_drained, drained_features
 from src3d import kfs
 
 try:
@@ -157,7 +157,7 @@ def test_constants_match_files_and_split():
     assert kfs.void_ratio(kfs.relative_density(0.75)) == pytest.approx(0.75)
 
 
-# --- features on the lab curves (liquefy.calibrate.features) ------------------------------------------
+# --- features on the lab curves (liquefy.features) ------------------------------------------
 def test_identical_curves_score_zero():
     t = kfs.read_drained("TMD19")  # eps1 strictly increasing in this file
     r = compare_drained(t, t, smooth=0.0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from liquefy.calibrate import dem
-from liquefy.calibrate.features import compare_undrained, stress_path_nrmse, undrained_error_table, undrained_features
+from liquefy.features import compare_undrained, stress_path_nrmse, undrained_error_table, undrained_features
 from liquefy.calibrate.measurements import MeasurementError, read_measurements
 from liquefy import constant_volume, io, protocols
 from liquefy.laws import ContactModel

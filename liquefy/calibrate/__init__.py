@@ -1,9 +1,7 @@
 """calibrate: compare a DEM model with measurements, see where it fails, find the missing effect.
 
-The loop above every protocol (issue 9). It imports the protocols (src3d, liquefy) and fabric;
-none of them imports it.
-
-features     : characteristic values of drained triaxial and cyclic curves from plain arrays.
+The loop above every protocol. It imports the protocols (src3d, liquefy) and fabric; none of them
+imports it. The curve features it compares (:mod:`liquefy.features`) sit below the protocols.
 
 measurements : read and check MEASUREMENTS.toml and MODEL.toml.
 noise        : model noise from the seed scatter, measurement noise, chi-square adequacy, curves.

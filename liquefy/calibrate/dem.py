@@ -33,13 +33,13 @@ Features of a curve (:func:`test_features`) are computed by the same function fo
 measurement and for the model, so a difference is never a difference of definitions:
 
 * drained_triaxial (3D) / drained_biaxial (2D): E50, q_peak, phi_peak_deg, eps_a_peak,
-  dilatancy_max, eps_v_max, phi_end_deg (:func:`liquefy.calibrate.features.drained_features`), and the
+  dilatancy_max, eps_v_max, phi_end_deg (:func:`liquefy.features.drained_features`), and the
   q and volumetric-strain curves at a few axial strains (``curve points``). 3D: p = sigma3 + q/3,
   sin phi = 3 eta / (6 + eta); 2D: p = sigma3 + q/2, sin phi = eta / 2 (Mohr circle of the
   in-plane stresses).
 * undrained_triaxial (3D, constant volume, compression or extension): q, p' and the axial strain
   at the phase transformation (the minimum of p'), the peak q before it, the friction angle there
-  (:func:`liquefy.calibrate.features.undrained_features`), and the q and p' curves at a few axial strains,
+  (:func:`liquefy.features.undrained_features`), and the q and p' curves at a few axial strains,
   all along s = sign * eps_a (sign +1 compression, -1 extension: the test's ``direction``).
 * cyclic_biaxial: cycles to initial liquefaction (censored at the cycles run when the model
   does not liquefy), the largest pore-pressure ratio, the strain amplitude after liquefaction,
@@ -63,7 +63,7 @@ import numpy as np
 from liquefy.checks import PhysicalMisuse
 from liquefy.errors import SimulationBlowUp
 
-from . import features as ft
+from .. import features as ft
 from .executor import Failed, source_version
 from .noise import curve_grid, curve_points
 

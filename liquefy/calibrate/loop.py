@@ -403,7 +403,7 @@ def _print_table(rows: list[dict], log) -> None:
 def compare(model_toml, measurements_toml, out, **kw) -> dict:
     """Where does the model fail? Runs the model (every test, every seed) and writes the errors
     per test and feature, curve NRMSE, overlays, "where it fails" plots, summary.json, report.md."""
-    from . import features as ft
+    from .. import features as ft
     from .report import write_report, write_summary
     loop = Loop.open(model_toml, measurements_toml, out, **kw)
     v = loop.start_version()

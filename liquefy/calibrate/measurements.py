@@ -315,8 +315,8 @@ def _kfs_default(name: str):
 
 def loading_direction(axial_strain) -> float:
     """+1 (compression) or -1 (extension): the sign of the axial strain of largest magnitude
-    (``liquefy.calibrate.features.loading_sign``; a lab file may start a little on the other side of zero)."""
-    from .features import loading_sign
+    (``liquefy.features.loading_sign``; a lab file may start a little on the other side of zero)."""
+    from ..features import loading_sign
     return loading_sign(axial_strain)
 
 

@@ -25,7 +25,7 @@ every cache made before the option was made with (:func:`liquefy.simulation.time
 so an old cache is reused only when that rule is asked for; a drained run's key also names its lateral
 servo (:func:`liquefy.calibrate.dem.servo_inputs`), whose feed-forward is newer than any old cache.
 
-**Features** (:func:`features`), by the functions of :mod:`liquefy.calibrate.features` (the same ones the
+**Features** (:func:`features`), by the functions of :mod:`liquefy.features` (the same ones the
 calibration loop uses): drained triaxial / biaxial E50 [Pa], q_peak [Pa], phi_peak_deg,
 eps_a_peak [-], dilatancy_max [-], eps_v_max [-], phi_end_deg (2D friction angles from the
 Mohr circle of the in-plane stresses, :func:`liquefy.calibrate.dem.test_features`); cyclic N_liq (cycles
@@ -247,7 +247,7 @@ def features(kind: str, sec: dict, result, e0: float) -> tuple[dict, dict]:
     """({feature: float}, thinned curves) of one finished test (module docstring); NaN where a
     feature is not defined for the curve."""
     from liquefy.calibrate import dem
-    from liquefy.calibrate import features as ft
+    from liquefy import features as ft
 
     h = getattr(result, "history", {}) or {}
     nan = math.nan

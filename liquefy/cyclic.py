@@ -63,9 +63,11 @@ from typing import ClassVar
 import numpy as np
 
 from . import constant_volume, measure
+from .adapters import CURVE_POINTS, Condition, ConditionError, LoopAdapter, pick, thin
 from .driver import Outcome, Protocol, RunRecord, run_protocol
 from .inertial import inertial_number, inertial_strain_rate, median_diameter
 from .options import CYCLIC_STRAIN, SOIL_STRESS, EngineSection, Options, option
+from .features import curve_grid, cyclic_features
 from .protocols import ProtocolSpec, register
 from .simulation import timestep_rule_inputs
 
@@ -380,7 +382,58 @@ def _run_sample(sim, loading: CyclicBiaxial, outdir=None, progress: bool = False
     return cyclic_biaxial(sim, loading, outdir=outdir, progress=progress)
 
 
+
+# ------------------------------------------------------------------------------------ the loop's adapter
+class CyclicAdapter(LoopAdapter):
+    """The calibration loop's view of a constant-volume cyclic biaxial test from p0
+    (:mod:`liquefy.adapters`): cycles to initial liquefaction (censored at the cycles run when the
+    model does not liquefy), the largest pore-pressure ratio, the strain amplitude after
+    liquefaction, and p/p0 at a few cycle counts."""
+
+    dim = 2
+    stress_key = "p0"
+    columns = ("cycle", "p", "q", "shear_strain")
+    conditions = {"q_amp": Condition("Pa", doc="deviator amplitude of stress cycles"),
+                  "gamma_amp": Condition("-", high=1.0, closed=True, doc="shear strain amplitude of strain cycles"),
+                  "mode": Condition(None, choices=("stress", "strain"), doc="stress or strain cycles")}
+    residual_keys = ("cycles_to_liquefaction", "ru_max", "strain_amplitude_after")
+    x_column, x_unit, x_scale, x_limit_key = "cycle", "cyc", 1.0, "max_cycles"
+    curve_columns = ("p_ratio",)
+    axes = (("cycle", "p", "cycle", "p [kPa]", 1.0, 1e-3),)
+    loading_keys = ("inertial_number", "strain_rate", "max_cycles", "post_cycles", "liquefaction_ratio",
+                    "gamma_limit")
+
+    def check(self, conditions, curve):
+        self.stress_of(conditions)
+        if ("q_amp" in conditions) == ("gamma_amp" in conditions):
+            raise ConditionError("q_amp", "give exactly one of q_amp (stress cycles) or gamma_amp (strain cycles)")
+        return conditions
+
+    def run(self, spec, sim, conditions, loading, stress, seed):
+        ld = pick(loading, self.loading_keys)
+        ld.update(pick(conditions, ("mode", "q_amp", "gamma_amp")))
+        h = spec.history(sim, ld)
+        c = thin(h, ["cycle", "p", "q", "gamma"])
+        return {"cycle": c["cycle"], "p": c["p"], "q": c["q"], "shear_strain": c["gamma"]}
+
+    def grids(self, curves, x_max=None, conditions=None):
+        return {"p_ratio": curve_grid(curves["cycle"], CURVE_POINTS, x_max)}
+
+    def curve_values(self, conditions, curves, column):
+        p = np.asarray(curves["p"], float)
+        return p / float((conditions or {}).get("p0", p[0]))
+
+    def scalar_features(self, conditions, curves):
+        p = np.asarray(curves["p"], float)
+        f = cyclic_features(np.asarray(curves["cycle"], float), p, np.asarray(curves["q"], float),
+                            np.asarray(curves["shear_strain"], float), p0=float(conditions.get("p0", p[0])))
+        nliq = f["cycles_to_liquefaction"]
+        # censored at the cycles run: a model that does not liquefy scores its run length
+        f["cycles_to_liquefaction"] = nliq if nliq is not None and math.isfinite(nliq) else f["cycles_done"]
+        return f
+
+
 SPEC = register(ProtocolSpec(
     kind="cyclic_biaxial", config_class=CyclicBiaxial, run_config=run_cyclic_config, run_sample=_run_sample,
     features=COLUMNS, sections={"sample": CyclicSample, "engine": EngineSection, "loading": CyclicBiaxial},
-    dims=(2,), description="undrained (constant-volume) cyclic biaxial test on discs, stress or strain cycles"))
+    dims=(2,), adapter=CyclicAdapter(), description="undrained (constant-volume) cyclic biaxial test on discs, stress or strain cycles"))

@@ -12,6 +12,10 @@ class SimulationBlowUp(RuntimeError):
     """The integration produced non-finite values or an unphysical overlap."""
 
 
+class RunFailed(RuntimeError):
+    """A DEM test that could not be completed for its inputs (a consolidation that did not converge)."""
+
+
 def check_range(name: str, value, low: float, high: float, low_open: bool = False, high_open: bool = False):
     """Raise ValueError naming ``name``, its value and the allowed range if value is outside it.
 

@@ -44,7 +44,7 @@ __all__ = [
     "compare_drained", "error_table", "cycles_to_liquefaction", "pore_pressure_ratio_per_cycle",
     "strain_amplitude_after_liquefaction", "cyclic_features", "DRAINED_COMPARED",
     "loading_sign", "undrained_features", "stress_path_nrmse", "compare_undrained", "undrained_error_table",
-    "UNDRAINED_COMPARED",
+    "UNDRAINED_COMPARED", "resample", "curve_grid", "curve_points",
 ]
 
 
@@ -825,3 +825,54 @@ def cyclic_features(cycle, p, q, shear_strain, *, ratio: float = 0.05,
         "strain_amplitude_after_mean": (float(np.nanmean(after)) if np.isfinite(after).any()
                                         else float("nan")),
     }
+
+
+# --- curve points: a curve at a few abscissae (the loop's residual keys) -------------------------
+def _clean(x, y):
+    """Sort by x and average duplicate x (lab files can step backwards), for np.interp."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    o = np.argsort(x, kind="stable")
+    x, y = x[o], y[o]
+    u, inv = np.unique(x, return_inverse=True)
+    if u.size == x.size:
+        return x, y
+    return u, np.bincount(inv, weights=y) / np.bincount(inv)
+
+
+def resample(x_model, y_model, x_at) -> tuple[np.ndarray, np.ndarray]:
+    """Model curve y_model(x_model) at the points ``x_at`` (np.interp, no extrapolation).
+
+    Returns (mask, y): mask (len(x_at),) True where x_at lies in the model's x range; y the
+    interpolated values there (NaN elsewhere).
+    """
+    xm, ym = _clean(x_model, y_model)
+    xa = np.asarray(x_at, dtype=float)
+    mask = (xa >= xm[0]) & (xa <= xm[-1])
+    y = np.full(xa.shape, np.nan)
+    y[mask] = np.interp(xa[mask], xm, ym)
+    return mask, y
+
+
+def curve_grid(x_measured, n_points: int = 8, x_max: float | None = None) -> np.ndarray:
+    """``n_points`` equally spaced x in the measured range (up to ``x_max`` if given), excluding
+    x = start (the initial point carries no information: every curve starts at 0)."""
+    x = np.asarray(x_measured, dtype=float)
+    lo, hi = float(x.min()), float(x.max())
+    if x_max is not None:
+        hi = min(hi, x_max)
+    return np.linspace(lo, hi, n_points + 1)[1:]
+
+
+def curve_points(test: str, column: str, x_grid, x, y, unit: str = "", scale: float = 1.0) -> dict[str, float]:
+    """Flat residual keys of one curve: {'test/column@<x><unit>': y(x)} for the grid points inside
+    the curve's range (points outside are left out, so the caller sees which are missing). The key
+    names its abscissa (``q@2%``: q at 2 % axial strain): ``scale`` takes x to the label's ``unit``
+    (100 for "%"), with as many significant digits as keep the labels of the grid distinct."""
+    mask, yy = resample(x, y, x_grid)
+    xs = scale * np.asarray(x_grid, dtype=float)
+    for digits in range(3, 10):
+        labels = [f"{v:.{digits}g}" for v in xs]
+        if len(set(labels)) == len(labels):
+            break
+    return {f"{test}/{column}@{labels[i]}{unit}": float(yy[i]) for i in np.flatnonzero(mask)}

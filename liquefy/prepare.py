@@ -77,7 +77,8 @@ import numpy as np
 
 from . import io, measure
 from .driver import Outcome, Protocol, RunRecord, run_protocol
-from .errors import check_range
+from .adapters import Condition, LoopAdapter
+from .errors import RunFailed, check_range
 from .laws import ContactModel
 from .options import SOIL_STRESS, EngineSection, Options, option
 from .protocols import ProtocolSpec, register
@@ -969,11 +970,46 @@ def _limits_sample(sim, loading: LimitVoidRatios, outdir=None, progress: bool = 
     return run_protocol(None, study, outdir, progress=progress)
 
 
+
+# ------------------------------------------------------------------------------------ the loop's adapter
+class CompressionAdapter(LoopAdapter):
+    """The calibration loop's view of an isotropic compression test: the volumetric strain at a few
+    pressures (the measured curve p [Pa], volumetric_strain [-] from the consolidation stress
+    sigma3; the model is loaded in stages to the same pressures, in equilibrium at each). The
+    dimension is the test's ``dim`` condition (default 3)."""
+
+    dim = None
+    columns = ("p", "volumetric_strain")
+    conditions = {"dim": Condition("-", low=2, high=3, closed=True, doc="sample dimension (2 or 3)")}
+    x_column, x_unit, x_scale, x_limit_key = "p", "kPa", 1e-3, None
+    curve_columns = ("volumetric_strain",)
+    axes = (("p", "volumetric_strain", "p [kPa]", "volumetric strain [%] (contraction +)", 1e-3, 100.0),)
+    loading_keys = ()
+
+    def loading(self, model_loading, curve, grids):
+        grid = [float(p) for p in grids["volumetric_strain"]]
+        # the servo holds each stage within its 1 % tolerance, so the model's last stress may sit
+        # just below the last grid point: one stage beyond it keeps that point inside the curve
+        return {"pressures": grid + [1.02 * grid[-1]]}
+
+    def run(self, spec, sim, conditions, loading, stress, seed):
+        v0 = sim.walls.volume()
+        ps, evs = [stress], [0.0]
+        for p in loading["pressures"]:
+            sim.dt = sim.estimate_timestep()   # Hertz contacts stiffen with the pressure
+            res = isotropic_compression(sim, float(p))
+            if not res.converged:
+                raise RunFailed(f"isotropic compression to {p:g} Pa did not converge (seed {seed}): {res}")
+            ps.append(measure.mean_stress(sim))
+            evs.append(float((v0 - sim.walls.volume()) / v0))
+        return {"p": ps, "volumetric_strain": evs}
+
+
 COMPRESSION_SPEC = register(ProtocolSpec(
     kind="isotropic_compression", config_class=IsotropicCompression, run_config=run_compression_config,
     run_sample=_compression_sample, features=COMPRESSION_COLUMNS,
     sections={"sample": CloudSample, "engine": EngineSection, "loading": IsotropicCompression},
-    description="isotropic compression of a cloud to a confining pressure (servo walls or radius growth)"))
+    adapter=CompressionAdapter(), description="isotropic compression of a cloud to a confining pressure (servo walls or radius growth)"))
 LIMITS_SPEC = register(ProtocolSpec(
     kind="limit_void_ratios", config_class=LimitVoidRatios, run_config=run_limits_config,
     run_sample=_limits_sample, features=LIMIT_COLUMNS,

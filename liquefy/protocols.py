@@ -13,13 +13,13 @@ sample. Look-up::
     h = spec.history(sim, sigma3=2e5)              # in-process on a prepared sample: {column: array}
     spec.features                                  # the history columns of the result
 
-Kinds registered by the engine package itself (``liquefy.cyclic``, ``liquefy.prepare``) and by
-protocol packages (``src3d.triaxial``) are found without the engine importing any protocol
-package: :func:`get` imports the module that provides a kind only when the kind is asked for, from
-the module paths in ``BUILTIN`` and from the Python entry points of the group
+Every kind, liquefy's own (``liquefy.cyclic``, ``liquefy.prepare``, ``src3d.triaxial``, ...) and a
+third-party package's alike, is found through the Python entry points of the group
 ``liquefy.protocols`` (``[project.entry-points."liquefy.protocols"]`` in pyproject.toml; a value is
-a module path, importing it registers its kinds). A third-party package adds a test kind the same
-way, without any edit here.
+a module path, importing it registers its kinds), without the engine importing any protocol
+package: :func:`get` imports the module that provides a kind only when the kind is asked for. A
+test kind is one module and its entry-point line; its ``adapter`` (:mod:`liquefy.adapters`) is what
+the calibration loop asks of it.
 """
 from __future__ import annotations
 
@@ -27,16 +27,6 @@ import importlib
 from dataclasses import dataclass, field
 from typing import Callable
 
-#: kind -> module that registers it (imported on first look-up)
-BUILTIN = {
-    "cyclic_biaxial": "liquefy.cyclic",
-    "isotropic_compression": "liquefy.prepare",
-    "limit_void_ratios": "liquefy.prepare",
-    "drained_triaxial": "src3d.triaxial",
-    "triaxial": "src3d.triaxial",
-    "drained_biaxial": "src3d.triaxial",
-    "undrained_triaxial": "src3d.undrained",
-}
 ENTRY_POINT_GROUP = "liquefy.protocols"
 
 _REGISTRY: dict[str, "ProtocolSpec"] = {}
@@ -53,7 +43,9 @@ class ProtocolSpec:
     run_config: callable(cfg: dict, outdir) -> result (sample preparation, test, plots);
     run_sample: callable(sim, loading: config_class, outdir=None, progress=False) -> result with
     a ``history`` dict of arrays; features: the history columns; dims: sample dimensions it
-    accepts; aliases: other accepted kind names; description: one line.
+    accepts; aliases: other accepted kind names; description: one line; adapter: the
+    calibration loop's view of the kind (:class:`liquefy.adapters.LoopAdapter`; None: the loop
+    does not compare tests of this kind).
     """
 
     kind: str
@@ -65,6 +57,7 @@ class ProtocolSpec:
     dims: tuple = (2, 3)
     aliases: tuple = ()
     description: str = ""
+    adapter: object = None
 
     def run(self, cfg: dict, outdir):
         """Run a whole TOML config (a dict as :func:`liquefy.config.load` gives) into ``outdir``,
@@ -161,16 +154,9 @@ def _entry_points() -> dict:
 
 
 def _load(kind: str) -> None:
-    paths = []
-    eps = _entry_points()
-    if kind in eps:
-        paths.append(eps[kind].split(":")[0])
-    if kind in BUILTIN:
-        paths.append(BUILTIN[kind])
-    for path in paths:
-        importlib.import_module(path)
-        if kind in _REGISTRY or kind in _ALIASES:
-            return
+    path = _entry_points().get(kind)
+    if path is not None:
+        importlib.import_module(path.split(":")[0])
 
 
 def get(kind: str) -> ProtocolSpec:
@@ -190,7 +176,7 @@ def get(kind: str) -> ProtocolSpec:
 def kinds(load: bool = True) -> list[str]:
     """Every kind name and alias (with ``load``: after importing every known provider module)."""
     if load:
-        for name in {**_entry_points(), **BUILTIN}:
+        for name in _entry_points():
             if name not in _REGISTRY and name not in _ALIASES:
                 try:
                     _load(name)

@@ -93,7 +93,8 @@ from typing import ClassVar
 import numpy as np
 
 from fabric.coordination import mechanical_coordination_number
-from liquefy import measure
+from liquefy import features, measure
+from liquefy.adapters import LoopAdapter, phi_2d, pick, thin
 from liquefy.driver import Outcome, Protocol, RunRecord, run_protocol
 from liquefy.gsd import DEFAULT_SCALE
 from liquefy.inertial import inertial_number as _inertial_number
@@ -557,25 +558,18 @@ def sample_of_config(sec: dict, dim: int, stress: float, outdir: Path):
     return prepare_from_section(sec["sample"], sec["engine"], ContactModel.from_dict(sec["model"]), dim, stress, outdir)
 
 
-def score_against_lab(sec: dict, res, outdir: Path, drainage: str) -> dict | None:
-    """With ``[compare] lab``: the KFS test of that name scored against ``res`` (``drainage``
-    'drained' or 'undrained'), the error table printed and written to OUTDIR/errors.md; returns
-    {lab name: lab curve}, or None without a lab."""
-    cmp_ = sec.get("compare", CompareSection())
-    if cmp_.lab is None:
+def score_against_lab(sec: dict, res, outdir: Path, read, compare, table) -> dict | None:
+    """With ``[compare] lab``: the lab test of that name (``read(name)``, e.g.
+    :func:`src3d.kfs.read_drained`) scored against ``res`` by ``compare(res, lab)`` (e.g.
+    :func:`liquefy.features.compare_drained`), the error table ``table({name: errors})`` printed and
+    written to OUTDIR/errors.md; returns {lab name: lab curve}, or None without a lab."""
+    cmp_ = sec.get("compare")
+    if cmp_ is None or cmp_.lab is None:
         return None
-    # calibrate sits above src3d: imported here only, for the optional [compare] scoring
-    from liquefy import features
-
-    from . import kfs
-    if drainage == "drained":
-        lab = kfs.read_drained(cmp_.lab)
-        table = features.error_table({lab.name: features.compare_drained(res, lab)})
-    else:
-        lab = kfs.read_undrained(cmp_.lab)
-        table = features.undrained_error_table({lab.name: features.compare_undrained(res, lab)})
-    (outdir / "errors.md").write_text(table)
-    print(table)
+    lab = read(cmp_.lab)
+    text = table({lab.name: compare(res, lab)})
+    (outdir / "errors.md").write_text(text)
+    print(text)
     return {lab.name: lab}
 
 
@@ -593,7 +587,8 @@ def run_triaxial_config(cfg: dict, outdir) -> TriaxialResult:
     sim, info = sample_of_config(sec, dim, sigma3, outdir)
     print(f"shearing at sigma3 = {sigma3 / 1e3:g} kPa to eps_a = {100 * ld.max_strain:g} % ...", flush=True)
     res = drained_triaxial(sim, ld, outdir=outdir, meta={"config": cfg, "sample": info})
-    labs = score_against_lab(sec, res, outdir, "drained")
+    from . import kfs
+    labs = score_against_lab(sec, res, outdir, kfs.read_drained, features.compare_drained, features.error_table)
     name = "drained triaxial" if dim == 3 else "drained biaxial"
     id_text = f"ID = {info.ID:.2f}" if math.isfinite(info.ID) else f"e0 = {info.e0:.3f}"
     title = sec["test"].title or f"{name}, sigma3 = {sigma3 / 1e3:g} kPa, {id_text}"
@@ -607,14 +602,65 @@ def _run_sample(sim, loading: DrainedTriaxial, outdir=None, progress: bool = Fal
     return drained_triaxial(sim, loading, outdir=outdir, progress=progress, save_final_state=outdir is not None)
 
 
+
+# ------------------------------------------------------------------------------------ the loop's adapter
+class DrainedAdapter(LoopAdapter):
+    """The calibration loop's view of a drained triaxial (3D) / biaxial (2D) test at sigma3
+    (:mod:`liquefy.adapters`): E50, q_peak, eps_a_peak, dilatancy_max, eps_v_max
+    (:func:`liquefy.features.drained_features`) and the q and volumetric-strain curves at a few
+    axial strains. phi_peak is a function of q_peak at a known sigma3 and phi_end nearly of the last
+    q point, so both are reported (:meth:`scalar_features`) but not counted in the residual: each
+    piece of information enters once. 3D: p = sigma3 + q/3, sin phi = 3 eta / (6 + eta); 2D: p =
+    sigma3 + q/2, sin phi = eta / 2."""
+
+    columns = ("axial_strain", "q", "volumetric_strain")
+    residual_keys = ("E50", "q_peak", "eps_a_peak", "dilatancy_max", "eps_v_max")
+    curve_columns = ("q", "volumetric_strain")
+    axes = (("axial_strain", "q", "axial strain [%]", "q [kPa]", 100.0, 1e-3),
+            ("axial_strain", "volumetric_strain", "axial strain [%]",
+             "volumetric strain [%] (contraction +)", 100.0, 100.0))
+    kfs_has_density = True
+
+    def __init__(self, dim: int):
+        self.dim = dim
+        self.kfs_prefix = "TMD" if dim == 3 else None   # the KFS drained tests are triaxial
+
+    def read_kfs(self, name):
+        from . import kfs
+        t = kfs.read_drained(name)
+        prog = kfs.test_programme()[t.name]
+        return ({"sigma3": prog.sigma3_0, "e0": prog.e0, "ID0": prog.ID0},
+                {"axial_strain": t.eps1, "q": t.q, "volumetric_strain": t.epsv})
+
+    def cache_inputs(self) -> dict:
+        # the lateral servo's feed-forward changed every drained result: a cached run names it
+        return {"servo_follow": bool(DrainedTriaxial.servo_follow)}
+
+    def run(self, spec, sim, conditions, loading, stress, seed):
+        h = spec.history(sim, {**pick(loading, self.loading_keys), "sigma3": stress, "consolidate": False,
+                               "snapshot_every": 0.0})
+        c = thin(h, ["eps_a", "q", "eps_v", "p"])
+        return {"axial_strain": c["eps_a"], "q": c["q"], "volumetric_strain": c["eps_v"], "p": c["p"]}
+
+    def scalar_features(self, conditions, curves):
+        q = np.asarray(curves["q"], float)
+        dim = self.dim_of(conditions)
+        f = features.drained_features(np.asarray(curves["axial_strain"], float), q,
+                                      np.asarray(curves["volumetric_strain"], float), self.stress_of(conditions) + q / dim)
+        if dim == 2:
+            f["phi_peak_deg"] = phi_2d(f["eta_peak"])
+            f["phi_end_deg"] = phi_2d(f["eta_end"])
+        return f
+
+
 SPEC_3D = register(ProtocolSpec(
     kind="drained_triaxial", aliases=("triaxial",), config_class=DrainedTriaxial, run_config=run_triaxial_config,
     run_sample=_run_sample, features=COLUMNS, dims=(3,),
     sections={"sample": TriaxialSample, "engine": EngineSection, "loading": DrainedTriaxial,
-              "compare": CompareSection},
+              "compare": CompareSection}, adapter=DrainedAdapter(3),
     description="drained triaxial compression of spheres: sigma3 by servo, constant axial strain rate"))
 SPEC_2D = register(ProtocolSpec(
     kind="drained_biaxial", config_class=DrainedTriaxial, run_config=run_triaxial_config,
     run_sample=_run_sample, features=COLUMNS, dims=(2,),
     sections={"sample": BiaxialSample, "engine": EngineSection, "loading": DrainedTriaxial},
-    description="the drained triaxial protocol on discs (2D): lateral stress by servo, axial strain rate"))
+    adapter=DrainedAdapter(2), description="the drained triaxial protocol on discs (2D): lateral stress by servo, axial strain rate"))

@@ -62,7 +62,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from liquefy import constant_volume, measure
+from liquefy import constant_volume, features, measure
+from liquefy.adapters import MAX_CURVE_POINTS, Condition, ConditionError, LoopAdapter, pick, thin
 from liquefy.driver import Outcome, RunRecord, run_protocol
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.protocols import ProtocolSpec, register
@@ -268,7 +269,9 @@ def run_undrained_config(cfg: dict, outdir) -> UndrainedResult:
     sim, info = sample_of_config(sec, 3, ld.p0, outdir)
     print(f"undrained {ld.direction} from p0 = {ld.p0 / 1e3:g} kPa ...", flush=True)
     res = undrained_triaxial(sim, ld, outdir=outdir, meta={"config": cfg, "sample": info})
-    labs = score_against_lab(sec, res, outdir, "undrained")
+    from . import kfs
+    labs = score_against_lab(sec, res, outdir, kfs.read_undrained, features.compare_undrained,
+                             features.undrained_error_table)
     title = sec["test"].title or f"undrained triaxial {ld.direction}, p0 = {ld.p0 / 1e3:g} kPa, ID = {info['ID']:.2f}"
     png = plot_undrained({f"{ld.p0 / 1e3:g} kPa": res}, outdir / "undrained.png", labs=labs, title=title)
     h = res.history
@@ -284,9 +287,74 @@ def _run_sample(sim, loading: UndrainedTriaxial, outdir=None, progress: bool = F
     return undrained_triaxial(sim, loading, outdir=outdir, progress=progress, save_final_state=outdir is not None)
 
 
+
+# ------------------------------------------------------------------------------------ the loop's adapter
+class UndrainedAdapter(LoopAdapter):
+    """The calibration loop's view of an undrained (constant-volume) triaxial test from p0, in
+    compression or extension (:mod:`liquefy.adapters`): q, p' and the axial strain at the phase
+    transformation (the minimum of p'), the peak q before it, the friction angle there
+    (:func:`liquefy.features.undrained_features`), and the q and p' curves at a few axial strains,
+    all along s = sign * eps_a (sign +1 compression, -1 extension: the test's ``direction``)."""
+
+    stress_key = "p0"
+    columns = ("axial_strain", "q", "p")
+    extra_columns = ("pore_pressure",)
+    conditions = {"direction": Condition(None, choices=("compression", "extension"),
+                                         doc="axial compression or extension (default: the sign of the curve)")}
+    residual_keys = ("q_pt", "p_pt", "eps_a_pt", "q_peak_pre_pt", "phi_pt_deg")
+    curve_columns = ("q", "p")
+    axes = (("axial_strain", "q", "axial strain [%] (< 0 extension)", "q [kPa]", 100.0, 1e-3),
+            ("axial_strain", "p", "axial strain [%] (< 0 extension)", "p' [kPa]", 100.0, 1e-3))
+    kfs_prefix = "TMU"
+
+    def check(self, conditions, curve):
+        self.stress_of(conditions)
+        measured = "compression" if features.loading_sign(curve["axial_strain"]) > 0 else "extension"
+        given = conditions.get("direction")
+        if given is not None and given != measured:
+            raise ConditionError("direction", f"= {given!r}, but the curve's axial strain is a {measured} "
+                                              "(compression positive)")
+        return {**conditions, "direction": measured}
+
+    def read_kfs(self, name):
+        from . import kfs
+        t = kfs.read_undrained(name)
+        cond = {"p0": float(t.p[0]),
+                "direction": "compression" if features.loading_sign(t.eps1) > 0 else "extension"}
+        return cond, {"axial_strain": t.eps1, "q": t.q, "p": t.p, "pore_pressure": t.u - t.u[0]}
+
+    def loading(self, model_loading, curve, grids):
+        ld = super().loading(model_loading, curve, grids)
+        ld.setdefault("max_strain", 0.25)
+        return ld
+
+    def run(self, spec, sim, conditions, loading, stress, seed):
+        ld = pick(loading, self.loading_keys)
+        # a row every 1/MAX_CURVE_POINTS of the test: the phase transformation of a dense sand lies at
+        # a few tenths of a per cent, within the first rows of the drained test's spacing
+        h = spec.history(sim, {**ld, "p0": stress, "direction": conditions.get("direction", "compression"),
+                               "consolidate": False, "snapshot_every": 0.0,
+                               "record_every": ld["max_strain"] / MAX_CURVE_POINTS})
+        c = thin(h, ["eps_a", "q", "p", "u"])
+        return {"axial_strain": c["eps_a"], "q": c["q"], "p": c["p"], "pore_pressure": c["u"]}
+
+    def _sign(self, conditions, curves) -> float:
+        d = (conditions or {}).get("direction")
+        if d is not None:
+            return 1.0 if d == "compression" else -1.0
+        return features.loading_sign(curves["axial_strain"])
+
+    def x_of(self, conditions, curves):
+        return self._sign(conditions, curves) * np.asarray(curves["axial_strain"], float)
+
+    def scalar_features(self, conditions, curves):
+        return features.undrained_features(np.asarray(curves["axial_strain"], float), np.asarray(curves["q"], float),
+                                           np.asarray(curves["p"], float), sign=self._sign(conditions, curves))
+
+
 SPEC = register(ProtocolSpec(
     kind="undrained_triaxial", config_class=UndrainedTriaxial, run_config=run_undrained_config,
     run_sample=_run_sample, features=COLUMNS, dims=(3,),
     sections={"sample": TriaxialSample, "engine": EngineSection, "loading": UndrainedTriaxial,
-              "compare": CompareSection},
+              "compare": CompareSection}, adapter=UndrainedAdapter(),
     description="undrained triaxial compression or extension of spheres as a constant-volume test, u = p0 - p"))

@@ -82,12 +82,14 @@ def test_curve_with_nan(tmp_path):
     _expect(tmp_path, GOOD, "s100", "columns.q", csv=CSV.replace("120.0", ""))
 
 
-def test_unknown_kind_and_kinds_hook(tmp_path, monkeypatch):
+def test_unknown_kind_and_the_accepted_kinds(tmp_path):
     _expect(tmp_path, GOOD.replace('"drained_triaxial"', '"drained_triax"'), "s100", "kind", "drained_triax")
-    # a registry may supply the kinds: then the default set no longer applies
-    monkeypatch.setattr(M, "KINDS_HOOK", lambda: ["cyclic_biaxial"])
-    _expect(tmp_path, GOOD, "s100", "kind", "drained_triaxial")
+    # the caller may restrict the kinds: then the registry's set no longer applies
+    _expect(tmp_path, GOOD, "s100", "kind", "drained_triaxial", kinds=["cyclic_biaxial"])
     assert read_measurements(write(tmp_path, GOOD), kinds=["drained_triaxial"]).tests[0].kind == "drained_triaxial"
+    # by default every registered kind with a loop adapter, and nothing else
+    assert {"drained_triaxial", "drained_biaxial", "undrained_triaxial", "cyclic_biaxial",
+            "isotropic_compression"} <= M.allowed_kinds() and "limit_void_ratios" not in M.allowed_kinds()
 
 
 @pytest.mark.parametrize("e0", ["0.0", "5.0", "-0.3", "7"])

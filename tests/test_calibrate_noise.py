@@ -109,7 +109,10 @@ def test_resample_nrmse_and_curve_points():
     grid = curve_grid(np.linspace(0, 0.2, 50), 4, x_max=0.1)
     np.testing.assert_allclose(grid, [0.025, 0.05, 0.075, 0.1])
     pts = curve_points("s100", "q", grid, np.linspace(0, 0.06, 7), np.linspace(0, 6, 7))
-    assert pts == {"s100/q@0": pytest.approx(2.5), "s100/q@1": pytest.approx(5.0)}
+    assert pts == {"s100/q@0.025": pytest.approx(2.5), "s100/q@0.05": pytest.approx(5.0)}
+    # a key names its abscissa in the label's unit, with the digits that keep the grid's labels apart
+    pts = curve_points("s100", "q", [0.02, 0.0201], [0.0, 0.03], [0.0, 3.0], unit="%", scale=100.0)
+    assert list(pts) == ["s100/q@2%", "s100/q@2.01%"]
 
 
 def test_curve_points_take_the_floor_of_their_curve():

@@ -29,31 +29,17 @@ are keyed by (:func:`liquefy.simulation.timestep_rule_inputs`: named unless it i
 made before the option was made with, so those caches are reused only when that rule is asked for); a
 drained test's key also names its lateral servo (:func:`servo_inputs`).
 
-Features of a curve (:func:`test_features`) are computed by the same function for the
-measurement and for the model, so a difference is never a difference of definitions:
-
-* drained_triaxial (3D) / drained_biaxial (2D): E50, q_peak, phi_peak_deg, eps_a_peak,
-  dilatancy_max, eps_v_max, phi_end_deg (:func:`liquefy.features.drained_features`), and the
-  q and volumetric-strain curves at a few axial strains (``curve points``). 3D: p = sigma3 + q/3,
-  sin phi = 3 eta / (6 + eta); 2D: p = sigma3 + q/2, sin phi = eta / 2 (Mohr circle of the
-  in-plane stresses).
-* undrained_triaxial (3D, constant volume, compression or extension): q, p' and the axial strain
-  at the phase transformation (the minimum of p'), the peak q before it, the friction angle there
-  (:func:`liquefy.features.undrained_features`), and the q and p' curves at a few axial strains,
-  all along s = sign * eps_a (sign +1 compression, -1 extension: the test's ``direction``).
-* cyclic_biaxial: cycles to initial liquefaction (censored at the cycles run when the model
-  does not liquefy), the largest pore-pressure ratio, the strain amplitude after liquefaction,
-  and p/p0 at a few cycle counts.
-* isotropic_compression: the volumetric strain at a few pressures (the test's curve p [Pa],
-  volumetric_strain [-] from its consolidation stress sigma3; the model is loaded in stages to
-  the same pressures, in equilibrium at each).
+Everything that depends on the test kind comes from the kind's adapter
+(:class:`liquefy.adapters.LoopAdapter`, ``protocols.get(kind).adapter``): the sample dimension,
+the consolidation stress, the run, the features and the curve points. Features of a curve are
+computed by the same adapter for the measurement and for the model, so a difference is never a
+difference of definitions.
 """
 from __future__ import annotations
 
 import functools
 import hashlib
 import json
-import math
 import os
 import warnings
 from pathlib import Path
@@ -61,15 +47,9 @@ from pathlib import Path
 import numpy as np
 
 from liquefy.checks import PhysicalMisuse
-from liquefy.errors import SimulationBlowUp
+from liquefy.errors import RunFailed, SimulationBlowUp
 
-from .. import features as ft
 from .executor import Failed, source_version
-from .noise import curve_grid, curve_points
-
-
-class RunFailed(RuntimeError):
-    """A DEM test that could not be completed for its inputs (a consolidation that did not converge)."""
 
 
 #: Exceptions of a DEM run that make its parameter set an infeasible point (not a programming error).
@@ -81,36 +61,35 @@ COMPACTION_MODEL = {"normal": "linear", "tangential": "coulomb", "params": {}}
 #: that 30 deg compacts too densely: the e_max friction of the limit void ratios.
 REFD_START_DEG = 30.0
 REFD_LOOSE_START_DEG = 60.0
-#: Test kind -> dimension of its samples.
-KIND_DIM = {"drained_triaxial": 3, "drained_biaxial": 2, "cyclic_biaxial": 2, "isotropic_compression": 3,
-            "undrained_triaxial": 3}
-#: Test kinds consolidated to ``p0`` (the others to ``sigma3``).
-P0_KINDS = ("cyclic_biaxial", "undrained_triaxial")
-#: Drained features that enter the residual (every other key of drained_features is reported only).
-DRAINED_KEYS = ("E50", "q_peak", "phi_peak_deg", "eps_a_peak", "dilatancy_max", "eps_v_max", "phi_end_deg")
-CYCLIC_KEYS = ("cycles_to_liquefaction", "ru_max", "strain_amplitude_after")
-UNDRAINED_KEYS = ("q_pt", "p_pt", "eps_a_pt", "q_peak_pre_pt", "phi_pt_deg")
-#: Curve points per curve (see liquefy.calibrate.noise: a few, so autocorrelated points do not outvote the features).
-CURVE_POINTS = 8
-#: Most points of a curve a job returns (the history is thinned evenly beyond it).
-MAX_CURVE_POINTS = 400
+
+
+def adapter_of(kind: str):
+    """The loop adapter of a test kind (:class:`liquefy.adapters.LoopAdapter`); ValueError naming
+    the kinds the loop can compare when the kind has none."""
+    from liquefy import protocols
+    spec = protocols.get(kind)
+    if spec.adapter is None:
+        raise ValueError(f"test kind {kind!r} has no DEM evaluation in the loop; kinds: {loop_kinds()}")
+    return spec.adapter
+
+
+def loop_kinds() -> list[str]:
+    """Every registered test kind (and alias) the loop can compare: those with an adapter."""
+    from liquefy import protocols
+    return [k for k in protocols.kinds() if protocols.get(k).adapter is not None]
 
 
 def dim_of(kind: str, conditions=None) -> int:
-    """Sample dimension of a test kind (``conditions['dim']`` overrides it for isotropic tests)."""
-    if conditions and "dim" in conditions:
-        return int(conditions["dim"])
-    if kind not in KIND_DIM:
-        raise ValueError(f"test kind {kind!r} has no DEM evaluation in the loop; kinds: {sorted(KIND_DIM)}")
-    return KIND_DIM[kind]
+    """Sample dimension of a test (its kind's adapter; some kinds take it from ``conditions``)."""
+    return adapter_of(kind).dim_of(conditions)
 
 
 def stress_of(kind: str, conditions) -> float:
-    """The consolidation stress [Pa] of a test: sigma3 (drained, isotropic) or p0 (cyclic, undrained)."""
-    key = "p0" if kind in P0_KINDS else "sigma3"
-    if key not in conditions:
-        raise ValueError(f"a {kind} test needs {key} [Pa] in its conditions")
-    return float(conditions[key])
+    """The consolidation stress [Pa] of a test: its kind's ``stress_key`` condition (sigma3 or p0)."""
+    try:
+        return adapter_of(kind).stress_of(conditions)
+    except ValueError as exc:
+        raise ValueError(f"a {kind} test: {exc}") from None
 
 
 def _curve(material: dict):
@@ -139,14 +118,13 @@ def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damp
 
 
 def servo_inputs(kind: str, servo_follow: bool | None = None) -> dict:
-    """The lateral servo of a drained test as a cache key's inputs: {"servo_follow": bool} (None:
-    the protocol's default) for the drained kinds, whose results changed with the servo's
-    feed-forward at either time-step rule, so that no result cached before it is reused; {} for the
-    other kinds, whose walls have no servo during the test."""
-    if kind not in ("drained_triaxial", "drained_biaxial", "triaxial"):
-        return {}
-    from src3d.triaxial import DrainedTriaxial
-    return {"servo_follow": bool(DrainedTriaxial.servo_follow if servo_follow is None else servo_follow)}
+    """What a cached run of a kind depends on besides its arguments (the kind adapter's
+    ``cache_inputs``: the lateral servo's feed-forward of a drained test, {} for most kinds);
+    ``servo_follow`` overrides the protocol default where the kind has that servo."""
+    out = adapter_of(kind).cache_inputs()
+    if servo_follow is not None and "servo_follow" in out:
+        out["servo_follow"] = bool(servo_follow)
+    return out
 
 
 def _hash(obj) -> str:
@@ -278,13 +256,6 @@ def load_consolidated(path, model: dict, damping: float, stress: float, what: st
     return sim
 
 
-def thin(h: dict, keys, n_max: int = MAX_CURVE_POINTS) -> dict:
-    """At most ``n_max`` evenly spaced rows of the history columns ``keys``, as lists."""
-    n = len(h[keys[0]])
-    idx = np.unique(np.linspace(0, n - 1, min(n, n_max)).round().astype(int)) if n else np.zeros(0, int)
-    return {k: np.asarray(h[k], float)[idx].tolist() for k in keys}
-
-
 def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, seed: int, engine: dict,
              loading: dict, sample_dir) -> dict:
     """One DEM test on one seed (see the module doc). Returns {"curves": {column: list},
@@ -300,8 +271,7 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
 
     import numba
 
-    from liquefy import measure, protocols
-    from liquefy.prepare import isotropic_compression
+    from liquefy import protocols
     from liquefy.simulation import resolved_timestep_rule
 
     t0, c0 = time.perf_counter(), time.process_time()
@@ -314,49 +284,8 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
     stress = stress_of(kind, conditions)
     sim = load_consolidated(path, model, damping, stress, f"the {kind} sample (seed {seed})", timestep_rule=rule)
     spec = protocols.get(kind)
-    if kind in ("drained_triaxial", "drained_biaxial"):
-        ld = {k: loading[k] for k in ("inertial_number", "strain_rate", "max_strain") if loading.get(k) is not None}
-        h = spec.history(sim, {**ld, "sigma3": stress, "consolidate": False, "snapshot_every": 0.0})
-        dim = sim.dim
-        curves = thin(h, ["eps_a", "q", "eps_v", "p"])
-        curves = {"axial_strain": curves["eps_a"], "q": curves["q"], "volumetric_strain": curves["eps_v"],
-                  "p": curves["p"]}
-    elif kind == "undrained_triaxial":
-        ld = {k: loading[k] for k in ("inertial_number", "strain_rate", "max_strain") if loading.get(k) is not None}
-        ld.setdefault("max_strain", 0.25)
-        # a row every 1/MAX_CURVE_POINTS of the test: the phase transformation of a dense sand lies at
-        # a few tenths of a per cent, within the first rows of the drained test's spacing
-        h = spec.history(sim, {**ld, "p0": stress, "direction": conditions.get("direction", "compression"),
-                               "consolidate": False, "snapshot_every": 0.0,
-                               "record_every": ld["max_strain"] / MAX_CURVE_POINTS})
-        c = thin(h, ["eps_a", "q", "p", "u"])
-        curves = {"axial_strain": c["eps_a"], "q": c["q"], "p": c["p"], "pore_pressure": c["u"]}
-        dim = sim.dim
-    elif kind == "cyclic_biaxial":
-        keys = ("inertial_number", "strain_rate", "max_cycles", "post_cycles", "liquefaction_ratio", "gamma_limit")
-        ld = {k: loading[k] for k in keys if loading.get(k) is not None}
-        for k in ("mode", "q_amp", "gamma_amp"):
-            if k in conditions:
-                ld[k] = conditions[k]
-        h = spec.history(sim, ld)
-        c = thin(h, ["cycle", "p", "q", "gamma"])
-        curves = {"cycle": c["cycle"], "p": c["p"], "q": c["q"], "shear_strain": c["gamma"]}
-        dim = 2
-    elif kind == "isotropic_compression":
-        # quasi-static isotropic loading in stages: equilibrium at each pressure of the measurement
-        v0 = sim.walls.volume()
-        ps, evs = [stress], [0.0]
-        for p in loading["pressures"]:
-            sim.dt = sim.estimate_timestep()   # Hertz contacts stiffen with the pressure
-            res = isotropic_compression(sim, float(p))
-            if not res.converged:
-                raise RunFailed(f"isotropic compression to {p:g} Pa did not converge (seed {seed}): {res}")
-            ps.append(measure.mean_stress(sim))
-            evs.append(float((v0 - sim.walls.volume()) / v0))
-        curves = {"p": ps, "volumetric_strain": evs}
-        dim = sim.dim
-    else:
-        raise ValueError(f"test kind {kind!r} has no DEM evaluation in the loop; kinds: {sorted(KIND_DIM)}")
+    curves = adapter_of(kind).run(spec, sim, conditions, loading, stress, seed)
+    dim = sim.dim
     return {"curves": curves, "sample": info, "dim": dim,
             "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
 
@@ -375,10 +304,10 @@ def run_job(model: dict, kind: str, conditions: dict, material: dict, n: int, se
 @functools.lru_cache(maxsize=None)
 def code_version() -> str:
     """The version failed runs are cached under: :func:`liquefy.calibrate.executor.source_version` of the
-    packages a run executes (liquefy, src3d, calibrate) and of every registered effect's module
+    packages a run executes (liquefy with its loop, src3d) and of every registered effect's module
     (an effect a user adds as a file of their own)."""
     from liquefy import effects
-    mods = {"liquefy", "src3d", "calibrate"}
+    mods = {"liquefy", "src3d"}
     for models in effects.registry().values():
         for e in models.values():
             mod = getattr(e, "module", None)
@@ -387,91 +316,14 @@ def code_version() -> str:
     return source_version(mods)
 
 
-def _phi_2d(eta):
-    return math.degrees(math.asin(min(1.0, max(-1.0, eta / 2.0))))
-
-
-def _sign(conditions, curves) -> float:
-    """+1 for compression, -1 for extension: the test's ``direction``, else the sign of its strains."""
-    d = (conditions or {}).get("direction")
-    if d is not None:
-        return 1.0 if d == "compression" else -1.0
-    return ft.loading_sign(curves["axial_strain"])
-
-
 def test_features(name: str, kind: str, conditions, curves: dict, grid: dict | None = None) -> dict:
-    """Flat features {"name/feature": value, "name/column@i": value} of one curve set (SI).
-
-    curves: {column: (K,) array} as a measurement or :func:`run_test` gives; grid: {column:
-    abscissae of the curve points} (from the measurement, :func:`curve_grids`), None for none.
-    Features that are not defined for a curve (NaN) are left out.
-    """
-    out: dict[str, float] = {}
-    if kind in ("drained_triaxial", "drained_biaxial"):
-        ea = np.asarray(curves["axial_strain"], float)
-        q = np.asarray(curves["q"], float)
-        ev = np.asarray(curves["volumetric_strain"], float)
-        sigma3 = stress_of(kind, conditions)
-        dim = dim_of(kind, conditions)
-        p = sigma3 + q / dim
-        f = ft.drained_features(ea, q, ev, p)
-        if dim == 2:
-            f["phi_peak_deg"] = _phi_2d(f["eta_peak"])
-            f["phi_end_deg"] = _phi_2d(f["eta_end"])
-        for k in DRAINED_KEYS:
-            if math.isfinite(f[k]):
-                out[f"{name}/{k}"] = float(f[k])
-        if grid:
-            for col in ("q", "volumetric_strain"):
-                if col in grid:
-                    out.update(curve_points(name, col, grid[col], ea, np.asarray(curves[col], float)))
-    elif kind == "undrained_triaxial":
-        sg = _sign(conditions, curves)
-        ea = np.asarray(curves["axial_strain"], float)
-        f = ft.undrained_features(ea, np.asarray(curves["q"], float), np.asarray(curves["p"], float), sign=sg)
-        for k in UNDRAINED_KEYS:
-            if math.isfinite(f[k]):
-                out[f"{name}/{k}"] = float(f[k])
-        if grid:
-            for col in ("q", "p"):
-                if col in grid:
-                    out.update(curve_points(name, col, grid[col], sg * ea, np.asarray(curves[col], float)))
-    elif kind == "cyclic_biaxial":
-        c = np.asarray(curves["cycle"], float)
-        p = np.asarray(curves["p"], float)
-        p0 = float(conditions.get("p0", p[0]))
-        f = ft.cyclic_features(c, p, np.asarray(curves["q"], float), np.asarray(curves["shear_strain"], float),
-                               p0=p0)
-        nliq = f["cycles_to_liquefaction"]
-        out[f"{name}/cycles_to_liquefaction"] = float(nliq if nliq is not None and math.isfinite(nliq)
-                                                      else f["cycles_done"])
-        out[f"{name}/ru_max"] = float(f["ru_max"])
-        after = f.get("strain_amplitude_after")
-        if after is not None and math.isfinite(after):
-            out[f"{name}/strain_amplitude_after"] = float(after)
-        if grid and "p" in grid:
-            out.update(curve_points(name, "p_ratio", grid["p"], c, p / p0))
-    elif kind == "isotropic_compression":
-        if grid and "volumetric_strain" in grid:
-            out.update(curve_points(name, "volumetric_strain", grid["volumetric_strain"],
-                                    np.asarray(curves["p"], float), np.asarray(curves["volumetric_strain"], float)))
-    else:
-        raise ValueError(f"test kind {kind!r} has no features in the loop")
-    return out
+    """Flat features {"name/feature": value, "name/column@x": value} of one curve set (SI), by the
+    kind's adapter (:meth:`liquefy.adapters.LoopAdapter.features`). curves: {column: (K,) array} as
+    a measurement or :func:`run_test` gives; grid: {column: abscissae of the curve points} (from
+    the measurement, :func:`curve_grids`), None for none."""
+    return adapter_of(kind).features(name, conditions, curves, grid)
 
 
-def curve_grids(kind: str, curves: dict, x_max: float | None = None) -> dict:
+def curve_grids(kind: str, curves: dict, x_max: float | None = None, conditions=None) -> dict:
     """Abscissae of the curve points of a measured test: {column: (CURVE_POINTS,) array}."""
-    if kind in ("drained_triaxial", "drained_biaxial"):
-        g = curve_grid(curves["axial_strain"], CURVE_POINTS, x_max)
-        return {"q": g, "volumetric_strain": g}
-    if kind == "undrained_triaxial":
-        # along the loading direction, so that the grid ends at the test's end in extension too
-        g = curve_grid(ft.loading_sign(curves["axial_strain"]) * np.asarray(curves["axial_strain"], float),
-                       CURVE_POINTS, x_max)
-        return {"q": g, "p": g}
-    if kind == "cyclic_biaxial":
-        return {"p": curve_grid(curves["cycle"], CURVE_POINTS, x_max)}
-    if kind == "isotropic_compression":
-        return {"volumetric_strain": curve_grid(curves["p"], CURVE_POINTS)}
-    raise ValueError(f"test kind {kind!r} has no curve grid in the loop")
+    return adapter_of(kind).grids(curves, x_max, conditions)

@@ -114,7 +114,7 @@ class Loop:
     @classmethod
     def open(cls, model_toml, measurements_toml, out, *, workers=None, scheduler=None, cache=None,
              progress: bool = True, log=print) -> "Loop":
-        meas = read_measurements(measurements_toml, kinds=dem.KIND_DIM)
+        meas = read_measurements(measurements_toml, kinds=dem.loop_kinds())
         spec = read_model(model_toml)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -123,7 +123,7 @@ class Loop:
                       desc="DEM runs", code_version=dem.code_version())
         loop = cls(meas, spec, out, ex, cache / "samples", log)
         for t in meas.tests:
-            loop.grids[t.name] = dem.curve_grids(t.kind, t.curve, loop._x_max(t))
+            loop.grids[t.name] = dem.curve_grids(t.kind, t.curve, loop._x_max(t), t.conditions)
             loop.measured.update(dem.test_features(t.name, t.kind, t.conditions, t.curve, loop.grids[t.name]))
         loop.prepare_samples()
         return loop
@@ -168,21 +168,11 @@ class Loop:
         return resolved_timestep_rule(self.spec.engine.get("timestep_rule"))
 
     def _x_max(self, test) -> float | None:
-        if test.kind == "cyclic_biaxial":
-            return self.spec.loading.get("max_cycles")
-        return self.spec.loading.get("max_strain")
+        key = dem.adapter_of(test.kind).x_limit_key
+        return self.spec.loading.get(key) if key else None
 
     def _loading(self, test) -> dict:
-        ld = dict(self.spec.loading)
-        if test.kind in ("drained_triaxial", "drained_biaxial", "undrained_triaxial"):
-            top = float(np.max(np.abs(test.curve["axial_strain"])))  # extension strains are negative
-            ld["max_strain"] = min(top, ld.get("max_strain", math.inf)) * 1.01
-        if test.kind == "isotropic_compression":
-            grid = [float(p) for p in self.grids[test.name]["volumetric_strain"]]
-            # the servo holds each stage within its 1 % tolerance, so the model's last stress may sit
-            # just below the last grid point: one stage beyond it keeps that point inside the curve
-            ld["pressures"] = grid + [1.02 * grid[-1]]
-        return ld
+        return dem.adapter_of(test.kind).loading(dict(self.spec.loading), test.curve, self.grids[test.name])
 
     def _material(self) -> dict:
         return {k: v for k, v in dataclasses.asdict(self.measurements.material).items() if v is not None}
@@ -353,15 +343,6 @@ class Loop:
 
 
 # --- plots ---------------------------------------------------------------------------------------
-_AXES = {"drained_triaxial": [("axial_strain", "q", "axial strain [-]", "q [kPa]", 1e-3),
-                              ("axial_strain", "volumetric_strain", "axial strain [-]",
-                               "volumetric strain [-] (contraction +)", 1.0)],
-         "cyclic_biaxial": [("cycle", "p", "cycle", "p [kPa]", 1e-3)]}
-_AXES["drained_biaxial"] = _AXES["drained_triaxial"]
-_AXES["undrained_triaxial"] = [("axial_strain", "q", "axial strain [-]", "q [kPa]", 1e-3),
-                               ("axial_strain", "p", "axial strain [-]", "p' [kPa]", 1e-3)]
-
-
 def _overlays(loop: Loop, label: str, prefix: str) -> list[str]:
     from .report import plot_overlay
     figs = []
@@ -369,10 +350,11 @@ def _overlays(loop: Loop, label: str, prefix: str) -> list[str]:
         seeds = loop.curves.get(label, {}).get(t.name, [])
         if not seeds:
             continue
-        for x, y, xl, yl, f in _AXES.get(t.kind, []):
+        for x, y, xl, yl, fx, fy in dem.adapter_of(t.kind).axes:
             name = f"{prefix}{t.name}_{y}.png"
-            plot_overlay(loop.out / name, (np.asarray(t.curve[x]), f * np.asarray(t.curve[y])),
-                         [(np.asarray(c[x]), f * np.asarray(c[y])) for c in seeds[-len(loop.spec.sample.get('seeds', (1,))):]],
+            plot_overlay(loop.out / name, (fx * np.asarray(t.curve[x]), fy * np.asarray(t.curve[y])),
+                         [(fx * np.asarray(c[x]), fy * np.asarray(c[y]))
+                          for c in seeds[-len(loop.spec.sample.get('seeds', (1,))):]],
                          xlabel=xl, ylabel=yl, title=f"{t.name} ({t.role}): {label}")
             figs.append(name)
     return figs
@@ -417,7 +399,7 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
     for t in loop.measurements.tests:
         curves = loop.curves["model"][t.name]
         nr = {}
-        for x, y, *_ in _AXES.get(t.kind, []):
+        for x, y, *_ in dem.adapter_of(t.kind).axes:
             vals = [ft.curve_nrmse(c[x], c[y], t.curve[x], t.curve[y])["nrmse"] for c in curves]
             nr[y] = float(np.nanmean(vals))
         tests[t.name] = {"kind": t.kind, "role": t.role, "conditions": dict(t.conditions), "nrmse": nr,

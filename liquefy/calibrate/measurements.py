@@ -10,8 +10,10 @@ divided by 100), stresses are Pa (a column whose ``units`` entry is "kPa" is mul
 conditions sigma3, p0, q_amp (Pa) and gamma_amp (a fraction) may also be strings with their unit
 (``sigma3 = "100 kPa"``, ``gamma_amp = "0.08 %"``), read as ``liquefy run`` reads its configs.
 
-Test kinds: the accepted set comes from the ``kinds`` argument, else from the module-level hook
-`KINDS_HOOK` (a callable returning names; the protocol registry sets it), else `DEFAULT_KINDS`.
+Test kinds: the accepted set comes from the ``kinds`` argument, else every registered kind with a
+loop adapter (:mod:`liquefy.adapters`). What a test of a kind must carry (curve columns, the
+consolidation stress, its own condition keys, the checks of its conditions against its curve, how
+a KFS database test of the kind is read) comes from the kind's adapter; nothing here names a kind.
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ from typing import Callable, Iterable, Mapping
 import numpy as np
 
 __all__ = [
-    "MeasurementError", "ReadOnlyDict", "DEFAULT_KINDS", "KINDS_HOOK", "REQUIRED_COLUMNS", "allowed_kinds",
+    "MeasurementError", "ReadOnlyDict", "allowed_kinds",
     "Material", "TestSpec", "Measurements", "FreeParam", "ModelSpec",
     "read_measurements", "read_model", "read_curve",
 ]
@@ -61,25 +63,11 @@ class MeasurementError(ValueError):
     """A MEASUREMENTS.toml or MODEL.toml that cannot be used; the message names file, test, key."""
 
 
-DEFAULT_KINDS = frozenset({"drained_triaxial", "drained_biaxial", "cyclic_biaxial", "isotropic_compression",
-                           "undrained_triaxial"})
-#: Set by the protocol registry to a callable returning the registered test kinds.
-KINDS_HOOK: Callable[[], Iterable[str]] | None = None
-
-#: Curve columns every test of a kind must map (`columns` table). Kinds not listed here (e.g.
-#: registered later) need at least one column.
-REQUIRED_COLUMNS = {
-    "drained_triaxial": ("axial_strain", "q", "volumetric_strain"),
-    "drained_biaxial": ("axial_strain", "q", "volumetric_strain"),
-    "cyclic_biaxial": ("cycle", "p", "q", "shear_strain"),
-    "isotropic_compression": ("p", "volumetric_strain"),
-    "undrained_triaxial": ("axial_strain", "q", "p"),
-}
-_STRESS_COLUMNS = {"p", "q", "sigma1", "sigma3", "u", "pore_pressure"}
+_STRESS_COLUMNS = {"p", "q", "sigma1", "sigma3", "u", "pore_pressure", "axial_stress"}
+#: Keys every test may have (the consolidation stress and the kind's own conditions come from its adapter).
 _TEST_KEYS = {"name", "kind", "role", "curve", "columns", "units", "noise", "kfs", "kfs_density",
-              "e0", "ID0", "compaction_friction_deg", "sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction"}
+              "e0", "ID0", "compaction_friction_deg"}
 #: Keys of a test that become its ``conditions`` (SI: Pa, fractions, degrees).
-CONDITION_KEYS = ("sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction", "e0", "ID0", "compaction_friction_deg")
 _DENSITY_KEYS = ("e0", "ID0", "compaction_friction_deg")
 _MATERIAL_KEYS = {"density", "gsd", "scale", "diameters", "passing", "by"}
 _MODEL_SECTIONS = {"model", "free", "sample", "engine", "loading", "diagnose"}
@@ -91,12 +79,16 @@ _DIAGNOSE_KEYS = {"candidates"}
 
 
 def allowed_kinds(kinds: Iterable[str] | None = None) -> frozenset[str]:
-    """The test kinds accepted: ``kinds`` if given, else `KINDS_HOOK()`, else `DEFAULT_KINDS`."""
+    """The test kinds accepted: ``kinds`` if given, else every registered kind with a loop adapter."""
     if kinds is not None:
         return frozenset(kinds)
-    if KINDS_HOOK is not None:
-        return frozenset(KINDS_HOOK())
-    return DEFAULT_KINDS
+    from .dem import loop_kinds
+    return frozenset(loop_kinds())
+
+
+def _adapter(kind: str):
+    from liquefy import protocols
+    return protocols.get(kind).adapter
 
 
 @dataclass(frozen=True)
@@ -121,7 +113,7 @@ class TestSpec:
 
     conditions : initial state and loading, SI (sigma3, p0, q_amp [Pa]; gamma_amp, e0, ID0 [-];
         compaction_friction_deg [deg]; mode str).
-    curve : column name -> array of shape (N,), SI; keys as in `REQUIRED_COLUMNS`.
+    curve : column name -> array of shape (N,), SI; at least the ``columns`` of the kind's adapter.
     role : "calibration" (fitted) or "validation" (never fitted; reported as prediction error).
     noise : feature or curve-column name -> the measurement's own standard deviation, SI.
     source : where the curve came from (CSV path or "kfs:TMD17").
@@ -288,36 +280,15 @@ def _unit_factor(file, test, canon, unit) -> float:
     return table[unit]
 
 
-def _kfs_kind(name) -> str:
-    """The test kind of a KFS test name: undrained_triaxial for TMU..., else drained_triaxial (TMD...)."""
-    return "undrained_triaxial" if str(name).strip().upper().startswith("TMU") else "drained_triaxial"
-
-
-def _kfs_default(name: str):
-    """(conditions, curve) of a KFS test, read with `src3d.kfs` (imported lazily).
-
-    Drained (TMDk): sigma3, e0 and ID0 from the test programme, the q and eps_v curves. Undrained
-    (TMUk, TMU-MTk, TMU-APk): p0 (the mean effective stress of the first point) and the loading
-    direction from the file, the q and p' curves and the excess pore pressure u - u0; the files
-    carry no void ratio, so the test must give its density (e0, ID0 or compaction_friction_deg)."""
-    from src3d import kfs  # lazy: calibrate only needs the KFS readers when a test uses them
-
-    if _kfs_kind(name) == "undrained_triaxial":
-        t = kfs.read_undrained(name)
-        cond = {"p0": float(t.p[0]), "direction": "compression" if loading_direction(t.eps1) > 0 else "extension"}
-        return cond, {"axial_strain": t.eps1, "q": t.q, "p": t.p, "pore_pressure": t.u - t.u[0]}
-    t = kfs.read_drained(name)
-    prog = kfs.test_programme()[t.name]
-    cond = {"sigma3": prog.sigma3_0, "e0": prog.e0, "ID0": prog.ID0}
-    curve = {"axial_strain": t.eps1, "q": t.q, "volumetric_strain": t.epsv}
-    return cond, curve
-
-
-def loading_direction(axial_strain) -> float:
-    """+1 (compression) or -1 (extension): the sign of the axial strain of largest magnitude
-    (``liquefy.features.loading_sign``; a lab file may start a little on the other side of zero)."""
-    from ..features import loading_sign
-    return loading_sign(axial_strain)
+def _kfs_kind(name, kinds) -> str | None:
+    """The test kind of a KFS database test name: the kind whose adapter's ``kfs_prefix`` starts it
+    (the longest such prefix), None when no kind reads it."""
+    best = None
+    for k in sorted(kinds):
+        pre = getattr(_adapter(k), "kfs_prefix", None)
+        if pre and str(name).strip().upper().startswith(pre) and (best is None or len(pre) > len(best[1])):
+            best = (k, pre)
+    return best[0] if best else None
 
 
 # --- MEASUREMENTS.toml ---------------------------------------------------------------------------
@@ -352,6 +323,7 @@ def _material(path, d) -> Material:
 
 
 def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
+    from liquefy.adapters import ConditionError
     if not isinstance(d, dict):
         _fail(path, f"#{i + 1}", None, "each [[tests]] entry must be a table")
     name = d.get("name")
@@ -359,47 +331,50 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
         _fail(path, f"#{i + 1}", "name", "missing or not a string")
     if name in names:
         _fail(path, name, "name", "duplicate test name")
-    _unknown(path, name, d, _TEST_KEYS, "test")
-    kind = d.get("kind", _kfs_kind(d["kfs"]) if "kfs" in d else None)
+    kind = d.get("kind", _kfs_kind(d["kfs"], kinds) if "kfs" in d else None)
     if kind not in kinds:
         _fail(path, name, "kind", f"unknown kind {kind!r} (known: {', '.join(sorted(kinds))})")
+    ad = _adapter(kind)
+    _unknown(path, name, d, _TEST_KEYS | {ad.stress_key} | set(ad.conditions), f"{kind} test")
     role = d.get("role", "calibration")
     if role not in ("calibration", "validation"):
         _fail(path, name, "role", f"= {role!r}: must be 'calibration' or 'validation'")
 
     cond: dict[str, object] = {}
     if "kfs" in d:
-        if kind != _kfs_kind(d["kfs"]):
-            _fail(path, name, "kind", f"= {kind!r}: KFS test {d['kfs']!r} is {_kfs_kind(d['kfs'])}")
-        given = ("curve", "columns", "units", "sigma3", *_DENSITY_KEYS) if kind == "drained_triaxial" else (
-            "curve", "columns", "units", "p0", "direction")
+        of_file = _kfs_kind(d["kfs"], kinds)   # the kind the KFS file is a test of
+        if of_file != kind:
+            _fail(path, name, "kind", f"= {kind!r}: KFS test {d['kfs']!r} is {of_file}")
+        given = ("curve", "columns", "units", ad.stress_key, *ad.conditions,
+                 *(_DENSITY_KEYS if ad.kfs_has_density else ()))
         clash = [k for k in given if k in d]
         if clash:
             _fail(path, name, clash[0], "kfs = ... gives the curve and conditions itself; remove this key")
-        reader = kfs_reader or _kfs_default
         try:
-            kcond, curve = reader(str(d["kfs"]))
+            kcond, curve = (kfs_reader or ad.read_kfs)(str(d["kfs"]))
         except (FileNotFoundError, ValueError, KeyError) as exc:
             _fail(path, name, "kfs", f"cannot load {d['kfs']!r}: {exc}")
-        if kind == "undrained_triaxial" and "kfs_density" in d:
-            _fail(path, name, "kfs_density", "the KFS undrained files carry no void ratio: give e0, ID0 or "
-                                             "compaction_friction_deg instead")
-        # A drained KFS test's sample is built at the lab's void ratio (kfs_density = "e0", the
-        # default) or at the lab's relative density measured against the DEM cloud's own
-        # e_min / e_max ("ID0"): spheres of the KFS grading pack only within e ~ 0.62-0.80, so the
-        # loose and medium tests (e0 0.82-1.0) have no DEM sample at their e0.
-        basis = d.get("kfs_density", "e0")
-        if basis not in ("e0", "ID0"):
-            _fail(path, name, "kfs_density", f"= {basis!r}: must be 'e0' (the lab void ratio) or 'ID0' (the lab "
-                                             "relative density, against the DEM cloud's e_min / e_max)")
-        if kind != "undrained_triaxial":
+        if ad.kfs_has_density:
+            # A drained KFS test's sample is built at the lab's void ratio (kfs_density = "e0", the
+            # default) or at the lab's relative density measured against the DEM cloud's own
+            # e_min / e_max ("ID0"): spheres of the KFS grading pack only within e ~ 0.62-0.80, so the
+            # loose and medium tests (e0 0.82-1.0) have no DEM sample at their e0.
+            basis = d.get("kfs_density", "e0")
+            if basis not in ("e0", "ID0"):
+                _fail(path, name, "kfs_density", f"= {basis!r}: must be 'e0' (the lab void ratio) or 'ID0' (the "
+                                                 "lab relative density, against the DEM cloud's e_min / e_max)")
             if basis not in kcond:
                 _fail(path, name, "kfs_density", f"= {basis!r}: the KFS reader gives no {basis} for {d['kfs']!r}")
             kcond = {k: v for k, v in kcond.items() if k not in _DENSITY_KEYS or k == basis}
+        elif "kfs_density" in d:
+            _fail(path, name, "kfs_density", f"the KFS {kind} files carry no void ratio: give e0, ID0 or "
+                                             "compaction_friction_deg instead")
         cond.update(kcond)
         curve = {k: np.asarray(v, dtype=float) for k, v in curve.items()}
         source = f"kfs:{d['kfs']}"
     else:
+        if "kfs_density" in d:
+            _fail(path, name, "kfs_density", "applies to kfs = ... tests only")
         for k in ("curve", "columns"):
             if k not in d:
                 _fail(path, name, k, "missing (or use kfs = 'TMDk')")
@@ -414,10 +389,9 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
         csv_path = (path.parent / d["curve"]).resolve()
         curve = read_curve(csv_path, cols, units, file=path, test=name)
         source = str(csv_path)
-    need = REQUIRED_COLUMNS.get(kind, ())
-    for c in need:
+    for c in ad.columns:
         if c not in curve:
-            _fail(path, name, f"columns.{c}", f"missing column {c!r} (kind {kind} needs {', '.join(need)})")
+            _fail(path, name, f"columns.{c}", f"missing column {c!r} (kind {kind} needs {', '.join(ad.columns)})")
     if not curve:
         _fail(path, name, "columns", "no curve columns")
     n = {v.size for v in curve.values()}
@@ -427,16 +401,19 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
         if not np.all(np.isfinite(v)):
             _fail(path, name, f"columns.{c}", "curve has NaN or infinite values")
 
-    for k in ("sigma3", "p0", "q_amp"):
-        if k in d:
-            cond[k] = _number(path, name, k, _with_unit(path, name, k, d[k], "Pa"), 0.0)
-    if "gamma_amp" in d:
-        cond["gamma_amp"] = _number(path, name, "gamma_amp", _with_unit(path, name, "gamma_amp", d["gamma_amp"], "-"),
-                                    0.0, 1.0)
-    if "mode" in d:
-        if d["mode"] not in ("stress", "strain"):
-            _fail(path, name, "mode", f"= {d['mode']!r}: must be 'stress' or 'strain'")
-        cond["mode"] = d["mode"]
+    if ad.stress_key in d:
+        k = ad.stress_key
+        cond[k] = _number(path, name, k, _with_unit(path, name, k, d[k], "Pa"), 0.0)
+    for k, c in ad.conditions.items():
+        if k not in d:
+            continue
+        if c.choices:
+            if d[k] not in c.choices:
+                _fail(path, name, k, f"= {d[k]!r}: must be one of {', '.join(repr(x) for x in c.choices)}")
+            cond[k] = d[k]
+        else:
+            cond[k] = _number(path, name, k, _with_unit(path, name, k, d[k], c.unit), c.low, c.high,
+                              open_=not c.closed)
     if "e0" in d:
         cond["e0"] = _number(path, name, "e0", d["e0"], 0.0, 5.0)
     if "ID0" in d:
@@ -445,33 +422,13 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
         cond["compaction_friction_deg"] = _number(path, name, "compaction_friction_deg",
                                                   d["compaction_friction_deg"], 0.0, 90.0, open_=False)
     dens = [k for k in _DENSITY_KEYS if k in cond]
-    if "kfs" in d and kind == "undrained_triaxial" and not dens:
-        _fail(path, name, "e0", "the KFS undrained files carry no void ratio: give the test's density as one of "
-                                "e0, ID0 or compaction_friction_deg")
-    if "direction" in d and kind != "undrained_triaxial":
-        _fail(path, name, "direction", f"applies to undrained_triaxial tests only (this test is {kind})")
     if len(dens) != 1:
-        _fail(path, name, "e0", f"give exactly one of e0, ID0, compaction_friction_deg (got {dens or 'none'})")
-    if kind == "cyclic_biaxial":
-        if "p0" not in cond:
-            _fail(path, name, "p0", "missing: a cyclic test needs p0 [Pa]")
-        if ("q_amp" in cond) == ("gamma_amp" in cond):
-            _fail(path, name, "q_amp", "give exactly one of q_amp (stress cycles) or gamma_amp (strain cycles)")
-    elif kind in ("drained_triaxial", "drained_biaxial") and "sigma3" not in cond:
-        _fail(path, name, "sigma3", "missing: a drained test needs sigma3 [Pa]")
-    elif kind == "undrained_triaxial":
-        if "p0" not in cond:
-            _fail(path, name, "p0", "missing: an undrained test needs p0 [Pa] (the effective stress it is "
-                                    "sheared from)")
-        sign = loading_direction(curve["axial_strain"])
-        measured = "compression" if sign > 0 else "extension"
-        if "direction" in d:
-            if d["direction"] not in ("compression", "extension"):
-                _fail(path, name, "direction", f"= {d['direction']!r}: must be 'compression' or 'extension'")
-            if d["direction"] != measured:
-                _fail(path, name, "direction", f"= {d['direction']!r}, but the curve's axial strain is a {measured} "
-                                               "(compression positive)")
-        cond["direction"] = cond.get("direction", measured)
+        extra = "" if ad.kfs_has_density or "kfs" not in d else f" (the KFS {kind} files carry no void ratio)"
+        _fail(path, name, "e0", f"give exactly one of e0, ID0, compaction_friction_deg (got {dens or 'none'}){extra}")
+    try:
+        cond = ad.check(cond, curve)
+    except ConditionError as exc:
+        _fail(path, name, exc.key, str(exc))
 
     noise = d.get("noise", {})
     if not isinstance(noise, dict):
@@ -485,7 +442,8 @@ def read_measurements(path, *, kinds: Iterable[str] | None = None,
     """Read and check MEASUREMENTS.toml (curve paths are relative to it).
 
     kinds : accepted test kinds (default `allowed_kinds()`).
-    kfs_reader : name -> (conditions, curve) for ``kfs = "TMDk"`` tests (default: `src3d.kfs`).
+    kfs_reader : name -> (conditions, curve) for ``kfs = "TMDk"`` tests (default: the kind adapter's
+        ``read_kfs``, the readers of :mod:`src3d.kfs`).
     Raises `MeasurementError` naming file, test and key.
     """
     path = Path(path)

@@ -45,6 +45,8 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from scipy import stats
 
+from ..features import curve_grid, curve_points, resample  # noqa: F401 (the curve layer; re-exported)
+
 __all__ = [
     "REL_FLOOR", "ALPHA", "Noise", "group_of", "estimate_noise", "declared_noise", "repeat_groups", "repeat_noise",
     "adequacy", "curve_grid", "resample", "nrmse", "curve_points",
@@ -233,49 +235,6 @@ def adequacy(residuals, n_params: int, *, noise_dof: float = math.inf, alpha: fl
 
 
 # --- curves ------------------------------------------------------------------------------------
-def _clean(x, y):
-    """Sort by x and average duplicate x (lab files can step backwards), for np.interp."""
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    o = np.argsort(x, kind="stable")
-    x, y = x[o], y[o]
-    u, inv = np.unique(x, return_inverse=True)
-    if u.size == x.size:
-        return x, y
-    return u, np.bincount(inv, weights=y) / np.bincount(inv)
-
-
-def resample(x_model, y_model, x_at) -> tuple[np.ndarray, np.ndarray]:
-    """Model curve y_model(x_model) at the points ``x_at`` (np.interp, no extrapolation).
-
-    Returns (mask, y): mask (len(x_at),) True where x_at lies in the model's x range; y the
-    interpolated values there (NaN elsewhere).
-    """
-    xm, ym = _clean(x_model, y_model)
-    xa = np.asarray(x_at, dtype=float)
-    mask = (xa >= xm[0]) & (xa <= xm[-1])
-    y = np.full(xa.shape, np.nan)
-    y[mask] = np.interp(xa[mask], xm, ym)
-    return mask, y
-
-
-def curve_grid(x_measured, n_points: int = 8, x_max: float | None = None) -> np.ndarray:
-    """``n_points`` equally spaced x in the measured range (up to ``x_max`` if given), excluding
-    x = start (the initial point carries no information: every curve starts at 0)."""
-    x = np.asarray(x_measured, dtype=float)
-    lo, hi = float(x.min()), float(x.max())
-    if x_max is not None:
-        hi = min(hi, x_max)
-    return np.linspace(lo, hi, n_points + 1)[1:]
-
-
-def curve_points(test: str, column: str, x_grid, x, y) -> dict[str, float]:
-    """Flat residual keys of one curve: {'test/column@i': y(x_grid[i])} for the grid points inside
-    the curve's range (points outside are left out, so the caller sees which are missing)."""
-    mask, yy = resample(x, y, x_grid)
-    return {f"{test}/{column}@{i}": float(yy[i]) for i in np.flatnonzero(mask)}
-
-
 def nrmse(y_model, y_measured) -> float:
     """Root-mean-square of (model - measured) divided by the measured range max - min [-]."""
     a = np.asarray(y_model, dtype=float)

@@ -28,7 +28,7 @@ servo (:func:`liquefy.calibrate.dem.servo_inputs`), whose feed-forward is newer 
 **Features** (:func:`features`), by the functions of :mod:`liquefy.features` (the same ones the
 calibration loop uses): drained triaxial / biaxial E50 [Pa], q_peak [Pa], phi_peak_deg,
 eps_a_peak [-], dilatancy_max [-], eps_v_max [-], phi_end_deg (2D friction angles from the
-Mohr circle of the in-plane stresses, :func:`liquefy.calibrate.dem.test_features`); cyclic N_liq (cycles
+Mohr circle of the in-plane stresses, the kind adapter's ``scalar_features``); cyclic N_liq (cycles
 to initial liquefaction, NaN when the sample did not liquefy: right-censored at cycles_done),
 liquefied (0 / 1), cycles_done, ru_max, strain_amplitude_after (mean single amplitude of the
 cycles after liquefaction); isotropic compression e, porosity, Z, p [Pa]; e_min / e_max at each
@@ -44,7 +44,7 @@ import os
 import time
 from pathlib import Path
 
-from liquefy.calibrate.dem import thin
+from liquefy.adapters import thin
 from liquefy.calibrate.executor import canonical_json
 
 #: kinds tested on a prepared sample: kind -> dimension of the sample
@@ -253,9 +253,9 @@ def features(kind: str, sec: dict, result, e0: float) -> tuple[dict, dict]:
     nan = math.nan
     if kind in ("drained_triaxial", "drained_biaxial"):
         curves = thin(h, ["eps_a", "q", "eps_v", "p"], MAX_CURVE_POINTS)
-        f = dem.test_features("", kind, {"sigma3": sec["loading"].sigma3},
-                              {"axial_strain": h["eps_a"], "q": h["q"], "volumetric_strain": h["eps_v"]})
-        out = {"e0": e0, **{k: f.get(f"/{k}", nan) for k in DRAINED}}
+        f = dem.adapter_of(kind).scalar_features({"sigma3": sec["loading"].sigma3},
+                                                 {"axial_strain": h["eps_a"], "q": h["q"], "volumetric_strain": h["eps_v"]})
+        out = {"e0": e0, **{k: f.get(k, nan) for k in DRAINED}}
     elif kind == "cyclic_biaxial":
         curves = thin(h, ["cycle", "p", "q", "gamma"], MAX_CURVE_POINTS)
         p0 = float(getattr(result, "p0", h["p"][0]))
@@ -289,6 +289,6 @@ def measured_features(kind: str, base: dict, measurement) -> dict:
     if kind not in ("drained_triaxial", "drained_biaxial"):
         return {}
     sigma3 = protocols.get(kind).parse(base)["loading"].sigma3
-    f = dem.test_features("", kind, {"sigma3": sigma3}, {"axial_strain": measurement.eps_a, "q": measurement.q,
-                                                         "volumetric_strain": measurement.eps_v})
-    return {k: float(f[f"/{k}"]) for k in DRAINED if f"/{k}" in f}
+    f = dem.adapter_of(kind).scalar_features({"sigma3": sigma3}, {"axial_strain": measurement.eps_a,
+                                                                   "q": measurement.q, "volumetric_strain": measurement.eps_v})
+    return {k: float(f[k]) for k in DRAINED if f.get(k) is not None and math.isfinite(f[k])}

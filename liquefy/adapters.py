@@ -1,0 +1,190 @@
+"""What the calibration loop needs to know of a test kind: its adapter.
+
+A test kind is one module. It registers a :class:`liquefy.protocols.ProtocolSpec` for ``liquefy
+run`` and, in the spec's ``adapter``, a :class:`LoopAdapter` for the compare / diagnose /
+calibrate loop: the conditions a measured test of the kind gives (with their units and ranges),
+the curve columns it must carry, how the DEM test runs on a consolidated sample and returns its
+curves, the features of a curve set (the same function for the measurement and for the model),
+the abscissae of the curve points, and the axes of its figures. The loop asks the adapter and
+never switches on the kind, so a new kind is its module plus one entry-point line
+(``[project.entry-points."liquefy.protocols"]``); see ``docs/test_kinds.md``.
+
+This module sits below the protocols and above :mod:`liquefy.features` (pure numpy); it imports
+nothing of the loop.
+
+Conventions (as everywhere in liquefy): SI inside (Pa, fractions), compression and contraction
+positive; curve columns are named as in MEASUREMENTS.toml (``axial_strain``, ``q``, ``p``,
+``volumetric_strain``, ``cycle``, ``shear_strain``, ``pore_pressure``, ``axial_stress``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .features import curve_grid, curve_points
+
+#: Curve points per curve (a few, so autocorrelated points do not outvote the scalar features).
+CURVE_POINTS = 8
+#: Most points of a curve a DEM job returns (the history is thinned evenly beyond it).
+MAX_CURVE_POINTS = 400
+#: Keys that set a test's initial density (exactly one of them is given).
+DENSITY_KEYS = ("e0", "ID0", "compaction_friction_deg")
+
+
+class ConditionError(ValueError):
+    """A test's conditions or curve that its kind cannot use; ``key`` names the offending key."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A condition key of a measured test: unit ("Pa", "-" or None for a choice), the open range
+    (low, high] for numbers (``closed``: [low, high]), the choices of a string, one line of meaning."""
+
+    unit: str | None
+    low: float = 0.0
+    high: float = math.inf
+    closed: bool = False
+    choices: tuple = ()
+    doc: str = ""
+
+
+def thin(h: dict, keys, n_max: int = MAX_CURVE_POINTS) -> dict:
+    """At most ``n_max`` evenly spaced rows of the history columns ``keys``, as lists."""
+    n = len(h[keys[0]])
+    idx = np.unique(np.linspace(0, n - 1, min(n, n_max)).round().astype(int)) if n else np.zeros(0, int)
+    return {k: np.asarray(h[k], float)[idx].tolist() for k in keys}
+
+
+def pick(loading: dict, keys) -> dict:
+    """The entries of ``loading`` named in ``keys`` that are set (not None)."""
+    return {k: loading[k] for k in keys if loading.get(k) is not None}
+
+
+class LoopAdapter:
+    """The loop's view of one test kind (module docstring). Subclasses set the class attributes
+    and override :meth:`run` and :meth:`features`; the rest has defaults that fit most kinds.
+
+    Attributes
+    ----------
+    dim : dimension of its samples (None: ``conditions['dim']``, default ``default_dim``).
+    stress_key : the condition that is the consolidation stress [Pa] ("sigma3" or "p0").
+    columns : curve columns every measured test must carry; extra_columns : columns it may carry
+        (written by :mod:`liquefy.calibrate.synthetic` too when the run returns them).
+    conditions : kind-specific condition keys {name: :class:`Condition`} besides the stress and
+        the density keys.
+    residual_keys : the scalar features that enter the residual (each piece of information once).
+    x_column, x_unit, x_scale : the abscissa of the curve points, the unit of their labels and the
+        factor from SI to it; x_limit_key : the MODEL.toml ``[loading]`` key that bounds it.
+    curve_columns : the columns compared as curve points along ``x_column``.
+    axes : figures of the loop, ((x column, y column, x label, y label, x scale, y scale), ...).
+    loading_keys : the MODEL.toml ``[loading]`` keys a run of this kind takes.
+    kfs_prefix : names of KFS database tests of this kind start with it (None: none).
+    kfs_has_density : the KFS files of this kind give the initial density (e0, ID0).
+    """
+
+    dim: int | None = 3
+    default_dim: int = 3
+    stress_key: str = "sigma3"
+    columns: tuple = ()
+    extra_columns: tuple = ()
+    conditions: dict = {}
+    residual_keys: tuple = ()
+    x_column: str = "axial_strain"
+    x_unit: str = "%"
+    x_scale: float = 100.0
+    x_limit_key: str | None = "max_strain"
+    curve_columns: tuple = ()
+    axes: tuple = ()
+    loading_keys: tuple = ("inertial_number", "strain_rate", "max_strain")
+    kfs_prefix: str | None = None
+    kfs_has_density: bool = False
+
+    # --- what a test of the kind is -------------------------------------------------------------
+    def dim_of(self, conditions=None) -> int:
+        """The sample dimension (``conditions['dim']`` where the kind takes it from the test)."""
+        if self.dim is not None:
+            return self.dim
+        return int((conditions or {}).get("dim", self.default_dim))
+
+    def stress_of(self, conditions) -> float:
+        """The consolidation stress [Pa] of a test (its ``stress_key`` condition)."""
+        if self.stress_key not in conditions:
+            raise ConditionError(self.stress_key, f"missing: this test kind needs {self.stress_key} [Pa]")
+        return float(conditions[self.stress_key])
+
+    def check(self, conditions: dict, curve: dict) -> dict:
+        """Kind-specific checks of a measured test's conditions against its curve; returns the
+        conditions with what follows from the curve added. Raises :class:`ConditionError`."""
+        self.stress_of(conditions)
+        return conditions
+
+    def read_kfs(self, name: str) -> tuple[dict, dict]:
+        """(conditions, curve) of the KFS database test ``name`` (SI), for ``kfs = "..."``."""
+        raise ConditionError("kfs", f"the KFS database has no tests of this kind ({name!r})")
+
+    # --- the DEM run ----------------------------------------------------------------------------
+    def loading(self, model_loading: dict, curve: dict, grids: dict) -> dict:
+        """The ``loading`` of a DEM job for a measured test: the MODEL.toml ``[loading]`` keys
+        this kind takes, the strain bounded by the measured curve's (1 % beyond it)."""
+        ld = pick(model_loading, self.loading_keys)
+        if "max_strain" in self.loading_keys and self.x_column in curve:
+            top = float(np.max(np.abs(curve[self.x_column])))   # extension strains are negative
+            ld["max_strain"] = min(top, ld.get("max_strain", math.inf)) * 1.01
+        return ld
+
+    def cache_inputs(self) -> dict:
+        """What a cached run of this kind depends on besides its arguments (a protocol default
+        that changed what it computes); {} for none."""
+        return {}
+
+    def run(self, spec, sim, conditions: dict, loading: dict, stress: float, seed: int) -> dict:
+        """The test on the consolidated sample ``sim`` (its law set, at ``stress`` [Pa]); returns
+        {column: list} of the curves (at most :data:`MAX_CURVE_POINTS` rows)."""
+        raise NotImplementedError(f"{type(self).__name__} does not say how its DEM test runs")
+
+    # --- features -------------------------------------------------------------------------------
+    def x_of(self, conditions, curves) -> np.ndarray:
+        """The abscissa of the curve points along the test (SI)."""
+        return np.asarray(curves[self.x_column], float)
+
+    def grids(self, curves: dict, x_max: float | None = None, conditions=None) -> dict:
+        """Abscissae of the curve points of a measured test: {column: (CURVE_POINTS,) array}, within
+        the measured range and up to ``x_max`` (the MODEL.toml bound of the run)."""
+        g = curve_grid(self.x_of(None, curves), CURVE_POINTS, x_max)
+        return {c: g for c in self.curve_columns}
+
+    def curve_values(self, conditions, curves, column) -> np.ndarray:
+        """The y values of the curve points of ``column`` (SI)."""
+        return np.asarray(curves[column], float)
+
+    def scalar_features(self, conditions, curves) -> dict:
+        """Every scalar feature of a curve set {name: value} (reported and residual ones)."""
+        return {}
+
+    def features(self, name: str, conditions, curves: dict, grid: dict | None = None) -> dict:
+        """Flat features {"name/feature": value, "name/column@x": value} of one curve set (SI):
+        the :attr:`residual_keys` of :meth:`scalar_features` and the curve points on ``grid``
+        ({column: abscissae}, from :meth:`grids` of the measurement; None: none). Features not
+        defined for a curve (NaN) are left out."""
+        f = self.scalar_features(conditions, curves)
+        out = {f"{name}/{k}": float(f[k]) for k in self.residual_keys
+               if f.get(k) is not None and math.isfinite(f[k])}
+        if grid:
+            x = self.x_of(conditions, curves)
+            for col in self.curve_columns:
+                if col in grid:
+                    out.update(curve_points(name, col, grid[col], x, self.curve_values(conditions, curves, col),
+                                            self.x_unit, self.x_scale))
+        return out
+
+
+def phi_2d(eta) -> float:
+    """The friction angle [deg] of a stress ratio eta = q/p of discs: sin phi = eta / 2 (the Mohr
+    circle of the in-plane stresses, p = (s1 + s2)/2, q = s1 - s2)."""
+    return math.degrees(math.asin(min(1.0, max(-1.0, eta / 2.0))))

@@ -237,6 +237,23 @@ def _run(dim, n, steps, threads, warmup, seed, tile, relax) -> dict:
     }
 
 
+def add_arguments(b) -> None:
+    """The options of ``liquefy bench`` (and ``python -m liquefy.bench``) on the parser ``b``."""
+    from .cliargs import number, positive
+    b.add_argument("--dim", type=int, choices=(2, 3), default=3)
+    b.add_argument("-n", type=positive(int), default=8000, help="number of particles")
+    b.add_argument("--steps", type=positive(int), default=2000)
+    b.add_argument("--threads", type=positive(int), default=1)
+    b.add_argument("--seed", type=number(int, 0), default=1)
+    b.add_argument("--tile", type=positive(int), default=1,
+                   help="K: build the packing from K^dim mirror images of a compacted one of N/K^dim (for 10^6)")
+    b.add_argument("--relax", type=positive(int), default=500, help="steps to settle a tiled packing")
+    b.add_argument("--warmup", type=positive(int), default=200, help="untimed steps before the timed ones")
+    b.add_argument("--rule", choices=("per_axis", "bound"), default=None,
+                   help="time-step rule of the packing and the timed steps (default: the code's, per_axis); "
+                        "each rule has its own cached packing")
+
+
 def main(args) -> int:
     out = run(args.dim, args.n, args.steps, args.threads, seed=args.seed, tile=args.tile, warmup=args.warmup,
               relax=args.relax, rule=args.rule)
@@ -245,6 +262,13 @@ def main(args) -> int:
 
 
 if __name__ == "__main__":  # python -m liquefy.bench takes the arguments of liquefy bench
-    from .cli import main as cli_main
+    from .cliargs import Parser, UsageError
 
-    sys.exit(cli_main(["bench", *sys.argv[1:]]))
+    parser = Parser(prog="python -m liquefy.bench", description="time the solver on a dense packing at 100 kPa")
+    add_arguments(parser)
+    try:
+        parsed = parser.parse_args()
+    except UsageError as exc:
+        print(f"liquefy: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    sys.exit(main(parsed))

@@ -12,40 +12,13 @@ shows the traceback instead. Anything else is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
-import argparse
-import math
 import os
 import sys
 
 USER_ERROR, RUN_FAILED, INTERRUPTED = 2, 1, 130
 
 
-class UsageError(Exception):
-    """A command-line option the parser rejects."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line instead of usage + message, status 2 (via main)
-        raise UsageError(f"{message} (see {self.prog} --help)")
-
-
-def _number(kind, low=None, low_open=False):
-    """argparse type: an int or float (finite) at or above ``low`` (above it with ``low_open``)."""
-    def conv(s):
-        try:
-            v = kind(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{s!r} is not {'an integer' if kind is int else 'a number'}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{s!r} is not finite")
-        if low is not None and (v <= low if low_open else v < low):
-            raise argparse.ArgumentTypeError(f"must be {'>' if low_open else '>='} {low}, got {s}")
-        return v
-    return conv
-
-
-def _positive(kind):
-    return _number(kind, 0, low_open=True)
+from .cliargs import Parser as _Parser, UsageError
 
 
 #: the compare / diagnose / calibrate loop (package ``calibrate``, above the engine: imported by name
@@ -92,19 +65,8 @@ def _main(argv) -> int:
     ap = _Parser(prog="liquefy", description="DEM laboratory for sand: run tests, benchmark, analyse fabric")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
-    b = sub.add_parser("bench", help="time the solver on a dense packing at 100 kPa; prints one JSON line")
-    b.add_argument("--dim", type=int, choices=(2, 3), default=3)
-    b.add_argument("-n", type=_positive(int), default=8000, help="number of particles")
-    b.add_argument("--steps", type=_positive(int), default=2000)
-    b.add_argument("--threads", type=_positive(int), default=1)
-    b.add_argument("--seed", type=_number(int, 0), default=1)
-    b.add_argument("--tile", type=_positive(int), default=1,
-                   help="K: build the packing from K^dim mirror images of a compacted one of N/K^dim (for 10^6)")
-    b.add_argument("--relax", type=_positive(int), default=500, help="steps to settle a tiled packing")
-    b.add_argument("--warmup", type=_positive(int), default=200, help="untimed steps before the timed ones")
-    b.add_argument("--rule", choices=("per_axis", "bound"), default=None,
-                   help="time-step rule of the packing and the timed steps (default: the code's, per_axis); "
-                        "each rule has its own cached packing")
+    from . import bench
+    bench.add_arguments(sub.add_parser("bench", help="time the solver on a dense packing at 100 kPa; prints one JSON line"))
 
     r = sub.add_parser("run", help="run a laboratory test from a TOML config",
                        description="Run the laboratory test a TOML config describes ([test] kind = ...).",
@@ -150,7 +112,6 @@ def _main(argv) -> int:
         return track.main(argv[1:]) or 0
     args = ap.parse_args(argv)
     if args.cmd == "bench":
-        from . import bench
         return bench.main(args)
     if args.cmd == "run":
         from . import config

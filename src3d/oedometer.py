@@ -263,11 +263,14 @@ class OedometerAdapter(LoopAdapter):
 
 
 # ------------------------------------------------------------------------------------ plot and runner
-def plot_oedometer(curves: dict, path, labs: dict | None = None, title: str | None = None) -> Path:
+def plot_oedometer(curves: dict, path, labs: dict | None = None, title: str | None = None,
+                   sigma0: float | None = None) -> Path:
     """Axial strain and void ratio against the axial stress (log scale), side by side (PNG).
 
     curves: {label: OedometerResult or history dict (s_a [Pa], eps_a [-], e [-])}; labs: {label:
-    :class:`src3d.kfs.OedometerTest`} drawn dashed (their first loading branch); strains in %."""
+    :class:`src3d.kfs.OedometerTest`} drawn dashed (their first loading branch; with ``sigma0`` [Pa],
+    the DEM's start, the lab strain is counted from its value there, as the loop compares it);
+    strains in %."""
     from liquefy.plots import save_figure  # first: it selects the Agg backend
 
     import matplotlib.pyplot as plt
@@ -282,7 +285,12 @@ def plot_oedometer(curves: dict, path, labs: dict | None = None, title: str | No
     for i, (name, lab) in enumerate((labs or {}).items()):
         s, eps, e = loading_branch(lab.sigma1, lab.eps1, lab.e)
         keep = s > 0
-        a1.semilogx(s[keep] / 1e3, 100 * eps[keep], "--", color=colours[i % 10], label=f"lab {name}")
+        tag = f"lab {name}"
+        if sigma0 is not None:
+            keep = s >= sigma0
+            eps = eps - np.interp(sigma0, s, eps)
+            tag += f" (strain from {sigma0 / 1e3:g} kPa)"
+        a1.semilogx(s[keep] / 1e3, 100 * eps[keep], "--", color=colours[i % 10], label=tag)
         a2.semilogx(s[keep] / 1e3, e[keep], "--", color=colours[i % 10], label=f"lab {name}")
     a1.set_xlabel("axial stress [kPa] (log)")
     a1.set_ylabel("axial strain [%] (compression +)")
@@ -309,7 +317,8 @@ def run_oedometer_config(cfg: dict, outdir) -> OedometerResult:
     print(f"oedometric compression from sigma0 = {ld.sigma0 / 1e3:g} kPa to {ld.max_stress / 1e3:g} kPa ...", flush=True)
     res = oedometer(sim, ld, outdir=outdir, meta={"config": cfg, "sample": info})
     title = sec["test"].title or f"oedometer, sigma0 = {ld.sigma0 / 1e3:g} kPa, e0 = {info.e0:.3f}"
-    png = plot_oedometer({f"e0 = {info.e0:.3f}": res}, outdir / "oedometer.png", labs=labs, title=title)
+    png = plot_oedometer({f"e0 = {info.e0:.3f}": res}, outdir / "oedometer.png", labs=labs, title=title,
+                         sigma0=ld.sigma0)
     h = res.history
     print(f"oedometer to s_a = {h['s_a'][-1] / 1e3:.1f} kPa at eps_a = {100 * h['eps_a'][-1]:.2f} % ({res.steps} steps, "
           f"K0 at the end {h['K0'][-1]:.2f}, e {h['e'][0]:.3f} -> {h['e'][-1]:.3f}); history {outdir / 'history.csv'}, "

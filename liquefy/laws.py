@@ -98,9 +98,20 @@ class ContactModel:
         return ContactModel.from_dict(d)
 
     @property
+    def friction_param(self) -> str:
+        """The name of the parameter that is the tangential law's friction angle [deg] (its module's
+        ``FRICTION``): what density control by friction (REFD, :mod:`liquefy.prepare`) sets.
+        ValueError when the tangential law declares none."""
+        name = getattr(effects.get("tangential", self.tangential).module, "FRICTION", None)
+        if name is None:
+            raise ValueError(f"the tangential law {self.tangential!r} declares no friction parameter (FRICTION in its "
+                             "module): the density cannot be controlled by the contact friction")
+        return name
+
+    @property
     def friction(self) -> float:
-        """Coulomb coefficient tan(phi) [-]."""
-        return math.tan(math.radians(self.params["friction_deg"]))
+        """Coulomb coefficient tan(phi) [-] of the tangential law's friction angle."""
+        return math.tan(math.radians(self.params[self.friction_param]))
 
     def compile(self, dim: int) -> tuple[np.ndarray, np.ndarray]:
         """Vectors for the kernels: float coefficients lp and integer ids and history offsets li

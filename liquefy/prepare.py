@@ -245,7 +245,7 @@ def _result(sim, ok, start, limits=None, target_porosity=math.nan):
     ID = limits.relative_density(e) if limits is not None else math.nan
     return CompressionResult(ok, sim.nstep - start, measure.mean_stress(sim), measure.porosity(sim), e,
                              measure.coordination(sim), measure.unbalanced_force(sim),
-                             float(sim.model.params["friction_deg"]), ID, target_porosity)
+                             float(sim.model.params[sim.model.friction_param]), ID, target_porosity)
 
 
 @contextlib.contextmanager
@@ -543,16 +543,16 @@ def compress_to_porosity(sim, target: float, porosity: float, *, friction_start_
               progress=progress, **compression_kw)
     start = sim.nstep
     if friction_start_deg is not None:
-        sim.set_params(friction_deg=float(friction_start_deg))
+        sim.set_params(**{sim.model.friction_param: float(friction_start_deg)})
     first = isotropic_compression(sim, target, method=method, max_steps=max_steps, **kw)
     if not first.converged:
         return _result(sim, False, start, limits, porosity)
     if measure.porosity(sim) < porosity:
         warnings.warn(f"compress_to_porosity: porosity {measure.porosity(sim):.4f} after compression at "
-                      f"friction {sim.model.params['friction_deg']:.3g} deg is already below the target "
+                      f"friction {sim.model.params[sim.model.friction_param]:.3g} deg is already below the target "
                       f"{porosity:.4f}; start from a higher friction_start_deg", stacklevel=2)
         return _result(sim, False, start, limits, porosity)
-    phi = float(sim.model.params["friction_deg"])
+    phi = float(sim.model.params[sim.model.friction_param])
     floor = float(friction_floor_deg)
     if schedule == "secant":
         # porosity a settled packing may keep above the target: ID_tol in relative density
@@ -581,7 +581,7 @@ def compress_to_porosity(sim, target: float, porosity: float, *, friction_start_
         if schedule == "secant":
             points.append((phi, n_now))
             phi = max(_secant_friction(points, porosity, stop_at, phi0, n0, aim), floor)
-            sim.set_params(friction_deg=phi)
+            sim.set_params(**{sim.model.friction_param: phi})
             # the sliding a friction drop sets off takes a while to start: the packing can look
             # quasi-static for a check or two right after a small drop
             sim.run(steps_per_decrease)
@@ -594,7 +594,7 @@ def compress_to_porosity(sim, target: float, porosity: float, *, friction_start_
             if phi < max(floor, 0.5) and floor == 0.0:
                 phi = 0.0
             phi = max(phi, floor)
-            sim.set_params(friction_deg=phi)
+            sim.set_params(**{sim.model.friction_param: phi})
             sim.run(steps_per_decrease)
             if settle:
                 # let the packing finish contracting at this friction before lowering it again
@@ -673,8 +673,10 @@ def cloud_simulation(radii, dim: int, seed: int, model: ContactModel | None = No
 
 
 def with_friction(model: ContactModel, friction_deg: float) -> ContactModel:
+    """``model`` with its tangential law's friction angle (:attr:`ContactModel.friction_param`) at
+    ``friction_deg`` [deg]."""
     d = model.to_dict()
-    d["params"]["friction_deg"] = float(friction_deg)
+    d["params"][model.friction_param] = float(friction_deg)
     return ContactModel.from_dict(d)
 
 
@@ -924,7 +926,7 @@ def run_compression_config(cfg: dict, outdir) -> CompressionResult:
     sim = cloud_simulation(r, s.dim, s.seed, model, damping=eng.damping, density=s.density,
                            for_growth=ld.method == "growth")
     print(f"compressing {s.n} {'spheres' if s.dim == 3 else 'discs'} to {ld.target / 1e3:g} kPa "
-          f"({ld.method}, friction {model.params['friction_deg']:g} deg) ...", flush=True)
+          f"({ld.method}, friction {model.params[model.friction_param]:g} deg) ...", flush=True)
     res = run_protocol(sim, IsotropicCompressionTest(ld), Path(outdir), progress=True, meta={"config": cfg},
                        save_final_state=True)
     png = res.plot(Path(outdir) / "compression.png", title=sec["test"].title)

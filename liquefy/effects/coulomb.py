@@ -23,6 +23,8 @@ SOURCE = "Cundall & Strack (1979); YADE Law2_ScGeom_FrictPhys_CundallStrack"
 PARAMS = (
     Param("friction_deg", 30.0, 0.0, 89.9, "deg", "contact friction angle phi", (5.0, 45.0), "lin", off=0.0),
 )
+#: the parameter that is this law's friction angle [deg]: what density control by friction (REFD) sets
+FRICTION = "friction_deg"
 HISTORY = 3
 HISTORY_KIND = "vector"
 COEFFICIENTS = ("tan_phi",)

@@ -199,7 +199,7 @@ def main(args) -> int:
     compiling.watch()
     with driver.session(checkpoint_every_s=every, resume=resume, run_id=run_id,
                         meta={"inputs": keys.inputs(spec, parsed)}):
-        run(cfg, outdir)
+        spec.run(cfg, outdir, parsed)
     for line in summary(outdir, time.perf_counter() - t_start, compiling.seconds()):
         print(line, flush=True)
     return 0

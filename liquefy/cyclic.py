@@ -335,20 +335,18 @@ def cyclic_biaxial(sim, loading: CyclicBiaxial | None = None, *, outdir="out/cyc
     return res
 
 
-def run_cyclic_config(cfg: dict, outdir) -> CyclicResult:
+def run_cyclic_config(cfg: dict, outdir, sec: dict) -> CyclicResult:
     """Run the cyclic biaxial test a TOML config describes (sections in the module docstring): the
     sample (cached in ``[sample] cache``, default ``OUTDIR/sample_<hash of what shapes it>.npz``),
     the test and ``OUTDIR/cyclic.png``."""
     import numba
 
-    from .laws import ContactModel
     from .prepare import VoidRatioLimits
     from .sample import prepare_sample
     from .units import format_quantity
 
-    sec = SPEC.parse(cfg)
     s, eng, ld = sec["sample"], sec["engine"], sec["loading"]
-    model = ContactModel.from_dict(sec["model"])
+    model = sec["law"]
     if eng.threads is not None:
         numba.set_num_threads(eng.threads)
     if (s.e_min is None) != (s.e_max is None):

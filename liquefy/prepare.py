@@ -911,15 +911,14 @@ def _engine(eng):
         numba.set_num_threads(eng.threads)
 
 
-def run_compression_config(cfg: dict, outdir) -> CompressionResult:
+def run_compression_config(cfg: dict, outdir, sec: dict) -> CompressionResult:
     """``kind = "isotropic_compression"``: a seeded KFS cloud ([sample]: :class:`CloudSample`)
     compressed by [loading] (:class:`IsotropicCompression`) with the [model] law (its friction
     replaced by ``[sample] friction_deg`` if given); writes history.csv (one row per block),
     meta.json and final_state.npz (the compressed sample, :func:`liquefy.io.load_state`)."""
-    sec = COMPRESSION_SPEC.parse(cfg)
     s, eng, ld = sec["sample"], sec["engine"], sec["loading"]
     _engine(eng)
-    model = ContactModel.from_dict(cfg.get("model", {}))
+    model = sec["law"]
     if s.friction_deg is not None:
         model = with_friction(model, s.friction_deg)
     r, model = _cloud(sec, model)
@@ -936,15 +935,14 @@ def run_compression_config(cfg: dict, outdir) -> CompressionResult:
     return res
 
 
-def run_limits_config(cfg: dict, outdir) -> list[VoidRatioLimits]:
+def run_limits_config(cfg: dict, outdir, sec: dict) -> list[VoidRatioLimits]:
     """``kind = "limit_void_ratios"``: e_min / e_max of a seeded KFS cloud ([sample]:
     :class:`CloudSample`) at each of [loading] pressures (:class:`LimitVoidRatios`), with the
     [model] law as the compaction law (default linear + Coulomb); writes history.csv (one row per
     compression), meta.json, limits.json and the states (``states/emin_<p>Pa.npz``...)."""
-    sec = LIMITS_SPEC.parse(cfg)
     s, eng, ld = sec["sample"], sec["engine"], sec["loading"]
     _engine(eng)
-    r, model = _cloud(sec, ContactModel.from_dict(cfg.get("model", {})))
+    r, model = _cloud(sec, sec["law"])
     outdir = Path(outdir)
     study = LimitVoidRatioStudy(r, s.dim, ld, seed=ld.seed if ld.seed is not None else s.seed, model=model,
                                 damping=eng.damping, density=s.density, state_dir=outdir / "states")

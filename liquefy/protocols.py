@@ -40,7 +40,8 @@ class ProtocolSpec:
     kind: its name in ``[test] kind``; config_class: the dataclass of its parameters (the
     ``[loading]`` section); sections: {section name: dataclass} of every section the TOML config
     may have besides ``[model]`` (always accepted: the contact law) and ``[test]``;
-    run_config: callable(cfg: dict, outdir) -> result (sample preparation, test, plots);
+    run_config: callable(cfg: dict, outdir, sections: dict) -> result (sample preparation, test,
+    plots), ``sections`` the config as :meth:`parse` gave it (parsed once, by the caller);
     run_sample: callable(sim, loading: config_class, outdir=None, progress=False) -> result with
     a ``history`` dict of arrays; features: the history columns; dims: sample dimensions it
     accepts; aliases: other accepted kind names; description: one line; adapter: the
@@ -59,12 +60,15 @@ class ProtocolSpec:
     description: str = ""
     adapter: object = None
 
-    def run(self, cfg: dict, outdir):
+    def run(self, cfg: dict, outdir, sections: dict | None = None):
         """Run a whole TOML config (a dict as :func:`liquefy.config.load` gives) into ``outdir``,
-        every Simulation of it under ``[engine] timestep_rule`` (absent: the default rule)."""
+        every Simulation of it under ``[engine] timestep_rule`` (absent: the default rule).
+        ``sections``: the config as :meth:`parse` gave it (None: parsed here); the protocol gets
+        these typed sections and never parses the config again."""
         from .simulation import using_timestep_rule
+        sections = self.parse(cfg) if sections is None else sections
         with using_timestep_rule((cfg.get("engine") or {}).get("timestep_rule")):
-            return self.run_config(cfg, outdir)
+            return self.run_config(cfg, outdir, sections)
 
     def run_on_sample(self, sim, loading=None, *, outdir=None, progress: bool = False, **overrides):
         """Run the test in-process on the prepared sample ``sim``; ``loading`` is a ``config_class``
@@ -94,14 +98,15 @@ class ProtocolSpec:
         """Check a config against this kind's sections; returns {section: dataclass instance} (the
         model section as a dict, its params converted to their units). Unknown sections and keys,
         values out of range and (unless ``[test] allow_implausible = true``) bare numbers implausible
-        for their unit (:meth:`liquefy.options.Options.implausible`) are errors."""
+        for their unit (:meth:`liquefy.options.Options.implausible`) are errors. ``law``: the
+        :class:`liquefy.laws.ContactModel` of the ``[model]`` section, built once here."""
         from .laws import ContactModel
         from .options import TestSection, check_model_table
         check_sections(cfg, self.allowed())
         test = TestSection.from_section(cfg.get("test"))
         model = check_model_table(cfg.get("model"))
-        ContactModel.from_dict(model)  # names and ranges of the contact law, before any work is done
-        parsed = {"test": test, "model": model}
+        law = ContactModel.from_dict(model)  # names and ranges of the contact law, before any work is done
+        parsed = {"test": test, "model": model, "law": law}
         for name, cls in self.sections.items():
             parsed[name] = cls.from_section(cfg.get(name), check_plausible=not test.allow_implausible)
         return parsed

@@ -34,7 +34,7 @@ Sign convention (soil mechanics): compression and contraction positive.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import ClassVar
 
@@ -46,7 +46,8 @@ from liquefy.driver import Outcome, RunRecord, run_protocol
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.protocols import ProtocolSpec, register
 
-from .triaxial import ShearTest, TriaxialSample, history_column, sample_of_config, shear_row
+from .triaxial import (CompareSection, ShearResult, ShearTest, TriaxialSample, history_column, sample_of_config,
+                       shear_row)
 
 COLUMNS = ("step", "time", "eps_a", "eps_v", "s_a", "s_lat1", "s_lat2", "q", "p", "K0", "e", "Z", "Zm",
            "unbalanced", "I", "rate")
@@ -80,30 +81,12 @@ class Oedometer(Options):
             raise ValueError(f"[loading] max_stress = {self.max_stress:g} Pa must be above sigma0 = {self.sigma0:g} Pa")
 
 
-@dataclass
-class CompareSection(Options):
-    """The ``[compare]`` section: the KFS oedometer test to overlay."""
-
-    section: ClassVar[str] = "compare"
-    lab: str | None = option(None, type=str, doc="KFS oedometer test name, e.g. OE11")
-
-
-@dataclass
-class OedometerResult:
-    """Outcome of :func:`oedometer`. history: {column: (K,) array} (module docstring); sigma0 [Pa];
-    strain_rate [1/s]; inertial_number: target at sigma0; d50 [m]; steps; wallclock_s, cpu_s [s];
-    stopped_because ("max_stress", "max_strain" or "interrupted"); outdir (None if nothing written)."""
+@dataclass(kw_only=True)
+class OedometerResult(ShearResult):
+    """Outcome of :func:`oedometer`: a :class:`src3d.triaxial.ShearResult` (history columns in the
+    module docstring; stopped_because "max_stress", "max_strain" or "interrupted") with sigma0 [Pa]."""
 
     sigma0: float
-    strain_rate: float
-    inertial_number: float
-    d50: float
-    steps: int
-    wallclock_s: float
-    stopped_because: str
-    outdir: str | None
-    history: dict = field(repr=False, default_factory=dict)
-    cpu_s: float = math.nan
 
     eps_a = history_column("eps_a")
     s_a = history_column("s_a")
@@ -171,8 +154,7 @@ class OedometerTest(ShearTest):
         return out
 
     def result(self, run: RunRecord) -> OedometerResult:
-        return OedometerResult(self.c.sigma0, self.rate, self.inertial_number, self.d50, run.steps, run.wallclock_s,
-                               run.stopped_because, run.outdir, run.history, run.cpu_s)
+        return OedometerResult.of(self, run, sigma0=self.c.sigma0)
 
 
 def oedometer(sim, loading: Oedometer | None = None, *, outdir=None, meta: dict | None = None,
@@ -302,10 +284,9 @@ def plot_oedometer(curves: dict, path, labs: dict | None = None, title: str | No
     return save_figure(fig, path, title, dpi=130)
 
 
-def run_oedometer_config(cfg: dict, outdir) -> OedometerResult:
+def run_oedometer_config(cfg: dict, outdir, sec: dict) -> OedometerResult:
     """Run the oedometer test a TOML config describes (sections in the module docstring); results go
     to ``outdir``. With ``[compare] lab`` the KFS test is read before any sample is prepared."""
-    sec = SPEC.parse(cfg)
     ld = sec["loading"]
     labs = None
     if sec["compare"].lab is not None:

@@ -102,6 +102,7 @@ from liquefy.inertial import inertial_strain_rate, median_diameter
 from liquefy.laws import ContactModel
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.prepare import VoidRatioLimits, isotropic_compression
+from liquefy import protocols
 from liquefy.protocols import ProtocolSpec, register
 from liquefy.sample import prepare_sample
 
@@ -170,10 +171,11 @@ class BiaxialSample(TriaxialSample):
 
 @dataclass
 class CompareSection(Options):
-    """The ``[compare]`` section: the KFS drained test to overlay and score."""
+    """The ``[compare]`` section of the shear tests: the KFS test of the same kind to overlay and score."""
 
     section: ClassVar[str] = "compare"
-    lab: str | None = option(None, type=str, doc="KFS drained test name, e.g. TMD17")
+    lab: str | None = option(None, type=str, doc="KFS test name of the same kind: TMDk (drained), TMUk (undrained), "
+                                                 "OEk (oedometer)")
 
 
 def history_column(name: str) -> property:
@@ -182,15 +184,14 @@ def history_column(name: str) -> property:
 
 
 @dataclass
-class TriaxialResult:
-    """Outcome of :func:`drained_triaxial`. history: {column: (K,) array} (see module docstring);
-    sigma3 [Pa]; strain_rate [1/s] (true or engineering, per rate_mode); inertial_number: target at
-    p = sigma3; d50: median diameter by number [m] (of the inertial number); steps; wallclock_s;
-    cpu_s (CPU time of this process; on a shared machine wall-clock > CPU); stopped_because; outdir (None if nothing written)."""
+class ShearResult:
+    """What the result of every shear test holds (the drained, undrained and oedometer tests):
+    strain_rate [1/s] (true, or engineering per a drained test's rate_mode); inertial_number: the
+    target at the consolidation stress; d50: median diameter by number [m] (of the inertial number);
+    steps; wallclock_s; stopped_because; outdir (None if nothing written); history: {column: (K,)
+    array}; cpu_s (CPU time of this process; on a shared machine wall-clock > CPU)."""
 
-    sigma3: float
     strain_rate: float
-    rate_mode: str
     inertial_number: float
     d50: float
     steps: int
@@ -199,6 +200,22 @@ class TriaxialResult:
     outdir: str | None
     history: dict = field(repr=False, default_factory=dict)
     cpu_s: float = math.nan
+
+    @classmethod
+    def of(cls, test, run: RunRecord, **own):
+        """The result of the protocol ``test`` (a :class:`ShearTest`) after ``run``, with the
+        subclass's own fields ``own``."""
+        return cls(test.rate, test.inertial_number, test.d50, run.steps, run.wallclock_s, run.stopped_because,
+                   run.outdir, run.history, run.cpu_s, **own)
+
+
+@dataclass(kw_only=True)
+class TriaxialResult(ShearResult):
+    """Outcome of :func:`drained_triaxial`: a :class:`ShearResult` (history columns in the module
+    docstring) with sigma3 [Pa] and rate_mode ('true' | 'engineering')."""
+
+    sigma3: float
+    rate_mode: str
 
     def plot(self, path=None, title: str | None = None, lab=None) -> Path:
         """q - eps_a and eps_v - eps_a (:func:`plot_triaxial`) as a PNG at ``path`` (default
@@ -451,8 +468,7 @@ class DrainedTriaxialTest(ShearTest):
         return out
 
     def result(self, run: RunRecord) -> TriaxialResult:
-        return TriaxialResult(self.c.sigma3, self.rate, self.c.rate_mode, self.inertial_number, self.d50, run.steps,
-                              run.wallclock_s, run.stopped_because, run.outdir, run.history, run.cpu_s)
+        return TriaxialResult.of(self, run, sigma3=self.c.sigma3, rate_mode=self.c.rate_mode)
 
 
 def drained_triaxial(sim, sigma3: float | str | DrainedTriaxial | None = None, *, outdir=None,
@@ -555,7 +571,7 @@ def sample_of_config(sec: dict, dim: int, stress: float, outdir: Path):
     outdir.mkdir(parents=True, exist_ok=True)
     if sec["engine"].threads is not None:
         numba.set_num_threads(sec["engine"].threads)
-    return prepare_from_section(sec["sample"], sec["engine"], ContactModel.from_dict(sec["model"]), dim, stress, outdir)
+    return prepare_from_section(sec["sample"], sec["engine"], sec["law"], dim, stress, outdir)
 
 
 def score_against_lab(sec: dict, res, outdir: Path, read, compare, table) -> dict | None:
@@ -573,14 +589,11 @@ def score_against_lab(sec: dict, res, outdir: Path, read, compare, table) -> dic
     return {lab.name: lab}
 
 
-def run_triaxial_config(cfg: dict, outdir) -> TriaxialResult:
+def run_triaxial_config(cfg: dict, outdir, sec: dict) -> TriaxialResult:
     """Run the drained triaxial (``kind = "drained_triaxial"``/``"triaxial"``, spheres) or biaxial
     (``"drained_biaxial"``, discs) test a TOML config describes (keys in the module docstring);
     results go to ``outdir``. Returns the :class:`TriaxialResult`."""
-    kind = cfg.get("test", {}).get("kind", "drained_triaxial")
-    spec = SPEC_2D if kind == "drained_biaxial" else SPEC_3D
-    dim = 2 if spec is SPEC_2D else 3
-    sec = spec.parse(cfg)
+    dim = 2 if protocols.get(cfg["test"]["kind"]) is SPEC_2D else 3
     ld = sec["loading"]
     sigma3 = ld.sigma3
     outdir = Path(outdir)

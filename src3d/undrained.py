@@ -56,7 +56,7 @@ q = s_a - s_r; 2D p = (s1 + s2)/2, q = s_a - s_lat.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import ClassVar
 
@@ -68,7 +68,8 @@ from liquefy.driver import Outcome, RunRecord, run_protocol
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.protocols import ProtocolSpec, register
 
-from .triaxial import ShearTest, TriaxialSample, history_column, sample_of_config, score_against_lab, shear_row
+from .triaxial import (CompareSection, ShearResult, ShearTest, TriaxialSample, history_column, sample_of_config,
+                       score_against_lab, shear_row)
 
 COLUMNS = ("step", "time", "eps_a", "eps_v", "eps_lat", "s_a", "s_lat1", "s_lat2", "q", "p", "u", "u_cell", "ru",
            "eta", "e", "Z", "Zm", "unbalanced", "I", "rate", "volume")
@@ -98,32 +99,14 @@ class UndrainedTriaxial(Options):
     consolidate: bool = option(True, doc="first bring the sample to a quasi-static isotropic state at p0")
 
 
-@dataclass
-class CompareSection(Options):
-    """The ``[compare]`` section: the KFS undrained test to overlay and score."""
-
-    section: ClassVar[str] = "compare"
-    lab: str | None = option(None, type=str, doc="KFS undrained test name, e.g. TMU6")
-
-
-@dataclass
-class UndrainedResult:
-    """Outcome of :func:`undrained_triaxial`. history: {column: (K,) array} (module docstring);
-    p0 [Pa] (mean effective stress at the start of shearing); direction; strain_rate [1/s] (true);
-    inertial_number: target at p0; d50 [m]; steps; wallclock_s, cpu_s [s]; stopped_because;
-    outdir (None if nothing written)."""
+@dataclass(kw_only=True)
+class UndrainedResult(ShearResult):
+    """Outcome of :func:`undrained_triaxial`: a :class:`src3d.triaxial.ShearResult` (history columns
+    in the module docstring) with p0 [Pa] (mean effective stress at the start of shearing) and
+    direction."""
 
     p0: float
     direction: str
-    strain_rate: float
-    inertial_number: float
-    d50: float
-    steps: int
-    wallclock_s: float
-    stopped_because: str
-    outdir: str | None
-    history: dict = field(repr=False, default_factory=dict)
-    cpu_s: float = math.nan
 
     # the curve interface of liquefy.features.compare_undrained
     eps_a = history_column("eps_a")
@@ -194,8 +177,7 @@ class UndrainedTriaxialTest(ShearTest):
         return {"p0": self.p0, "direction": self.c.direction}
 
     def result(self, run: RunRecord) -> UndrainedResult:
-        return UndrainedResult(self.p0, self.c.direction, self.rate, self.inertial_number, self.d50, run.steps,
-                               run.wallclock_s, run.stopped_because, run.outdir, run.history, run.cpu_s)
+        return UndrainedResult.of(self, run, p0=self.p0, direction=self.c.direction)
 
 
 def undrained_triaxial(sim, loading: UndrainedTriaxial | None = None, *, outdir=None, meta: dict | None = None,
@@ -259,11 +241,10 @@ def plot_undrained(curves: dict, path, labs: dict | None = None, title: str | No
 
 
 # ------------------------------------------------------------------------------------ TOML runner
-def run_undrained_config(cfg: dict, outdir) -> UndrainedResult:
+def run_undrained_config(cfg: dict, outdir, sec: dict) -> UndrainedResult:
     """Run the undrained (constant-volume) triaxial test a TOML config describes (sections in the
     module docstring); results go to ``outdir``. Returns the :class:`UndrainedResult`."""
 
-    sec = SPEC.parse(cfg)
     ld = sec["loading"]
     outdir = Path(outdir)
     sim, info = sample_of_config(sec, 3, ld.p0, outdir)

@@ -265,7 +265,7 @@ def test_a_plugin_registers_through_an_entry_point(tmp_path, monkeypatch):
     (tmp_path / "toy_plugin.py").write_text(textwrap.dedent("""
         from liquefy.cyclic import CyclicBiaxial
         from liquefy.protocols import ProtocolSpec, register
-        register(ProtocolSpec(kind="toy_kind", config_class=CyclicBiaxial, run_config=lambda cfg, out: "ran",
+        register(ProtocolSpec(kind="toy_kind", config_class=CyclicBiaxial, run_config=lambda cfg, out, sec: "ran",
                               run_sample=lambda sim, c, outdir=None, progress=False: None, features=("q",)))
     """))
     monkeypatch.syspath_prepend(str(tmp_path))

@@ -434,4 +434,5 @@ class CyclicAdapter(LoopAdapter):
 SPEC = register(ProtocolSpec(
     kind="cyclic_biaxial", config_class=CyclicBiaxial, run_config=run_cyclic_config, run_sample=_run_sample,
     features=COLUMNS, sections={"sample": CyclicSample, "engine": EngineSection, "loading": CyclicBiaxial},
-    dims=(2,), adapter=CyclicAdapter(), description="undrained (constant-volume) cyclic biaxial test on discs, stress or strain cycles"))
+    dims=(2,), adapter=CyclicAdapter(),
+    description="undrained (constant-volume) cyclic biaxial test on discs, stress or strain cycles"))

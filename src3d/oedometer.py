@@ -295,13 +295,15 @@ def run_oedometer_config(cfg: dict, outdir, sec: dict) -> OedometerResult:
         labs = {lab.name: lab}
     outdir = Path(outdir)
     sim, info = sample_of_config(sec, 3, ld.sigma0, outdir)
-    print(f"oedometric compression from sigma0 = {ld.sigma0 / 1e3:g} kPa to {ld.max_stress / 1e3:g} kPa ...", flush=True)
+    print(f"oedometric compression from sigma0 = {ld.sigma0 / 1e3:g} kPa to {ld.max_stress / 1e3:g} kPa ...",
+          flush=True)
     res = oedometer(sim, ld, outdir=outdir, meta={"config": cfg, "sample": info})
     title = sec["test"].title or f"oedometer, sigma0 = {ld.sigma0 / 1e3:g} kPa, e0 = {info.e0:.3f}"
     png = plot_oedometer({f"e0 = {info.e0:.3f}": res}, outdir / "oedometer.png", labs=labs, title=title,
                          sigma0=ld.sigma0)
     h = res.history
-    print(f"oedometer to s_a = {h['s_a'][-1] / 1e3:.1f} kPa at eps_a = {100 * h['eps_a'][-1]:.2f} % ({res.steps} steps, "
+    print(f"oedometer to s_a = {h['s_a'][-1] / 1e3:.1f} kPa at eps_a = {100 * h['eps_a'][-1]:.2f} % "
+          f"({res.steps} steps, "
           f"K0 at the end {h['K0'][-1]:.2f}, e {h['e'][0]:.3f} -> {h['e'][-1]:.3f}); history {outdir / 'history.csv'}, "
           f"plot {png}")
     return res

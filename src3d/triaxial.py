@@ -659,7 +659,8 @@ class DrainedAdapter(LoopAdapter):
         q = np.asarray(curves["q"], float)
         dim = self.dim_of(conditions)
         f = features.drained_features(np.asarray(curves["axial_strain"], float), q,
-                                      np.asarray(curves["volumetric_strain"], float), self.stress_of(conditions) + q / dim)
+                                      np.asarray(curves["volumetric_strain"], float),
+                                      self.stress_of(conditions) + q / dim)
         if dim == 2:
             f["phi_peak_deg"] = phi_2d(f["eta_peak"])
             f["phi_end_deg"] = phi_2d(f["eta_end"])
@@ -676,4 +677,5 @@ SPEC_2D = register(ProtocolSpec(
     kind="drained_biaxial", config_class=DrainedTriaxial, run_config=run_triaxial_config,
     run_sample=_run_sample, features=COLUMNS, dims=(2,),
     sections={"sample": BiaxialSample, "engine": EngineSection, "loading": DrainedTriaxial},
-    adapter=DrainedAdapter(2), description="the drained triaxial protocol on discs (2D): lateral stress by servo, axial strain rate"))
+    adapter=DrainedAdapter(2),
+    description="the drained triaxial protocol on discs (2D): lateral stress by servo, axial strain rate"))

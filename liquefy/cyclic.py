@@ -335,17 +335,15 @@ def cyclic_biaxial(sim, loading: CyclicBiaxial | None = None, *, outdir="out/cyc
     return res
 
 
-def run_cyclic_config(cfg: dict, outdir, sec: dict) -> CyclicResult:
-    """Run the cyclic biaxial test a TOML config describes (sections in the module docstring): the
-    sample (cached in ``[sample] cache``, default ``OUTDIR/sample_<hash of what shapes it>.npz``),
-    the test and ``OUTDIR/cyclic.png``."""
+def sample_of_config(sec: dict, outdir: Path):
+    """The prepared 2D sample of a parsed cyclic config (``[sample]``, ``[engine]``, the law): cached
+    in ``[sample] cache`` (default ``OUTDIR/sample_<hash of what shapes it>.npz``); returns (sim, info)."""
     import numba
 
     from .prepare import VoidRatioLimits
     from .sample import prepare_sample
-    from .units import format_quantity
 
-    s, eng, ld = sec["sample"], sec["engine"], sec["loading"]
+    s, eng = sec["sample"], sec["engine"]
     model = sec["law"]
     if eng.threads is not None:
         numba.set_num_threads(eng.threads)
@@ -361,9 +359,19 @@ def run_cyclic_config(cfg: dict, outdir, sec: dict) -> CyclicResult:
     key = hashlib.sha1(json.dumps([shape, model.to_dict(), eng.damping] + ([rule] if rule else []), sort_keys=True,
                                   default=str).encode()).hexdigest()[:12]
     cache = Path(s.cache) if s.cache is not None else outdir / f"sample_{key}.npz"
-    sim, info = prepare_sample(2, s.n, s.p0, model, seed=s.seed, compaction_friction_deg=s.compaction_friction_deg,
-                               method=s.method, scale=s.scale, by=s.by, density=s.density, damping=eng.damping,
-                               cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print)
+    return prepare_sample(2, s.n, s.p0, model, seed=s.seed, compaction_friction_deg=s.compaction_friction_deg,
+                          method=s.method, scale=s.scale, by=s.by, density=s.density, damping=eng.damping,
+                          cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print)
+
+
+def run_cyclic_config(cfg: dict, outdir, sec: dict) -> CyclicResult:
+    """Run the cyclic biaxial test a TOML config describes (sections in the module docstring): the
+    sample (:func:`sample_of_config`), the test and ``OUTDIR/cyclic.png``."""
+    from .units import format_quantity
+
+    ld = sec["loading"]
+    outdir = Path(outdir)
+    sim, info = sample_of_config(sec, outdir)
     amp = (f"q_amp = {format_quantity(ld.q_amp, 'Pa')}" if ld.mode == "stress"
            else f"gamma_amp = {format_quantity(ld.gamma_amp, '-')}")
     print(f"{ld.mode} cycles at {amp}, at most {ld.max_cycles:g} cycles ...", flush=True)

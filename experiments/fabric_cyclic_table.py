@@ -1,13 +1,13 @@
-"""The README's table of fabric descriptors along the cyclic stress test, from descriptors.csv.
+"""The table of fabric descriptors (docs/fabric.md) along the cyclic stress test, from descriptors.csv.
 
-    python experiments/fabric_cyclic_table.py OUTDIR [--readme README.md]
+    python experiments/fabric_cyclic_table.py OUTDIR [--readme docs/fabric.md]
 
 OUTDIR is a run folder analysed by ``liquefy fabric OUTDIR`` (it reads
 ``OUTDIR/fabric/descriptors.csv``). The columns are the first snapshot (N = 0), the range over
 the steady cycles (from round(N_liq / 3) to floor(N_liq - 1): cycles 4-10 for N_liq = 11.5), the
 snapshot at initial liquefaction (the first with p < ratio * p0, default 5 %) and the range over
 the snapshots after it. The table is printed, written to ``OUTDIR/fabric/readme_table.md`` and,
-with ``--readme``, put into the README between the lines ``<!-- fabric-table:start -->`` and
+with ``--readme PAGE``, put into that markdown page between the lines ``<!-- fabric-table:start -->`` and
 ``<!-- fabric-table:end -->`` (the text between them is replaced). Stresses in the CSV are kPa.
 """
 
@@ -92,7 +92,7 @@ def put_in_readme(readme, table: str) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="fabric_cyclic_table", description=__doc__.splitlines()[0])
     ap.add_argument("outdir", help="run folder with fabric/descriptors.csv")
-    ap.add_argument("--readme", default=None, help="README to update between the markers")
+    ap.add_argument("--readme", default=None, help="markdown page to update between the markers (docs/fabric.md)")
     ap.add_argument("--liquefaction-ratio", type=float, default=0.05,
                     help="initial liquefaction at p < ratio * p0 (default 0.05)")
     args = ap.parse_args(argv)

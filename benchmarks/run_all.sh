@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduce the performance table of benchmarks/README.md (issue 2, Performance).
+# Reproduce the performance table of docs/performance.md.
 #
 #   bash benchmarks/run_all.sh [OUTDIR]        (default OUTDIR: benchmarks/results)
 #

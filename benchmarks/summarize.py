@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Turn benchmarks/run_all.sh's results.jsonl into the markdown table of benchmarks/README.md.
+"""Turn benchmarks/run_all.sh's results.jsonl into the markdown performance table (docs/performance.md).
 
     python3 benchmarks/summarize.py benchmarks/results/results.jsonl
 

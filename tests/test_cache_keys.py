@@ -85,6 +85,7 @@ def test_the_loop_reads_the_rule_from_model_toml(tmp_path):
         read_model(p)
 
 
+@pytest.mark.slow
 def test_a_sample_cache_is_served_only_under_the_rule_it_was_prepared_under(tmp_path):
     """prepare_sample's own cache (a .npz the caller names) and its limits cache record their rule
     (the state's timestep_rule; VoidRatioLimits.extra): under another rule they are made anew."""
@@ -102,6 +103,7 @@ def test_a_sample_cache_is_served_only_under_the_rule_it_was_prepared_under(tmp_
     assert info.loaded_from_cache
 
 
+@pytest.mark.slow
 def test_a_run_config_takes_its_engine_rule(tmp_path):
     """`liquefy run` / `liquefy study` configs name the rule in [engine] timestep_rule (absent: the default)."""
     from liquefy import config
@@ -115,6 +117,7 @@ def test_a_run_config_takes_its_engine_rule(tmp_path):
         config.run({**cfg, "engine": {"timestep_rule": "small"}}, tmp_path / "bad")
 
 
+@pytest.mark.slow
 def test_the_bench_packing_is_cached_per_rule(tmp_path, monkeypatch):
     """`liquefy bench` builds and steps its packing under the rule in force; a packing cached under
     another rule is not reused (a warm cache and a fresh machine bench the same step)."""

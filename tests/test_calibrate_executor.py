@@ -39,6 +39,7 @@ def test_canonical_json_and_key():
         canonical_json({"f": object()})
 
 
+@pytest.mark.slow
 def test_pool_dask_and_inprocess_give_identical_results(tmp_path):
     from dask.distributed import Client, LocalCluster
 

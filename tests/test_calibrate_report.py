@@ -36,6 +36,7 @@ def test_tables():
     assert md.splitlines()[0] == "| effect | x |" and "| cohesion_long | - |" in md
 
 
+@pytest.mark.slow
 def test_summary_report_and_figures(tmp_path):
     truth = {"friction_deg": 25.0, "young": 1e9, "k_r": 0.6}
     meas = S.data(truth, ("rolling",))

@@ -382,6 +382,7 @@ print(sim.hr[0, 2], p.angvel[1, 2])
 '''
 
 
+@pytest.mark.slow
 def test_user_effect_from_its_own_file(tmp_path):
     """A user's effect in a file of its own is registered, compiled and run (a subprocess, so the
     extra effect does not change this session's kernels)."""

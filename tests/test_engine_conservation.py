@@ -189,6 +189,7 @@ def test_invariant_under_translation_and_rotation(dim):
     assert np.abs(pb.vel @ rot - pa.vel).max() < 1e-7 * np.abs(pa.vel).max()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has a single thread here (NUMBA_NUM_THREADS=1)")
 def test_one_and_two_threads_agree(monkeypatch):
     monkeypatch.setattr(Simulation, "parallel_min_particles", 0)  # force the threaded path

@@ -103,6 +103,7 @@ def _write_run(outdir, n_snap=5):
             w.writerow([st, st / 1000, 1e3 * (30.0 - st / 20), 1e4 * np.sin(st / 50), 1e-4 * st, st / 200])  # Pa
 
 
+@pytest.mark.slow
 def test_analyse_run_writes_table_and_plots(tmp_path):
     _write_run(tmp_path)
     path = analyse_run(tmp_path)

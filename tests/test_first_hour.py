@@ -54,6 +54,7 @@ def _cli(capsys, *argv):
 
 
 # ------------------------------------------------------------------------------------ 1. units
+@pytest.mark.slow
 def test_a_bare_implausible_stress_stops_before_anything_runs(tmp_path):
     cfg = tmp_path / "s.toml"
     cfg.write_text(BIAXIAL.format(sigma3=100))
@@ -110,6 +111,7 @@ def test_allow_implausible_runs_the_bare_number_as_written():
 
 
 # ------------------------------------------------------------------------------------ 2. folders
+@pytest.mark.slow
 def test_units_run_echo_and_a_used_folder_is_refused_then_overwritten(tmp_path, capsys):
     cfg = tmp_path / "b.toml"
     cfg.write_text(BIAXIAL.format(sigma3='"100 kPa"'))
@@ -164,6 +166,7 @@ def test_units_run_echo_and_a_used_folder_is_refused_then_overwritten(tmp_path, 
     assert rc == 2 and len(err) == 1
 
 
+@pytest.mark.slow
 def test_the_api_refuses_a_used_folder_too(tmp_path):
     from liquefy.cyclic import cyclic_biaxial
 
@@ -194,6 +197,7 @@ def _listed(text: str) -> dict:
     return out
 
 
+@pytest.mark.slow
 def test_keys_triaxial_lists_every_key_the_runner_accepts_and_nothing_else():
     rc, stdout, stderr = _cli_subprocess("keys", "triaxial")
     assert rc == 0, stderr
@@ -226,6 +230,7 @@ def test_kinds_is_the_same_command_as_keys(capsys):
 
 
 # ------------------------------------------------------------------------------------ 4. screen
+@pytest.mark.slow
 def test_errors_are_one_line_with_status_2_and_a_traceback_only_with_debug(tmp_path):
     cfg = tmp_path / "typo.toml"
     cfg.write_text('[test]\nkind = "triaxial"\n[loading]\nsigma = 100e3\n')
@@ -284,6 +289,7 @@ def test_make_sample_reports_e0_porosity_and_id(tmp_path):
     ("example_cyclic.py", ["--n", "60", "--cycles", "0.5"]),
     ("example_triaxial.py", ["--n", "100", "--strain", "1 %"]),
 ])
+@pytest.mark.slow
 def test_example_scripts_run_on_the_public_api(tmp_path, script, argv):
     main = runpy.run_path(str(ROOT / "experiments" / script))["main"]
     main(["--out", str(tmp_path / "ex"), *argv])

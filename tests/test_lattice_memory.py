@@ -11,6 +11,7 @@ particles more than two mean diameters from every wall count: flat walls layer t
 to them, which raises Q4 of any packing in a box.
 """
 import numpy as np
+import pytest
 
 import fabric
 from liquefy import measure
@@ -22,6 +23,8 @@ from liquefy.simulation import Simulation
 from liquefy.state import Particles
 from liquefy.walls import Walls
 from src3d.triaxial import drained_triaxial
+
+pytestmark = pytest.mark.slow  # 1000-sphere preparations and drained tests
 
 # seed scatter of peak_friction_angle_2d (400 discs, e0 0.235): seeds 1-5 gave 28.00, 29.23, 26.86, 25.07,
 # 27.06 deg (this machine, 2026-12-15), standard deviation 1.54 deg

@@ -92,6 +92,7 @@ def _check_calibration(work: Path, name: str, c: dict, effect: str):
     assert tomllib.loads((out / "model.toml").read_text())["model"]["params"]  # ... as plain TOML
 
 
+@pytest.mark.slow
 def test_hidden_rolling_resistance_is_named_and_its_addition_halves_the_error(work):
     hidden = {"normal": "linear", "rolling": "rolling",
               "params": {"friction_deg": 25.0, "rolling_stiffness": 0.5, "rolling_coefficient": 0.3}}
@@ -112,6 +113,7 @@ def test_hidden_rolling_resistance_is_named_and_its_addition_halves_the_error(wo
     assert a["versions"][1]["error_total"] <= min(confirmed["achieved_error"], 0.5 * a["versions"][0]["error_total"])
 
 
+@pytest.mark.slow
 def test_hidden_cohesion_bonds_are_named_and_their_addition_halves_the_error(work):
     hidden = {"normal": "linear", "cohesion": "bond",
               "params": {"friction_deg": 30.0, "normal_cohesion": 1e6, "shear_cohesion": 1e6}}
@@ -121,6 +123,7 @@ def test_hidden_cohesion_bonds_are_named_and_their_addition_halves_the_error(wor
     _check_calibration(work, "bond", c, "bond")
 
 
+@pytest.mark.slow
 def test_data_from_the_model_itself_give_missing_none(work):
     meas = _data(work, "none", {"normal": "linear", "params": {"friction_deg": 36.0}})
     d = loop.diagnose(work / "MODEL.toml", meas, work / "none_diagnose", cache=work / "cache", **FAST)
@@ -128,6 +131,7 @@ def test_data_from_the_model_itself_give_missing_none(work):
     assert d["adequate"], d["adequacy"]
 
 
+@pytest.mark.slow
 def test_compare_writes_errors_overlays_and_where_it_fails(work):
     meas = _data(work, "none", {"normal": "linear", "params": {"friction_deg": 36.0}})  # cached runs
     s = loop.compare(work / "MODEL.toml", meas, work / "compare", cache=work / "cache", **{
@@ -139,6 +143,7 @@ def test_compare_writes_errors_overlays_and_where_it_fails(work):
         assert (work / "compare" / f).exists(), f
 
 
+@pytest.mark.slow
 def test_cli_reports_a_bad_file_in_one_line(work, tmp_path):
     bad = tmp_path / "M.toml"
     bad.write_text('title = "x"\n[material]\ngsd = "kfs"\n[[tests]]\nname = "a"\nkind = "shear_box"\n')
@@ -168,6 +173,7 @@ def test_a_run_that_cannot_start_is_a_failed_record_and_a_bug_still_raises(work,
         dem.run_job({"normal": "linear", "params": {}}, **kw)
 
 
+@pytest.mark.slow
 def test_a_candidate_whose_runs_fail_does_not_stop_the_diagnosis(work, monkeypatch):
     """One calibration test, one seed, short fits: the plumbing of a failed candidate, on the DEM."""
     from liquefy.calibrate import dem
@@ -229,6 +235,7 @@ candidates = ["hertz", "rolling", "viscous"]
 """
 
 
+@pytest.mark.slow
 def test_hidden_hertz_contacts_are_named_from_isotropic_compression_over_a_decade(work):
     """3D isotropic compression from 20 kPa to 1 MPa (calibration) and 50 kPa to 2.5 MPa (validation):
     linear contacts compress the sample like p, Hertz contacts like p^(2/3) (their stiffness grows

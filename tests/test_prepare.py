@@ -90,6 +90,7 @@ REFD_STOP = 0.7 - 0.01 - 1e-3   # never stopped short of ID_tol below the target
 REFD_COLLAPSE = 0.2             # the largest overshoot a collapse gave: 0.15 (above)
 
 
+@pytest.mark.slow
 def test_compress_to_porosity_refd(limits500):
     """The default (secant) schedule stops at a settled state within ID_tol (0.01) of the target on
     the loose side or past it by at most a collapse (above), at a quasi-static state at the pressure."""
@@ -104,6 +105,7 @@ def test_compress_to_porosity_refd(limits500):
     assert measure.unbalanced_force(sim) < 0.01
 
 
+@pytest.mark.slow
 def test_secant_friction_schedule_takes_fewer_steps(limits500):
     """REFD to ID 0.7 from 30 deg: the secant schedule (straight drops to the interpolated
     friction, settled each time) reaches the target in far fewer steps than the tutorial's 5 %
@@ -125,6 +127,7 @@ def test_secant_friction_schedule_takes_fewer_steps(limits500):
     assert s.unbalanced < 0.01 and f.unbalanced < 0.01
 
 
+@pytest.mark.slow
 def test_sample_cache_names_its_schedule(tmp_path, limits):
     """A sample cached by another REFD schedule (or before the schedule was recorded: "factor") is
     prepared anew, not reused; one made by the same schedule is loaded."""
@@ -146,6 +149,7 @@ def test_sample_cache_names_its_schedule(tmp_path, limits):
     assert info.loaded_from_cache
 
 
+@pytest.mark.slow
 def test_secant_schedule_in_2d():
     """One code path: discs reach their relative density by the same schedule (400 discs: 150
     collapse in jumps of 0.3 in ID at low friction)."""
@@ -216,6 +220,7 @@ def test_scaled_masses_make_small_grains_heavier_and_restore():
             pass
 
 
+@pytest.mark.slow
 def test_mass_scaling_moves_e_min_only_by_its_scatter():
     """The density scaling is applied to the frictionless compression only: e_max is the same to the
     last bit; e_min moves by less than the scatter of 200 spheres, whose frictionless creep the
@@ -284,6 +289,7 @@ def test_save_load_gives_identical_continuation(tmp_path):
     assert sim.nstep == twin.nstep and sim.time == twin.time
 
 
+@pytest.mark.slow
 def test_the_compression_skin_changes_no_result_only_the_rebuilds(monkeypatch):
     """The compression widens the Verlet skin while it runs (prepare.COMPRESSION_SKIN) and gives it
     back; a frictionless KFS packing compressed under the thin skin and under the wide one ends

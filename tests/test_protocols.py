@@ -121,6 +121,7 @@ def test_existing_configs_parse():
 
 
 # ------------------------------------------------------------------------------------------ tests
+@pytest.mark.slow
 def test_drained_biaxial_on_discs_peaks(disc_sample, tmp_path):
     spec = protocols.get("drained_biaxial")
     sim = io.load_state(disc_sample)
@@ -244,6 +245,7 @@ def test_driver_in_memory_writes_nothing(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_compression_and_limit_kinds_from_toml(tmp_path):
     sample = {"dim": 2, "n": 40, "seed": 5}
     res = config.run({"test": {"kind": "isotropic_compression"}, "sample": {**sample, "friction_deg": 10.0},
@@ -277,6 +279,7 @@ def test_a_plugin_registers_through_an_entry_point(tmp_path, monkeypatch):
         protocols._REGISTRY.pop("toy_kind", None)
 
 
+@pytest.mark.slow
 def test_no_import_cycle_and_engine_imports_no_protocol_package():
     code = ("import sys, liquefy, liquefy.config, liquefy.cli, liquefy.protocols, liquefy.cyclic, liquefy.prepare, "
             "liquefy.sample, liquefy.driver; assert 'src3d' not in sys.modules, 'src3d imported'; "

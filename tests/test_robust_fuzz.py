@@ -27,6 +27,8 @@ from liquefy.laws import ContactModel
 from liquefy.options import EngineSection
 from liquefy.sample import make_sample
 
+pytestmark = pytest.mark.slow  # DEM runs of every malformed config: minutes
+
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 120  # per subprocess (a shared 2-core machine); a hang fails the test
 OUTCOMES: Counter = Counter()

@@ -29,7 +29,7 @@ from liquefy.laws import ContactModel
 from liquefy.sample import make_sample, prepare_sample
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.usefixtures("one_thread")
+pytestmark = [pytest.mark.usefixtures("one_thread"), pytest.mark.slow]
 
 CYCLIC = """[test]
 kind = "cyclic_biaxial"

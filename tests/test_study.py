@@ -107,6 +107,7 @@ def test_morris_trajectories_change_one_parameter_per_step(tmp_path):
 
 
 # --- a tiny study through the executor -----------------------------------------------------------
+@pytest.mark.slow
 def test_tiny_study_runs_on_the_pool_caches_and_writes_features(tmp_path):
     path = study_file(tmp_path, 'title = "tiny"\ndesign = "oat"\nseeds = [1, 2]', "friction_deg = [5.0, 45.0]")
     out = tmp_path / "out"
@@ -142,6 +143,7 @@ def test_tiny_study_runs_on_the_pool_caches_and_writes_features(tmp_path):
     assert strip == [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows]
 
 
+@pytest.mark.slow
 def test_a_stiffer_law_than_the_samples_gets_its_own_time_step(tmp_path):
     # the sample is compacted with E_c = 5e8 Pa; at 8 times the stiffness its saved step would be above the
     # critical one (the checks refuse it), so every run re-estimates the step for its own law
@@ -154,6 +156,7 @@ def test_a_stiffer_law_than_the_samples_gets_its_own_time_step(tmp_path):
     assert float(stiff["E50"]) > float(soft["E50"]) or not math.isfinite(float(soft["E50"]))
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):
     from liquefy.study import runs
 
@@ -175,6 +178,7 @@ def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):
     assert "**1 failed**: 0001-s1" in (tmp_path / "out" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_tiny_cyclic_study_censors_and_fits_the_resistance_curve(tmp_path):
     base = """
 [base.test]
@@ -212,6 +216,7 @@ snapshots_per_cycle = 1
     assert s["resistance"]["groups"][0]["runs"] == 4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("design, extra, n_runs", [("lhs", "points = 8", 8), ("morris", "trajectories = 2", 6)])
 def test_hypercube_and_morris_studies_write_the_sensitivity_table(tmp_path, design, extra, n_runs):
     base = BASE_BIAXIAL.replace("n = 60", "n = 40").replace("max_strain = 0.05", "max_strain = 0.02")
@@ -249,6 +254,7 @@ def test_rbd_fast_and_morris_rank_an_analytic_function():
 
 
 # --- the resistance fit --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_censored_fit_recovers_b_where_leaving_out_the_censored_tests_is_biased():
     rng = np.random.default_rng(4)
     a, b = 0.35, 0.3

@@ -17,7 +17,7 @@ TEST_LAW = ContactModel(rolling="rolling", params={"young": 5e8, "stiffness_rati
                                                    "rolling_stiffness": 0.15, "rolling_coefficient": 0.5})
 
 
-pytestmark = pytest.mark.usefixtures("one_thread")
+pytestmark = [pytest.mark.usefixtures("one_thread"), pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")

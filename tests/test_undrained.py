@@ -76,6 +76,7 @@ def _run(path, **kw):
     return undrained_triaxial(sim, p0=P0, max_strain=0.04, record_every=5e-4, progress=False, **kw)
 
 
+@pytest.mark.slow
 def test_volume_constant_and_pore_pressure_bookkeeping(samples, tmp_path):
     res = _run(samples["dense"], outdir=tmp_path)
     h = res.history
@@ -92,6 +93,7 @@ def test_volume_constant_and_pore_pressure_bookkeeping(samples, tmp_path):
     assert (tmp_path / "history.csv").exists() and (tmp_path / "final_state.npz").exists()
 
 
+@pytest.mark.slow
 def test_loose_sample_contracts_dense_sample_dilates(samples):
     loose = _run(samples["loose"]).history
     dense = _run(samples["dense"]).history
@@ -105,6 +107,7 @@ def test_loose_sample_contracts_dense_sample_dilates(samples):
     assert np.all(dense["q"][late] > 0)
 
 
+@pytest.mark.slow
 def test_extension_gives_negative_q_and_axial_strain(samples):
     h = _run(samples["dense"], direction="extension").history
     late = h["eps_a"] < -0.002
@@ -299,6 +302,7 @@ def test_loop_job_and_features_of_an_extension_test(tmp_path):
     assert f["t/q@7"] == pytest.approx(c["q"][-1], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_a_loose_relative_density_is_prepared_from_the_e_max_friction(tmp_path):
     # ID0 = 0.1 lies above the porosity of the 30 deg compaction of this cloud (seed 1: ID 0.27 at the
     # bound step, 0.15 at the per-axis one), so REFD from 30 deg cannot reach it: it starts again from 60 deg

@@ -230,8 +230,8 @@ def test_energy_conserved_at_the_estimated_time_step(dim, rule):
 
 
 def test_the_default_time_step_rule_and_the_bound_option():
-    """The per-axis rule at safety 0.8 is what every protocol gets unless it asks for another (README
-    "time step": why it is safe); the bound rule at safety 0.5, the rule before, is taken by a
+    """The per-axis rule at safety 0.8 is what every protocol gets unless it asks for another (docs/performance.md,
+    "The time step": why it is safe); the bound rule at safety 0.5, the rule before, is taken by a
     Simulation made in a ``using_timestep_rule`` block (this thread only)."""
     from liquefy.simulation import timestep_rule_inputs, using_timestep_rule
 

@@ -51,7 +51,7 @@ def memory(sim):
 
 
 def test_random_cloud_sample_is_at_random_level_and_lattice_born_is_not(seed=1):
-    # seed 2 gives the same picture (README "Starting cloud"): Q4 ratio 0.75 against 2.22
+    # seed 2 gives the same picture (docs/preparation.md, "Lattice memory"): Q4 ratio 0.75 against 2.22
     new = memory(compacted(random_cloud, seed))
     old = memory(compacted(jittered_lattice_cloud, seed))
     assert new["random"], new

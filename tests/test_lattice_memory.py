@@ -11,6 +11,7 @@ particles more than two mean diameters from every wall count: flat walls layer t
 to them, which raises Q4 of any packing in a box.
 """
 import numpy as np
+import pytest
 
 import fabric
 from liquefy import measure
@@ -22,6 +23,8 @@ from liquefy.simulation import Simulation
 from liquefy.state import Particles
 from liquefy.walls import Walls
 from src3d.triaxial import drained_triaxial
+
+pytestmark = pytest.mark.slow  # 1000-sphere preparations and drained tests
 
 # seed scatter of peak_friction_angle_2d (400 discs, e0 0.235): seeds 1-5 gave 28.00, 29.23, 26.86, 25.07,
 # 27.06 deg (this machine, 2026-12-15), standard deviation 1.54 deg
@@ -48,7 +51,7 @@ def memory(sim):
 
 
 def test_random_cloud_sample_is_at_random_level_and_lattice_born_is_not(seed=1):
-    # seed 2 gives the same picture (README "Starting cloud"): Q4 ratio 0.75 against 2.22
+    # seed 2 gives the same picture (docs/preparation.md, "Lattice memory"): Q4 ratio 0.75 against 2.22
     new = memory(compacted(random_cloud, seed))
     old = memory(compacted(jittered_lattice_cloud, seed))
     assert new["random"], new

@@ -79,8 +79,9 @@ class LoopAdapter:
     conditions : kind-specific condition keys {name: :class:`Condition`} besides the stress and
         the density keys.
     residual_keys : the scalar features that enter the residual (each piece of information once).
-    x_column, x_unit, x_scale : the abscissa of the curve points, the unit of their labels and the
-        factor from SI to it; x_limit_key : the MODEL.toml ``[loading]`` key that bounds it.
+    x_column, x_label, x_scale : the abscissa of the curve points, how a point's key writes it
+        (``"{}%"``: ``q@2.5%``; ``"N={}"``: ``p_ratio@N=3``) and the factor from SI to the number
+        written; x_limit_key : the MODEL.toml ``[loading]`` key that bounds it.
     curve_columns : the columns compared as curve points along ``x_column``.
     axes : figures of the loop, ((x column, y column, x label, y label, x scale, y scale), ...).
     loading_keys : the MODEL.toml ``[loading]`` keys a run of this kind takes.
@@ -96,7 +97,7 @@ class LoopAdapter:
     conditions: dict = {}
     residual_keys: tuple = ()
     x_column: str = "axial_strain"
-    x_unit: str = "%"
+    x_label: str = "{}%"
     x_scale: float = 100.0
     x_limit_key: str | None = "max_strain"
     curve_columns: tuple = ()
@@ -180,7 +181,7 @@ class LoopAdapter:
             for col in self.curve_columns:
                 if col in grid:
                     out.update(curve_points(name, col, grid[col], x, self.curve_values(conditions, curves, col),
-                                            self.x_unit, self.x_scale))
+                                            self.x_label, self.x_scale))
         return out
 
 

@@ -403,7 +403,7 @@ class CyclicAdapter(LoopAdapter):
                   "gamma_amp": Condition("-", high=1.0, closed=True, doc="shear strain amplitude of strain cycles"),
                   "mode": Condition(None, choices=("stress", "strain"), doc="stress or strain cycles")}
     residual_keys = ("cycles_to_liquefaction", "ru_max", "strain_amplitude_after")
-    x_column, x_unit, x_scale, x_limit_key = "cycle", "cyc", 1.0, "max_cycles"
+    x_column, x_label, x_scale, x_limit_key = "cycle", "N={}", 1.0, "max_cycles"
     curve_columns = ("p_ratio",)
     axes = (("cycle", "p", "cycle", "p [kPa]", 1.0, 1e-3),)
     loading_keys = ("inertial_number", "strain_rate", "max_cycles", "post_cycles", "liquefaction_ratio",

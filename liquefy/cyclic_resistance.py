@@ -11,7 +11,7 @@ the columns ``CSR`` and ``N`` and the conditions of the cyclic tests (p0 and the
   each measured CSR, q_amp = 2 CSR p0, on the same prepared sample of each seed (every CSR starts
   from a copy of the consolidated sample, as every lab test starts from its own specimen of the
   same preparation);
-* the features are log10 N at each measured CSR (``log10_N@0.15``), N censored at the cycles run
+* the features are log10 N at each measured CSR (``log10_N@CSR=0.15``), N censored at the cycles run
   when the model does not liquefy within ``max_cycles`` (MODEL.toml [loading]): such a point
   counts as N = max_cycles, a lower bound, and the report says when it happens (the fit of a
   censored curve is :func:`liquefy.study.resistance.fit_censored`, used by ``liquefy study``);
@@ -103,7 +103,7 @@ class ResistanceAdapter(LoopAdapter):
     dim = 2
     stress_key = "p0"
     columns = ("CSR", "N")
-    x_column, x_unit, x_scale, x_limit_key = "CSR", "", 1.0, None
+    x_column, x_label, x_scale, x_limit_key = "CSR", "CSR={}", 1.0, None
     curve_columns = ("log10_N",)
     axes = (("N", "CSR", "cycles to initial liquefaction N", "CSR = q_amp / (2 p0)", 1.0, 1.0),)
     loading_keys = CyclicAdapter.loading_keys

@@ -864,15 +864,16 @@ def curve_grid(x_measured, n_points: int = 8, x_max: float | None = None) -> np.
     return np.linspace(lo, hi, n_points + 1)[1:]
 
 
-def curve_points(test: str, column: str, x_grid, x, y, unit: str = "", scale: float = 1.0) -> dict[str, float]:
-    """Flat residual keys of one curve: {'test/column@<x><unit>': y(x)} for the grid points inside
-    the curve's range (points outside are left out, so the caller sees which are missing). The key
-    names its abscissa (``q@2%``: q at 2 % axial strain): ``scale`` takes x to the label's ``unit``
-    (100 for "%"), with as many significant digits as keep the labels of the grid distinct."""
+def curve_points(test: str, column: str, x_grid, x, y, label: str = "{}", scale: float = 1.0) -> dict[str, float]:
+    """Flat residual keys of one curve: {'test/column@<x>': y(x)} for the grid points inside the
+    curve's range (points outside are left out, so the caller sees which are missing). The key
+    names its abscissa: ``label`` writes the number (``"{}%"`` gives ``q@2%``, q at 2 % axial strain;
+    ``"N={}"`` gives ``p_ratio@N=3``), ``scale`` takes x to it (100 for "%"), with as many significant
+    digits as keep the labels of the grid distinct."""
     mask, yy = resample(x, y, x_grid)
     xs = scale * np.asarray(x_grid, dtype=float)
     for digits in range(3, 10):
         labels = [f"{v:.{digits}g}" for v in xs]
         if len(set(labels)) == len(labels):
             break
-    return {f"{test}/{column}@{labels[i]}{unit}": float(yy[i]) for i in np.flatnonzero(mask)}
+    return {f"{test}/{column}@{label.format(labels[i])}": float(yy[i]) for i in np.flatnonzero(mask)}

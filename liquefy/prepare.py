@@ -981,7 +981,7 @@ class CompressionAdapter(LoopAdapter):
     dim = None
     columns = ("p", "volumetric_strain")
     conditions = {"dim": Condition("-", low=2, high=3, closed=True, doc="sample dimension (2 or 3)")}
-    x_column, x_unit, x_scale, x_limit_key = "p", "kPa", 1e-3, None
+    x_column, x_label, x_scale, x_limit_key = "p", "p={}kPa", 1e-3, None
     curve_columns = ("volumetric_strain",)
     axes = (("p", "volumetric_strain", "p [kPa]", "volumetric strain [%] (contraction +)", 1e-3, 100.0),)
     loading_keys = ()

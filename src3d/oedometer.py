@@ -192,7 +192,7 @@ class OedometerAdapter(LoopAdapter):
 
     stress_key = "sigma0"
     columns = ("axial_stress", "axial_strain")
-    x_column, x_unit, x_scale, x_limit_key = "axial_stress", "kPa", 1e-3, None
+    x_column, x_label, x_scale, x_limit_key = "axial_stress", "{}kPa", 1e-3, None
     curve_columns = ("axial_strain",)
     axes = (("axial_stress", "axial_strain", "axial stress [kPa]", "axial strain [%] (compression +)", 1e-3, 100.0),)
     loading_keys = ("inertial_number", "strain_rate")

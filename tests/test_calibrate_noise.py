@@ -111,7 +111,7 @@ def test_resample_nrmse_and_curve_points():
     pts = curve_points("s100", "q", grid, np.linspace(0, 0.06, 7), np.linspace(0, 6, 7))
     assert pts == {"s100/q@0.025": pytest.approx(2.5), "s100/q@0.05": pytest.approx(5.0)}
     # a key names its abscissa in the label's unit, with the digits that keep the grid's labels apart
-    pts = curve_points("s100", "q", [0.02, 0.0201], [0.0, 0.03], [0.0, 3.0], unit="%", scale=100.0)
+    pts = curve_points("s100", "q", [0.02, 0.0201], [0.0, 0.03], [0.0, 3.0], label="{}%", scale=100.0)
     assert list(pts) == ["s100/q@2%", "s100/q@2.01%"]
 
 

@@ -39,8 +39,8 @@ def test_a_measured_curve_is_read_and_compared_as_log_n_at_each_csr(tmp_path):
     assert t.kind == "cyclic_resistance" and t.conditions["p0"] == 30e3
     grid = dem.curve_grids(t.kind, t.curve, None, t.conditions)
     f = dem.test_features("lab", t.kind, t.conditions, t.curve, grid)
-    assert f == {"lab/log10_N@0.12": pytest.approx(math.log10(40)), "lab/log10_N@0.18": pytest.approx(1.0),
-                 "lab/log10_N@0.25": pytest.approx(math.log10(3))}
+    assert f == {"lab/log10_N@CSR=0.12": pytest.approx(math.log10(40)), "lab/log10_N@CSR=0.18": pytest.approx(1.0),
+                 "lab/log10_N@CSR=0.25": pytest.approx(math.log10(3))}
     ld = dem.adapter_of(t.kind).loading({"max_cycles": 30, "max_strain": 0.1}, t.curve, grid)
     assert ld == {"max_cycles": 30, "csr": [0.12, 0.18, 0.25]}
 
@@ -98,5 +98,5 @@ def test_compare_scores_a_dem_curve_against_a_measured_one(tmp_path):
     summary = loop.compare(tmp_path / "MODEL.toml", meas, tmp_path / "out", workers=1, progress=False,
                            log=lambda *a: None)
     feats = {r["feature"] for r in summary["tests"]["csr"]["features"]}
-    assert feats == {"log10_N@0.15", "log10_N@0.3"}
+    assert feats == {"log10_N@CSR=0.15", "log10_N@CSR=0.3"}
     assert (tmp_path / "out" / "overlay_csr_CSR.png").stat().st_size > 0

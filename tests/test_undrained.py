@@ -298,8 +298,9 @@ def test_loop_job_and_features_of_an_extension_test(tmp_path):
     grid = dem.curve_grids("undrained_triaxial", c)
     assert np.all(grid["q"] > 0) and grid["q"][-1] == pytest.approx(0.01, rel=1e-6)
     f = dem.test_features("t", "undrained_triaxial", cond, c, grid)
-    assert {f"t/{k}" for k in dem.UNDRAINED_KEYS} <= set(f)
-    assert f["t/q@7"] == pytest.approx(c["q"][-1], rel=1e-6)
+    assert {f"t/{k}" for k in dem.adapter_of("undrained_triaxial").residual_keys} <= set(f)
+    # the last curve point sits at the end of the test, 1 % strain along the extension
+    assert f["t/q@1%"] == pytest.approx(c["q"][-1], rel=1e-6)
 
 
 @pytest.mark.slow

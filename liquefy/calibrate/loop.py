@@ -172,7 +172,7 @@ class Loop:
         return self.spec.loading.get(key) if key else None
 
     def _loading(self, test) -> dict:
-        return dem.adapter_of(test.kind).loading(dict(self.spec.loading), test.curve, self.grids[test.name])
+        return dem.adapter_of(test.kind).loading(dict(self.spec.loading), test.curve, self.grids.get(test.name))
 
     def _material(self) -> dict:
         return {k: v for k, v in dataclasses.asdict(self.measurements.material).items() if v is not None}

@@ -13,6 +13,12 @@ axial_strain,q_kPa,volumetric_strain
 0.5,80.0,0.1
 1.0,120.0,-0.2
 2.0,150.0,-1.0
+3.0,160.0,-1.8
+4.0,158.0,-2.4
+5.0,152.0,-2.9
+6.0,148.0,-3.2
+7.0,146.0,-3.4
+8.0,145.0,-3.5
 """
 
 GOOD = """
@@ -50,9 +56,9 @@ def test_reads_curve_in_si_relative_to_the_file(tmp_path, monkeypatch):
     assert m.title == "dense, drained" and m.material.gsd == "kfs" and m.material.scale == 10.0
     assert t.kind == "drained_triaxial" and t.role == "calibration"
     assert t.conditions["sigma3"] == 100e3 and t.conditions["e0"] == 0.7613
-    np.testing.assert_allclose(t.curve["q"], [0, 80e3, 120e3, 150e3])
-    np.testing.assert_allclose(t.curve["axial_strain"], [0, 0.005, 0.01, 0.02])
-    np.testing.assert_allclose(t.curve["volumetric_strain"], [0, 0.001, -0.002, -0.01])
+    np.testing.assert_allclose(t.curve["q"][:4], [0, 80e3, 120e3, 150e3])
+    np.testing.assert_allclose(t.curve["axial_strain"][:4], [0, 0.005, 0.01, 0.02])
+    np.testing.assert_allclose(t.curve["volumetric_strain"][:4], [0, 0.001, -0.002, -0.01])
     assert dict(t.noise) == {"q_peak": 5e3}
     with pytest.raises(TypeError):
         t.conditions["sigma3"] = 1.0   # frozen
@@ -111,7 +117,8 @@ def test_density_and_role_checks(tmp_path):
 
 
 def test_cyclic_test_columns_and_conditions(tmp_path):
-    csv = "cycle,p,q,shear_strain\n0,30,0,0\n0.25,29,10,0.001\n0.5,28,0,0.0\n"
+    csv = "cycle,p,q,shear_strain\n" + "".join(f"{c / 4:g},{30 - c},{10 * (c % 2)},{0.001 * (c % 2)}\n"
+                                                for c in range(10))
     text = """
     [material]
     diameters = [0.04, 0.05, 0.06, 0.075]
@@ -133,7 +140,7 @@ def test_cyclic_test_columns_and_conditions(tmp_path):
     t = m.tests[0]
     assert m.material.by == "number" and m.material.diameters[-1] == 0.075
     assert t.role == "validation" and t.conditions["q_amp"] == 10e3
-    np.testing.assert_allclose(t.curve["p"], [30e3, 29e3, 28e3])
+    np.testing.assert_allclose(t.curve["p"][:3], [30e3, 29e3, 28e3])
     _expect(tmp_path, text.replace(', shear_strain = "shear_strain"', ""), "cyc", "columns.shear_strain", csv=csv)
     _expect(tmp_path, text.replace("q_amp = 10e3", "q_amp = 10e3\ngamma_amp = 0.08"), "cyc", "q_amp", csv=csv)
 
@@ -143,7 +150,8 @@ def test_kfs_shorthand_uses_the_reader(tmp_path):
 
     def reader(name):
         seen.append(name)
-        return {"sigma3": 99.6e3, "e0": 0.76}, {"axial_strain": [0, 0.01], "q": [0, 1e5], "volumetric_strain": [0, 0]}
+        return {"sigma3": 99.6e3, "e0": 0.76}, {"axial_strain": np.linspace(0, 0.1, 10), "q": np.linspace(0, 1e5, 10),
+                                                "volumetric_strain": np.zeros(10)}
 
     text = '[material]\ngsd = "kfs"\n[[tests]]\nname = "TMD17"\nkfs = "TMD17"\n'
     t = read_measurements(write(tmp_path, text), kfs_reader=reader).tests[0]
@@ -248,7 +256,7 @@ def test_specs_are_read_only_and_picklable(tmp_path):
 def test_kfs_density_chooses_the_lab_state(tmp_path):
     def reader(name):
         return ({"sigma3": 100.2e3, "e0": 0.9753, "ID0": 0.209},
-                {"axial_strain": [0, 0.01], "q": [0, 1e5], "volumetric_strain": [0, 0]})
+                {"axial_strain": np.linspace(0, 0.1, 10), "q": np.linspace(0, 1e5, 10), "volumetric_strain": np.zeros(10)})
 
     text = '[material]\ngsd = "kfs"\n[[tests]]\nname = "TMD2"\nkfs = "TMD2"\n'
     by_e0 = read_measurements(write(tmp_path, text), kfs_reader=reader).tests[0].conditions

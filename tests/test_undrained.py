@@ -264,7 +264,8 @@ def test_kfs_undrained_shorthand_needs_a_density(tmp_path):
 
 
 def test_undrained_csv_test_direction_is_checked(tmp_path):
-    (tmp_path / "c.csv").write_text("eps,q,p\n0,0,100\n-0.5,-40,95\n-1,-60,110\n")
+    rows = "".join(f"{-0.5 * k:g},{-60 - 5 * k},{110 + 5 * k}\n" for k in range(3, 10))  # >= MIN_ROWS rows
+    (tmp_path / "c.csv").write_text("eps,q,p\n0,0,100\n-0.5,-40,95\n-1,-60,110\n" + rows)
     body = """
         [[tests]]
         name = "x"

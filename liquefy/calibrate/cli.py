@@ -4,7 +4,8 @@ compare   where does the model fail? (errors per test and feature, overlays, "wh
 diagnose  which effect is missing? (fit, then every candidate effect ranked)
 calibrate --add EFFECT | --auto: add it (or let the diagnosis choose), re-fit, watch the error fall
 Each writes DIR/summary.json, DIR/report.md and PNG figures, shows a progress bar over the DEM runs
-and prints a short table. User errors (a bad file, key or value) are one line on stderr, exit 2.
+and prints a short table. User errors (a bad file, key or value) are one line ``liquefy: error: ...``
+on stderr, exit 2, as everywhere in liquefy.
 """
 from __future__ import annotations
 
@@ -14,8 +15,23 @@ import sys
 from .executor import add_batch_arguments, positive_int
 
 
+#: what each command does, as --help says it (plain text: argparse shows it as written)
+DESCRIPTIONS = {
+    "compare": "Where does the model fail? Runs MODEL.toml on every test of MEASUREMENTS.toml and writes the "
+               "errors per test and feature, overlays and report.md to --out; prints the worst features and "
+               "the verdict.",
+    "diagnose": "Which effect is missing? Fits the free parameters, then ranks every candidate effect.",
+    "calibrate": "Add an effect (--add EFFECT) or let the diagnosis choose (--auto), re-fit, and watch the "
+                 "error fall (error_history.png, model.toml).",
+}
+
+
 def _parser(cmd: str) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=f"liquefy {cmd}", description=__doc__.splitlines()[0])
+    from liquefy.cli import _Parser   # a usage error is one line "liquefy: error: ...", status 2
+
+    ap = _Parser(prog=f"liquefy {cmd}", description=DESCRIPTIONS[cmd],
+                 epilog="A mistake in either file (a bad key, value or unit, a curve implausible for its units) "
+                        "is one line liquefy: error: ... and exit status 2, before any DEM run.")
     ap.add_argument("model", help="MODEL.toml: [model], [free], [sample], [engine], [loading], [diagnose]")
     ap.add_argument("measurements", help="MEASUREMENTS.toml: [material] and [[tests]]")
     add_batch_arguments(ap, "summary.json, report.md, PNGs")
@@ -29,10 +45,16 @@ def _parser(cmd: str) -> argparse.ArgumentParser:
 
 
 def main(cmd: str, argv) -> int:
+    from liquefy.cli import UsageError
+
     from . import loop
     from .measurements import MeasurementError
 
-    args = _parser(cmd).parse_args(argv)
+    try:
+        args = _parser(cmd).parse_args(argv)
+    except UsageError as exc:
+        print(f"liquefy: error: {exc}", file=sys.stderr)
+        return 2
     kw = {"workers": args.workers, "scheduler": args.scheduler, "cache": args.cache,
           "progress": not args.no_progress}
     try:
@@ -44,6 +66,6 @@ def main(cmd: str, argv) -> int:
             loop.calibrate(args.model, args.measurements, args.out, add=args.add, auto=args.auto,
                            max_versions=args.max_effects, **kw)
     except (MeasurementError, ValueError, FileNotFoundError) as exc:
-        print(f"liquefy {cmd}: {exc}", file=sys.stderr)
+        print(f"liquefy: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     return 0

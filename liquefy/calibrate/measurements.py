@@ -1,8 +1,12 @@
 """Read and check the two files a user writes: MEASUREMENTS.toml (the lab tests) and MODEL.toml.
 
 The keys are exactly those of issue 9; an unknown key, a missing column, a curve with NaN, an
-unknown test kind, e0 outside (0, 5) or a bound with low > high raises `MeasurementError`
-naming the file, the test and the key (a typo must not fall back to a default silently).
+unknown test kind, e0 outside (0, 5), a bound with low > high or a [free] parameter the model does
+not have raises `MeasurementError` naming the file, the test and the key, with the closest key for
+a typo (a typo must not fall back to a default silently). A curve or a bare condition implausible
+for its declared units (a strain column in % read as a fraction, a q in kPa read as Pa,
+``sigma3 = 50``, rows out of order, too few rows) is refused too, saying what was probably meant
+(:mod:`liquefy.calibrate.plausible`), unless the test sets ``allow_implausible = true``.
 
 Units on return are SI: strains are fractions [-] (a column whose ``units`` entry is "%" is
 divided by 100), stresses are Pa (a column whose ``units`` entry is "kPa" is multiplied by 1e3),
@@ -24,6 +28,10 @@ from pathlib import Path
 from typing import Callable, Iterable, Mapping
 
 import numpy as np
+
+from liquefy.errors import did_you_mean
+
+from . import plausible
 
 __all__ = [
     "MeasurementError", "ReadOnlyDict", "DEFAULT_KINDS", "KINDS_HOOK", "REQUIRED_COLUMNS", "allowed_kinds",
@@ -77,7 +85,8 @@ REQUIRED_COLUMNS = {
 }
 _STRESS_COLUMNS = {"p", "q", "sigma1", "sigma3", "u", "pore_pressure"}
 _TEST_KEYS = {"name", "kind", "role", "curve", "columns", "units", "noise", "kfs", "kfs_density",
-              "e0", "ID0", "compaction_friction_deg", "sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction"}
+              "e0", "ID0", "compaction_friction_deg", "sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction",
+              "allow_implausible"}
 #: Keys of a test that become its ``conditions`` (SI: Pa, fractions, degrees).
 CONDITION_KEYS = ("sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction", "e0", "ID0", "compaction_friction_deg")
 _DENSITY_KEYS = ("e0", "ID0", "compaction_friction_deg")
@@ -125,6 +134,8 @@ class TestSpec:
     role : "calibration" (fitted) or "validation" (never fitted; reported as prediction error).
     noise : feature or curve-column name -> the measurement's own standard deviation, SI.
     source : where the curve came from (CSV path or "kfs:TMD17").
+    units : curve column -> the unit of the user's file ("%", "-", "kPa", "Pa"; a KFS test: its
+        file's), for showing values as the user wrote them; the curve itself is SI.
     """
 
     __test__ = False  # not a pytest class despite the name
@@ -135,6 +146,7 @@ class TestSpec:
     role: str = "calibration"
     noise: Mapping[str, float] = field(default_factory=dict)
     source: str = ""
+    units: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -217,7 +229,8 @@ def _load_toml(path: Path) -> dict:
 def _unknown(path, test, d: Mapping, allowed: set, what: str):
     bad = sorted(set(d) - allowed)
     if bad:
-        _fail(path, test, bad[0], f"unknown {what} key (allowed: {', '.join(sorted(allowed))})")
+        _fail(path, test, bad[0], f"unknown {what} key;{did_you_mean(bad[0], allowed)} allowed: "
+                                  f"{', '.join(sorted(allowed))}")
 
 
 def _number(path, test, key, v, low=-math.inf, high=math.inf, open_=True) -> float:
@@ -274,18 +287,31 @@ def read_curve(csv_path: Path, columns: Mapping[str, str], units: Mapping[str, s
     return out
 
 
+def unit_table(canon: str) -> dict:
+    """The units a curve column may be declared in: {unit: factor to SI}, None the default (SI)."""
+    if canon.endswith("strain") or canon in ("gamma", "eps"):
+        return {None: 1.0, "-": 1.0, "fraction": 1.0, "%": 1e-2}
+    if canon in _STRESS_COLUMNS:
+        return {None: 1.0, "Pa": 1.0, "kPa": 1e3}
+    return {None: 1.0, "-": 1.0}
+
+
 def _unit_factor(file, test, canon, unit) -> float:
-    is_strain = canon.endswith("strain") or canon in ("gamma", "eps")
-    if is_strain:
-        table = {None: 1.0, "-": 1.0, "fraction": 1.0, "%": 1e-2}
-    elif canon in _STRESS_COLUMNS:
-        table = {None: 1.0, "Pa": 1.0, "kPa": 1e3}
-    else:
-        table = {None: 1.0, "-": 1.0}
+    table = unit_table(canon)
     if unit not in table:
         _fail(file, test, f"units.{canon}", f"unit {unit!r} not allowed for {canon!r} "
                                            f"(allowed: {', '.join(u for u in table if u)})")
     return table[unit]
+
+
+#: the units of the KFS files' columns (strains in %, stresses in kPa; src3d.kfs reads them to SI)
+KFS_UNITS = {"axial_strain": "%", "volumetric_strain": "%", "q": "kPa", "p": "kPa", "pore_pressure": "kPa"}
+
+
+def file_units(curve: Mapping, declared: Mapping[str, str]) -> dict[str, str]:
+    """column -> the unit the file is in: the declared one, else the SI default's name."""
+    return {c: declared.get(c) or next((u for u, f in unit_table(c).items() if u and f == 1.0), "")
+            for c in curve}
 
 
 def _kfs_kind(name) -> str:
@@ -362,7 +388,8 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     _unknown(path, name, d, _TEST_KEYS, "test")
     kind = d.get("kind", _kfs_kind(d["kfs"]) if "kfs" in d else None)
     if kind not in kinds:
-        _fail(path, name, "kind", f"unknown kind {kind!r} (known: {', '.join(sorted(kinds))})")
+        _fail(path, name, "kind", f"unknown kind {kind!r};{did_you_mean(str(kind), kinds)} known: "
+                                  f"{', '.join(sorted(kinds))}")
     role = d.get("role", "calibration")
     if role not in ("calibration", "validation"):
         _fail(path, name, "role", f"= {role!r}: must be 'calibration' or 'validation'")
@@ -426,6 +453,21 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     for c, v in curve.items():
         if not np.all(np.isfinite(v)):
             _fail(path, name, f"columns.{c}", "curve has NaN or infinite values")
+    allow = d.get("allow_implausible", False)
+    if not isinstance(allow, bool):
+        _fail(path, name, "allow_implausible", f"= {allow!r} must be true or false")
+    if not allow:
+        if "kfs" in d:
+            def describe(c):
+                return f"column {c!r} of KFS test {d['kfs']!r}"
+        else:
+            def describe(c):
+                return f"column {c!r} ({cols[c]!r} of {csv_path.name})"
+        msg = plausible.curve_message(curve, {} if "kfs" in d else units,
+                                      {c: unit_table(c) for c in curve}, describe)
+        if msg:
+            _fail(path, name, None, msg)
+    shown = KFS_UNITS if "kfs" in d else units
 
     for k in ("sigma3", "p0", "q_amp"):
         if k in d:
@@ -473,11 +515,17 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
                                                "(compression positive)")
         cond["direction"] = cond.get("direction", measured)
 
+    for k in ("sigma3", "p0", "q_amp", "gamma_amp"):
+        # after the ranges and the required keys: a value out of range is wrong in any unit
+        msg = plausible.condition_message(k, d[k]) if k in d and not allow else None
+        if msg:
+            _fail(path, name, None, msg)
     noise = d.get("noise", {})
     if not isinstance(noise, dict):
         _fail(path, name, "noise", "must be a table of feature = standard deviation (SI)")
     noise = {k: _number(path, name, f"noise.{k}", v, 0.0) for k, v in noise.items()}
-    return TestSpec(name, kind, _frozen(cond), _frozen(curve), role, _frozen(noise), source)
+    return TestSpec(name, kind, _frozen(cond), _frozen(curve), role, _frozen(noise), source,
+                    _frozen(file_units(curve, shown)))
 
 
 def read_measurements(path, *, kinds: Iterable[str] | None = None,
@@ -543,6 +591,12 @@ def read_model(path, *, check_model: bool = True) -> ModelSpec:
         except (ValueError, TypeError, KeyError) as exc:
             _fail(path, None, "model", str(exc))
     free = tuple(_free(path, k, v) for k, v in d.get("free", {}).items())
+    if check_model:
+        params = sorted(ContactModel.from_dict(model).params)
+        for p in free:
+            if p.name not in params:
+                _fail(path, None, f"free.{p.name}", f"is not a parameter of the model;{did_you_mean(p.name, params)} "
+                                                    f"its parameters are {params}")
     sections = {}
     for sec, allowed in (("sample", _SAMPLE_KEYS), ("engine", _ENGINE_KEYS), ("loading", _LOADING_KEYS),
                          ("diagnose", _DIAGNOSE_KEYS)):

@@ -1,0 +1,153 @@
+"""Is a measured test plausible for its declared units? The checks MEASUREMENTS.toml gets, as
+``liquefy run`` checks a config's bare numbers (:mod:`liquefy.units`).
+
+A lab file in the wrong unit is read without complaint by a unit table alone: a strain column in %
+with no ``units`` entry reads 22.5 as 2250 %, a q column in kPa reads 372 as 372 Pa, and the loop
+then reports a confident, wrong error. Each check below refuses such a test with one line naming
+the file, the test, the column and (where one reading would be plausible) what was probably meant:
+
+* a strain column (``*_strain``) whose largest magnitude exceeds 1 (100 %) as read: no strain of a
+  soil test does (``did you mean units = { axial_strain = "%" }?``);
+* a stress column (p, q, sigma1, sigma3) whose largest magnitude is outside
+  :data:`liquefy.units.SOIL_STRESS` (1 kPa to 100 MPa, the range ``liquefy run`` takes a bare
+  stress in) as read (``did you mean units = { q = "kPa" }?``). Only the largest magnitude is
+  checked: a curve starts near zero. The excess pore pressure is not checked, its magnitude can
+  stay near zero in a test that neither contracts nor dilates;
+* a bare condition (sigma3, p0, q_amp: :data:`~liquefy.units.SOIL_STRESS`; gamma_amp:
+  :data:`~liquefy.units.CYCLIC_STRAIN`), by :func:`liquefy.units.implausible`, the rule of
+  ``liquefy run``: ``sigma3 = 50`` is 50 Pa;
+* the loading abscissa (``axial_strain`` along its loading direction, ``cycle``) falling back by
+  more than :data:`JITTER_STEPS` sampling steps below the largest value before it: the rows are out
+  of order (two swapped rows, a pasted block). A lab transducer jitters by about one sampling step
+  (a reading one step back, as four KFS files have), which is kept;
+* fewer data rows than :data:`MIN_ROWS`: the loop compares a curve at
+  ``liquefy.calibrate.dem.CURVE_POINTS`` points after its start, and with fewer rows those points
+  are straight lines between rows, counted as if they were measured.
+
+``allow_implausible = true`` in a test reads it as written (the ``[test] allow_implausible`` of
+``liquefy run``). A check only refuses; it never changes a value.
+"""
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from liquefy.units import CYCLIC_STRAIN, SOIL_STRESS, Plausible, implausible
+
+__all__ = ["OVERRIDE", "JITTER_STEPS", "MIN_ROWS", "STRAIN", "STRESS_COLUMNS", "condition_message",
+           "curve_message"]
+
+#: how a test is read anyway (named in every message)
+OVERRIDE = "allow_implausible = true in this test"
+#: a fall of the loading abscissa below its running maximum by more than this many sampling steps
+#: (the median step between rows) is rows out of order, not a transducer's jitter
+JITTER_STEPS = 2.0
+#: the largest magnitude of a strain column as a fraction [-]
+STRAIN = Plausible(None, 1.0, "a strain as a fraction (at most 1 = 100 %)", ("%",))
+#: stress columns checked against SOIL_STRESS (largest magnitude) [Pa]
+STRESS_COLUMNS = ("p", "q", "sigma1", "sigma3")
+#: bare conditions and the range each must lie in ([Pa] or a fraction)
+CONDITIONS = {"sigma3": ("Pa", SOIL_STRESS), "p0": ("Pa", SOIL_STRESS), "q_amp": ("Pa", SOIL_STRESS),
+              "gamma_amp": ("-", CYCLIC_STRAIN)}
+
+
+def _min_rows() -> int:
+    from .dem import CURVE_POINTS
+    return CURVE_POINTS + 1
+
+
+#: fewest data rows of a curve: the start and one per curve point the loop compares
+MIN_ROWS = _min_rows()
+
+
+def condition_message(key: str, value) -> str | None:
+    """The message for a bare condition (a number, not a string with its unit) implausible for its
+    quantity, or None (a string with a unit is taken as meant, as ``liquefy run`` does)."""
+    if key not in CONDITIONS:
+        return None
+    unit, rng = CONDITIONS[key]
+    return implausible(key, value, unit, rng, OVERRIDE)
+
+
+def _is_strain(column: str) -> bool:
+    return column.endswith("strain")
+
+
+def _largest(a: np.ndarray) -> float:
+    return float(np.max(np.abs(a))) if a.size else 0.0
+
+
+def _meant(column: str, raw: float, declared, factors: Mapping) -> str:
+    """A "did you mean" for the unit in which the column's largest magnitude ``raw`` (as written
+    in the file) would be plausible, or "". factors: {unit: factor to SI}, None the default."""
+    rng = STRAIN if _is_strain(column) else SOIL_STRESS
+    for unit, f in factors.items():
+        if unit is None or f == factors[declared]:
+            continue   # the default has a name of its own ("-", "Pa"); the declared reading is wrong
+        if rng.contains(raw * f):
+            return f' did you mean units = {{ {column} = "{unit}" }}?'
+    return ""
+
+
+def curve_message(curve: Mapping[str, np.ndarray], units: Mapping[str, str | None],
+                  unit_tables: Mapping[str, Mapping], describe) -> str | None:
+    """The message for the first implausible column of a measured curve, or None.
+
+    curve : column -> (N,) array in SI as read; units : column -> the unit declared for it (None:
+    the SI default); unit_tables : column -> {unit: factor to SI} (None is the default unit);
+    describe(column) -> how the message names the column (e.g. "column 'q' ('q_kPa' of a.csv)").
+    """
+    n = min((np.asarray(v).size for v in curve.values()), default=0)
+    if n < MIN_ROWS:
+        return (f"the curve has {n} data rows, fewer than the {MIN_ROWS} the loop needs (its start and the "
+                f"{MIN_ROWS - 1} curve points it compares): the points between rows would be straight lines "
+                f"counted as measurements; give the full curve, or set {OVERRIDE} to read it anyway")
+    for col, a in curve.items():
+        a = np.asarray(a, dtype=float)
+        if not (_is_strain(col) or col in STRESS_COLUMNS) or col not in unit_tables:
+            continue
+        rng = STRAIN if _is_strain(col) else SOIL_STRESS
+        top = _largest(a)
+        if rng.contains(top):
+            continue
+        declared = units.get(col)
+        raw = top / unit_tables[col][declared]
+        as_read = f"{100 * top:.4g} %" if _is_strain(col) else f"{top:.4g} Pa"
+        written = f'{raw:.4g} "{declared}"' if declared else f"{raw:.4g} with no unit"
+        meant = _meant(col, raw, declared, unit_tables[col])
+        return (f"{describe(col)} reaches {written}, read as {as_read}: implausible for {rng.what}:"
+                + (meant or " check the file's unit;") + f" (or set {OVERRIDE} to read it anyway)")
+    for col, sign in (("axial_strain", None), ("cycle", 1.0)):
+        if col not in curve:
+            continue
+        msg = _out_of_order(np.asarray(curve[col], dtype=float), sign, describe(col), _is_strain(col))
+        if msg:
+            return msg
+    return None
+
+
+def _out_of_order(x: np.ndarray, sign: float | None, name: str, percent: bool) -> str | None:
+    """A fall of ``x`` (along ``sign``; None: the sign of its largest magnitude) below its running
+    maximum by more than JITTER_STEPS sampling steps (median nonzero step), or None."""
+    if sign is None:
+        from ..features import loading_sign
+        sign = loading_sign(x)
+    s = sign * x
+    steps = np.abs(np.diff(s))
+    steps = steps[steps > 0]
+    if steps.size == 0:
+        return None
+    step = float(np.median(steps))
+    run = np.maximum.accumulate(s)
+    fall = run - s
+    k = int(np.argmax(fall))
+    if fall[k] <= JITTER_STEPS * step:
+        return None
+    f = 100.0 if percent else 1.0
+    u = " %" if percent else ""
+    j = int(np.argmax(s[:k + 1]))
+    return (f"{name} falls back from {f * sign * run[k]:.4g}{u} (data row {j + 1}) to {f * x[k]:.4g}{u} (data row "
+            f"{k + 1}), {fall[k] / step:.0f} sampling steps ({f * step:.3g}{u} each) against the loading: rows out "
+            f"of order (swapped or pasted)? sort them in the order they were measured, or set {OVERRIDE} to read "
+            "it anyway")

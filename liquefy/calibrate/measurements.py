@@ -377,6 +377,18 @@ def _material(path, d) -> Material:
     return Material(density, None, None, tuple(dia), tuple(pas), d["by"])
 
 
+def _implausible(path, name, d, cond, curve, units, describe) -> None:
+    """Refuse a bare condition, then a curve, implausible for its units (:mod:`.plausible`); after
+    the ranges and the required keys, as a value out of range is wrong in any unit."""
+    for k in ("sigma3", "p0", "q_amp", "gamma_amp"):
+        msg = plausible.condition_message(k, d[k]) if k in d else None
+        if msg:
+            _fail(path, name, None, msg)
+    msg = plausible.curve_message(curve, units, {c: unit_table(c) for c in curve}, describe, cond)
+    if msg:
+        _fail(path, name, None, msg)
+
+
 def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     if not isinstance(d, dict):
         _fail(path, f"#{i + 1}", None, "each [[tests]] entry must be a table")
@@ -456,17 +468,6 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     allow = d.get("allow_implausible", False)
     if not isinstance(allow, bool):
         _fail(path, name, "allow_implausible", f"= {allow!r} must be true or false")
-    if not allow:
-        if "kfs" in d:
-            def describe(c):
-                return f"column {c!r} of KFS test {d['kfs']!r}"
-        else:
-            def describe(c):
-                return f"column {c!r} ({cols[c]!r} of {csv_path.name})"
-        msg = plausible.curve_message(curve, {} if "kfs" in d else units,
-                                      {c: unit_table(c) for c in curve}, describe)
-        if msg:
-            _fail(path, name, None, msg)
     shown = KFS_UNITS if "kfs" in d else units
 
     for k in ("sigma3", "p0", "q_amp"):
@@ -515,11 +516,11 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
                                                "(compression positive)")
         cond["direction"] = cond.get("direction", measured)
 
-    for k in ("sigma3", "p0", "q_amp", "gamma_amp"):
-        # after the ranges and the required keys: a value out of range is wrong in any unit
-        msg = plausible.condition_message(k, d[k]) if k in d and not allow else None
-        if msg:
-            _fail(path, name, None, msg)
+    if not allow:
+        _implausible(path, name, d, cond, curve, {} if "kfs" in d else units,
+                     (lambda c: f"column {c!r} of KFS test {d['kfs']!r}") if "kfs" in d else
+                     (lambda c: f"column {c!r} ({cols[c]!r} of {csv_path.name})"))
+
     noise = d.get("noise", {})
     if not isinstance(noise, dict):
         _fail(path, name, "noise", "must be a table of feature = standard deviation (SI)")

@@ -10,9 +10,13 @@ the file, the test, the column and (where one reading would be plausible) what w
   soil test does (``did you mean units = { axial_strain = "%" }?``);
 * a stress column (p, q, sigma1, sigma3) whose largest magnitude is outside
   :data:`liquefy.units.SOIL_STRESS` (1 kPa to 100 MPa, the range ``liquefy run`` takes a bare
-  stress in) as read (``did you mean units = { q = "kPa" }?``). Only the largest magnitude is
-  checked: a curve starts near zero. The excess pore pressure is not checked, its magnitude can
-  stay near zero in a test that neither contracts nor dilates;
+  stress in) as read, or outside :data:`STRESS_RATIO` times the test's own stress (sigma3, else
+  p0): a dense test at 400 kPa peaks at q ~ 1500 kPa, which read as Pa (1.5 kPa) is a plausible
+  stress alone but not beside sigma3 = 400 kPa (``did you mean units = { q = "kPa" }?``). The
+  band is two decades either side of 1, wide enough for any soil's strength (q / sigma3 =
+  tan^2(45 + phi/2) - 1 is 13 at phi = 60 deg) and narrow enough to catch a factor of 1000. Only
+  the largest magnitude is checked: a curve starts near zero. The excess pore pressure is not
+  checked, its magnitude can stay near zero in a test that neither contracts nor dilates;
 * a bare condition (sigma3, p0, q_amp: :data:`~liquefy.units.SOIL_STRESS`; gamma_amp:
   :data:`~liquefy.units.CYCLIC_STRAIN`), by :func:`liquefy.units.implausible`, the rule of
   ``liquefy run``: ``sigma3 = 50`` is 50 Pa;
@@ -45,7 +49,9 @@ OVERRIDE = "allow_implausible = true in this test"
 JITTER_STEPS = 2.0
 #: the largest magnitude of a strain column as a fraction [-]
 STRAIN = Plausible(None, 1.0, "a strain as a fraction (at most 1 = 100 %)", ("%",))
-#: stress columns checked against SOIL_STRESS (largest magnitude) [Pa]
+#: the largest magnitude of a stress column over the test's own stress (sigma3, else p0) [-]
+STRESS_RATIO = (1e-2, 1e2)
+#: stress columns checked against SOIL_STRESS and STRESS_RATIO (largest magnitude) [Pa]
 STRESS_COLUMNS = ("p", "q", "sigma1", "sigma3")
 #: bare conditions and the range each must lie in ([Pa] or a fraction)
 CONDITIONS = {"sigma3": ("Pa", SOIL_STRESS), "p0": ("Pa", SOIL_STRESS), "q_amp": ("Pa", SOIL_STRESS),
@@ -78,45 +84,60 @@ def _largest(a: np.ndarray) -> float:
     return float(np.max(np.abs(a))) if a.size else 0.0
 
 
-def _meant(column: str, raw: float, declared, factors: Mapping) -> str:
+def _stress_ok(top: float, reference: float | None) -> bool:
+    if not SOIL_STRESS.contains(top):
+        return False
+    return reference is None or STRESS_RATIO[0] <= top / reference <= STRESS_RATIO[1]
+
+
+def _ok(column: str, top: float, reference: float | None) -> bool:
+    return STRAIN.contains(top) if _is_strain(column) else _stress_ok(top, reference)
+
+
+def _meant(column: str, raw: float, declared, factors: Mapping, reference: float | None) -> str:
     """A "did you mean" for the unit in which the column's largest magnitude ``raw`` (as written
     in the file) would be plausible, or "". factors: {unit: factor to SI}, None the default."""
-    rng = STRAIN if _is_strain(column) else SOIL_STRESS
     for unit, f in factors.items():
         if unit is None or f == factors[declared]:
             continue   # the default has a name of its own ("-", "Pa"); the declared reading is wrong
-        if rng.contains(raw * f):
+        if _ok(column, raw * f, reference):
             return f' did you mean units = {{ {column} = "{unit}" }}?'
     return ""
 
 
 def curve_message(curve: Mapping[str, np.ndarray], units: Mapping[str, str | None],
-                  unit_tables: Mapping[str, Mapping], describe) -> str | None:
+                  unit_tables: Mapping[str, Mapping], describe, conditions: Mapping | None = None) -> str | None:
     """The message for the first implausible column of a measured curve, or None.
 
     curve : column -> (N,) array in SI as read; units : column -> the unit declared for it (None:
     the SI default); unit_tables : column -> {unit: factor to SI} (None is the default unit);
-    describe(column) -> how the message names the column (e.g. "column 'q' ('q_kPa' of a.csv)").
+    describe(column) -> how the message names the column (e.g. "column 'q' ('q_kPa' of a.csv)");
+    conditions : the test's conditions in SI (its sigma3 or p0 is the stress columns' reference).
     """
     n = min((np.asarray(v).size for v in curve.values()), default=0)
     if n < MIN_ROWS:
         return (f"the curve has {n} data rows, fewer than the {MIN_ROWS} the loop needs (its start and the "
                 f"{MIN_ROWS - 1} curve points it compares): the points between rows would be straight lines "
                 f"counted as measurements; give the full curve, or set {OVERRIDE} to read it anyway")
+    conditions = conditions or {}
+    ref_key = next((k for k in ("sigma3", "p0") if isinstance(conditions.get(k), (int, float))), None)
+    reference = float(conditions[ref_key]) if ref_key else None
     for col, a in curve.items():
-        a = np.asarray(a, dtype=float)
         if not (_is_strain(col) or col in STRESS_COLUMNS) or col not in unit_tables:
             continue
-        rng = STRAIN if _is_strain(col) else SOIL_STRESS
-        top = _largest(a)
-        if rng.contains(top):
+        top = _largest(np.asarray(a, dtype=float))
+        if _ok(col, top, reference):
             continue
         declared = units.get(col)
         raw = top / unit_tables[col][declared]
         as_read = f"{100 * top:.4g} %" if _is_strain(col) else f"{top:.4g} Pa"
         written = f'{raw:.4g} "{declared}"' if declared else f"{raw:.4g} with no unit"
-        meant = _meant(col, raw, declared, unit_tables[col])
-        return (f"{describe(col)} reaches {written}, read as {as_read}: implausible for {rng.what}:"
+        what = STRAIN.what if _is_strain(col) else (
+            "the peak of a stress in Pa (a soil test: 1 kPa to 100 MPa"
+            + (f", and {STRESS_RATIO[0]:g} to {STRESS_RATIO[1]:g} times its {ref_key} = {reference / 1e3:g} kPa)"
+               if reference else ")"))
+        meant = _meant(col, raw, declared, unit_tables[col], reference)
+        return (f"{describe(col)} reaches {written}, read as {as_read}: implausible for {what}:"
                 + (meant or " check the file's unit;") + f" (or set {OVERRIDE} to read it anyway)")
     for col, sign in (("axial_strain", None), ("cycle", 1.0)):
         if col not in curve:

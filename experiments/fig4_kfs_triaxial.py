@@ -225,6 +225,11 @@ def main(argv=None):
     if args.inertial_number is not None:
         f["inertial_number"] = args.inertial_number
     tests = [kfs._norm_name(t, "TMD") for t in (args.tests or f["tests"])]
+    try:
+        kfs.require(tests, "drained")    # the data are outside liquefy (docs/data.md): before any work
+    except FileNotFoundError as exc:
+        print(f"liquefy: error: {exc}", file=sys.stderr)
+        return 2
     bad = [t for t in tests if t not in kfs.TUNING]
     if bad:
         print(f"warning: {bad} are prediction-checking tests (not in kfs.TUNING)", file=sys.stderr)

@@ -254,6 +254,11 @@ def main(argv=None):
     def seeds_of(test):
         return fewer.get(test) or seeds
     tests = [t.upper() for t in (args.tests or u["tests"])]
+    try:
+        kfs.require(tests, "undrained")    # the data are outside liquefy (docs/data.md): before any work
+    except FileNotFoundError as exc:
+        print(f"liquefy: error: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else HERE / "out" / f"undrained_kfs_n{n}"
     out.mkdir(parents=True, exist_ok=True)
     classes = density_classes(u)

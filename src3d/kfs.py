@@ -8,7 +8,9 @@ doi:10.1007/s11440-015-0402-z. The `.dat` files are read directly from the data 
 "Sand Triaxial Test Database" (H. Wang, NGI, doi:10.4121/086847a6-ba39-4d66-973b-6b93028c7ad8).
 
 Where the data are: `data_dir` takes an explicit path, else the environment variable
-``LIQUEFY_KFS_DATA``, else ``<repo>/../shared/data/kfs`` (``Path(__file__).parents[2]``).
+``LIQUEFY_KFS_DATA``, else ``<repo>/../shared/data/kfs`` (``Path(__file__).parents[2]``). They are not
+part of liquefy (docs/data.md: where they come from); every command that needs them checks with
+:func:`require` before any work.
 
 Units on return: SI. Strains are fractions [-] (files: %), stresses [Pa] (files: kPa), void
 ratio [-]. Sign convention of the files and of the project: compression positive, epsv > 0 is
@@ -41,8 +43,8 @@ from liquefy.prepare import relative_density as _relative_density
 
 __all__ = [
     "E_MAX", "E_MIN", "GS", "PHI_CS_DEG", "D50", "CU",
-    "DRAINED_TESTS", "TUNING", "CHECKING", "FIG4", "ENV_VAR",
-    "data_dir", "relative_density", "void_ratio",
+    "DRAINED_TESTS", "TUNING", "CHECKING", "FIG4", "ENV_VAR", "WHERE_FROM",
+    "data_dir", "require", "relative_density", "void_ratio",
     "DrainedTest", "UndrainedTest", "OedometerTest", "ProgrammeEntry",
     "read_drained", "read_undrained", "read_oedometer", "available",
     "test_programme", "index_properties",
@@ -89,13 +91,34 @@ def data_dir(path=None) -> Path:
     if env:
         p = Path(env).expanduser()
         if not p.is_dir():
-            raise FileNotFoundError(f"{ENV_VAR}={env!r} does not exist or is not a folder")
+            raise FileNotFoundError(f"KFS data folder not found: {ENV_VAR}={env!r} does not exist or is not a folder; "
+                                    f"{WHERE_FROM}")
         return p
     p = Path(__file__).resolve().parents[2] / "shared" / "data" / "kfs"
     if not p.is_dir():
         raise FileNotFoundError(
-            f"KFS data folder not found: no path given, {ENV_VAR} unset, and the default {p} does not exist")
+            f"KFS data folder not found: {ENV_VAR} is unset and the default {p} does not exist; {WHERE_FROM}")
     return p
+
+
+#: what an error about missing data tells the user (the data are not part of an install)
+WHERE_FROM = ("the KFS measurements (Wichtmann & Triantafyllidis 2016) are not part of liquefy: docs/data.md says "
+              f"where to get them; then set {ENV_VAR}=/path/to/kfs")
+
+
+def require(names=(), kind: str = "drained", path=None) -> Path:
+    """The data folder (:func:`data_dir`) with each test of ``names`` present, checked before any
+    work (a command that needs the data says so at once, not after preparing a sample). kind:
+    'drained', 'undrained' or 'oedometer'. Raises FileNotFoundError in one line: what was tried,
+    the tests that are there, where the data come from."""
+    root = data_dir(path)
+    have = set(available(kind, root))
+    prefix = {"drained": "TMD", "undrained": "TMU", "oedometer": "OE"}[kind]
+    missing = [n for n in (_norm_name(x, prefix) for x in names) if n not in have]
+    if missing:
+        raise FileNotFoundError(f"no KFS {kind} test {', '.join(missing)} in {root} (there: "
+                                f"{', '.join(sorted(have, key=_sort_key)) or 'none'})")
+    return root
 
 
 # --- small soil-mechanics helpers ----------------------------------------------------------------

@@ -174,6 +174,15 @@ class CompareSection(Options):
     section: ClassVar[str] = "compare"
     lab: str | None = option(None, type=str, doc="KFS drained test name, e.g. TMD17")
 
+    def __post_init__(self):
+        super().__post_init__()
+        if self.lab is not None:   # the data are outside liquefy: checked with the config, before any work
+            from . import kfs
+            try:
+                kfs.require([self.lab], "drained")
+            except FileNotFoundError as exc:
+                raise ValueError(f"[compare] lab = {self.lab!r}: {exc}") from None
+
 
 def history_column(name: str) -> property:
     """A read-only attribute of a result that is the column ``name`` of its ``history`` ((K,) array)."""

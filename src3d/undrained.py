@@ -104,6 +104,15 @@ class CompareSection(Options):
     section: ClassVar[str] = "compare"
     lab: str | None = option(None, type=str, doc="KFS undrained test name, e.g. TMU6")
 
+    def __post_init__(self):
+        super().__post_init__()
+        if self.lab is not None:   # the data are outside liquefy: checked with the config, before any work
+            from . import kfs
+            try:
+                kfs.require([self.lab], "undrained")
+            except FileNotFoundError as exc:
+                raise ValueError(f"[compare] lab = {self.lab!r}: {exc}") from None
+
 
 @dataclass
 class UndrainedResult:

@@ -353,13 +353,20 @@ class Loop:
 
 
 # --- plots ---------------------------------------------------------------------------------------
-_AXES = {"drained_triaxial": [("axial_strain", "q", "axial strain [-]", "q [kPa]", 1e-3),
-                              ("axial_strain", "volumetric_strain", "axial strain [-]",
-                               "volumetric strain [-] (contraction +)", 1.0)],
-         "cyclic_biaxial": [("cycle", "p", "cycle", "p [kPa]", 1e-3)]}
-_AXES["drained_biaxial"] = _AXES["drained_triaxial"]
-_AXES["undrained_triaxial"] = [("axial_strain", "q", "axial strain [-]", "q [kPa]", 1e-3),
-                               ("axial_strain", "p", "axial strain [-]", "p' [kPa]", 1e-3)]
+#: kind -> overlays: (x column, y column, x label, y label, y factor, x factor) from SI to the labels'
+#: units: strains in % and stresses in kPa, as the run figures (src3d.triaxial, liquefy.plots)
+_EPS_A = "axial strain eps_a [%]"
+_AXES = {"drained_triaxial": [("axial_strain", "q", _EPS_A, "deviator stress q = s1 - s3 [kPa]", 1e-3, 100.0),
+                              ("axial_strain", "volumetric_strain", _EPS_A,
+                               "volumetric strain eps_v [%] (contraction > 0)", 100.0, 100.0)],
+         "drained_biaxial": [("axial_strain", "q", _EPS_A, "deviator stress q = s1 - s2 [kPa]", 1e-3, 100.0),
+                             ("axial_strain", "volumetric_strain", _EPS_A,
+                              "volumetric (areal) strain eps_v [%] (contraction > 0)", 100.0, 100.0)],
+         "cyclic_biaxial": [("cycle", "p", "cycle", "mean stress p [kPa]", 1e-3, 1.0)],
+         "undrained_triaxial": [("axial_strain", "q", "axial strain eps_a [%] (< 0 extension)",
+                                 "deviator stress q = s1 - s3 [kPa]", 1e-3, 100.0),
+                                ("axial_strain", "p", "axial strain eps_a [%] (< 0 extension)",
+                                 "mean effective stress p' [kPa]", 1e-3, 100.0)]}
 
 
 def _overlays(loop: Loop, label: str, prefix: str) -> list[str]:
@@ -369,10 +376,11 @@ def _overlays(loop: Loop, label: str, prefix: str) -> list[str]:
         seeds = loop.curves.get(label, {}).get(t.name, [])
         if not seeds:
             continue
-        for x, y, xl, yl, f in _AXES.get(t.kind, []):
+        for x, y, xl, yl, f, fx in _AXES.get(t.kind, []):
             name = f"{prefix}{t.name}_{y}.png"
-            plot_overlay(loop.out / name, (np.asarray(t.curve[x]), f * np.asarray(t.curve[y])),
-                         [(np.asarray(c[x]), f * np.asarray(c[y])) for c in seeds[-len(loop.spec.sample.get('seeds', (1,))):]],
+            plot_overlay(loop.out / name, (fx * np.asarray(t.curve[x]), f * np.asarray(t.curve[y])),
+                         [(fx * np.asarray(c[x]), f * np.asarray(c[y]))
+                          for c in seeds[-len(loop.spec.sample.get('seeds', (1,))):]],
                          xlabel=xl, ylabel=yl, title=f"{t.name} ({t.role}): {label}")
             figs.append(name)
     return figs
@@ -392,11 +400,6 @@ def _where(loop: Loop, rows: list[dict], prefix: str) -> list[str]:
                                 title=f"error of each feature against {cond}")
             figs.append(name)
     return figs
-
-
-def _print_table(rows: list[dict], log) -> None:
-    from .report import terminal_table
-    log(terminal_table(rows, ("test", "feature", "measured", "model", "z")))
 
 
 # --- the commands --------------------------------------------------------------------------------
@@ -429,9 +432,13 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"compare: {loop.measurements.title}", rows=rows, validation_rows=vrows,
                  adequacy=adeq, figures=figs, notes=loop.notes)
-    _print_table(rows + vrows, loop.log)
-    loop.log(f"error_total = {summary['error_total']:.4g} over {len(cal)} residuals; {adeq['note']}; "
-             f"{loop.dem_runs} DEM runs; written to {loop.out}")
+    from .terminal import compare_lines
+    for line in compare_lines(title=loop.measurements.title, tests=loop.measurements.tests, grids=loop.grids,
+                              rows=rows, validation_rows=vrows, adequacy=adeq, error_total=summary["error_total"],
+                              validation_error=summary["validation_error"],
+                              n_seeds=len(loop.spec.sample.get("seeds", (1,))), dem_runs=loop.dem_runs,
+                              out=loop.out, n_notes=len(loop.notes)):
+        loop.log(line)
     loop.executor.close()
     return summary
 

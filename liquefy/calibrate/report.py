@@ -262,10 +262,13 @@ def plot_signatures(path, residual: Mapping[str, float], ranking: Sequence[Mappi
     keys = list(residual)
     ents = [e for e in ranking if e.get("signature")][:n_candidates]
     grouped = len(keys) > MAX_SIGNATURE_BARS
+    curve_groups = set()
     if grouped:
         groups = defaultdict(list)
         for k in keys:
             groups[_group(k)].append(k)
+            if "@" in k:
+                curve_groups.add(_group(k))
 
         def mean_of(values: Mapping[str, float]) -> dict:
             return {g: float(np.mean([values.get(k, 0.0) for k in ks])) for g, ks in groups.items()}
@@ -275,29 +278,61 @@ def plot_signatures(path, residual: Mapping[str, float], ranking: Sequence[Mappi
     n = 1 + len(ents)
     w = 0.8 / n
     x = np.arange(len(keys))
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(keys)), 4))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(keys)), 4.4))
     ax.bar(x - 0.4 + w / 2, [-residual[k] for k in keys], w, color="k", label="needed: -residual")
     for i, e in enumerate(ents, start=1):
         ax.bar(x - 0.4 + w / 2 + i * w, [e["signature"].get(k, 0.0) for k in keys], w, color=f"C{i - 1}",
                label=f"{e['effect']} (cos = {e.get('cos', 0.0):.2f})")
     ax.axhline(0, color="k", lw=0.6)
-    ax.set_xticks(x, keys, rotation=70, ha="right", fontsize=7)
-    ax.set_ylabel("change in noise units" + (" (mean over the tests)" if grouped else ""))
+    # grouped, a curve's points are one bar: say so in its tick label
+    ticks = [f"{k} (curve)" if grouped and k in curve_groups else k for k in keys] if grouped else keys
+    ax.set_xticks(x, ticks, rotation=70, ha="right", fontsize=7)
+    ax.set_ylabel("change [noise units]" + ("\n(mean over the tests)" if grouped else ""))
     ax.legend(fontsize=8)
-    return save_figure(fig, path, title)
+    _title_inside(fig, ax, title)
+    return save_figure(fig, path)
+
+
+def _title_inside(fig, ax, title: str) -> None:
+    """The title as the axes' own (tight_layout keeps it inside the canvas), wrapped to the figure's
+    width (about 11 characters per inch at 10 pt)."""
+    if title:
+        import textwrap
+        ax.set_title(textwrap.fill(title, max(30, int(11 * fig.get_figwidth()))), fontsize=10)
 
 
 def plot_error_history(path, histories: Mapping[str, Sequence[float]], *, title: str = "") -> Path:
-    """error_total against fit iteration, one line per model version ("watch the error fall"),
-    the versions following each other on the iteration axis."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    start = 0
+    """error_total against fit iteration, one line per model version ("watch the error fall").
+
+    The versions follow each other on the iteration axis: a version's first point (its error when
+    the effect is added) is one iteration after the last of the version before, joined to it by a
+    dashed line, so a version with one evaluation is a visible step, not a dot on top of the last
+    one. Integer iteration ticks; each version's last error written beside its last point."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    start, last = 0, None
     for i, (label, h) in enumerate(histories.items()):
-        h = list(h)
-        ax.semilogy(range(start, start + len(h)), h, "o-", color=f"C{i % 10}", label=label, ms=3)
-        start += max(len(h) - 1, 0)
-    ax.set_xlabel("fit iteration")
-    ax.set_ylabel("error_total (noise units)")
+        h = [float(v) for v in h]
+        if not h:
+            continue
+        xs = list(range(start, start + len(h)))
+        color = f"C{i % 10}"
+        if last is not None:
+            ax.semilogy([last[0], xs[0]], [last[1], h[0]], "--", color=color, lw=1.0)
+        ax.semilogy(xs, h, "o-", color=color, label=label, ms=4 if len(h) > 1 else 7)
+        ax.annotate(f"{h[-1]:.4g}", (xs[-1], h[-1]), textcoords="offset points", xytext=(5, 4), fontsize=8,
+                    color=color)
+        last = (xs[-1], h[-1])
+        start = xs[-1] + 1
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlim(-0.5, max(start - 0.5, 1.5))
+    ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))   # labelled ticks within a decade too
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("fit iteration (the versions one after another; dashed: an effect added)")
+    ax.set_ylabel("error_total (sum of z^2, noise units)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    return save_figure(fig, path, title)
+    _title_inside(fig, ax, title)
+    return save_figure(fig, path)

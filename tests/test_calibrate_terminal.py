@@ -1,0 +1,79 @@
+"""What liquefy compare prints (issue 25): a screenful, features named with their abscissa, values in
+the user's units, one chi-square per line with its meaning."""
+import re
+from pathlib import Path
+
+import numpy as np
+
+from liquefy.calibrate.measurements import TestSpec
+from liquefy.calibrate.noise import adequacy
+from liquefy.calibrate.terminal import compare_lines, feature_label, shown
+
+KPA = {"axial_strain": "%", "q": "kPa", "volumetric_strain": "%"}
+GRID = {"q": np.linspace(0, 0.2, 9)[1:], "volumetric_strain": np.linspace(0, 0.2, 9)[1:]}
+
+
+def test_curve_points_carry_their_abscissa():
+    assert feature_label("drained_triaxial", "q@0", GRID, KPA) == "q@2.5%"
+    assert feature_label("drained_triaxial", "volumetric_strain@7", GRID, KPA) == "volumetric_strain@20%"
+    assert feature_label("undrained_triaxial", "p@1", {"p": -GRID["q"]}, KPA) == "p@5%"   # along the loading
+    assert feature_label("cyclic_biaxial", "p_ratio@2", {"p": np.array([1.0, 2.0, 3.0])}, {}) == "p_ratio@N=3"
+    assert (feature_label("isotropic_compression", "volumetric_strain@0", {"volumetric_strain": [150e3]},
+                          {"p": "kPa"}) == "volumetric_strain@p=150kPa")
+    assert feature_label("drained_triaxial", "q_peak", GRID, KPA) == "q_peak"
+
+
+def test_values_are_in_the_unit_of_the_users_file():
+    assert shown("q_peak", 372.6e3, KPA) == "372.6 kPa"
+    assert shown("q@3", 150e3, KPA) == "150 kPa"
+    assert shown("eps_a_peak", 0.0412, KPA) == "4.12 %"
+    assert shown("q_peak", 372.6e3, {"q": "Pa"}) == "3.726e+05 Pa"
+    assert shown("phi_peak_deg", 38.21, KPA) == "38.21 deg"
+    assert shown("dilatancy_max", 0.61, KPA) == "0.61"
+
+
+def _tests(n_cal, n_val):
+    t = []
+    for k in range(n_cal + n_val):
+        t.append(TestSpec(f"TMD{k + 1}", "drained_triaxial", {"sigma3": 100e3 * (1 + k % 3), "ID0": 0.8}, {},
+                          "calibration" if k < n_cal else "validation", {}, "kfs", KPA))
+    return t
+
+
+def _rows(tests, role, rng):
+    rows = []
+    for t in tests:
+        if t.role != role:
+            continue
+        for f in ("q_peak", "eps_a_peak", "phi_peak_deg", *(f"q@{i}" for i in range(8))):
+            z = rng.normal(0, 3)
+            rows.append({"test": t.name, "feature": f, "measured": 3e5, "model": 3e5 + z * 1e4, "error": z * 1e4,
+                         "sigma": 1e4, "z": z})
+    return rows
+
+
+def test_compare_prints_at_most_20_lines_with_the_worst_features_and_one_chi2_per_line():
+    rng = np.random.default_rng(1)
+    tests = _tests(9, 5)
+    rows, vrows = _rows(tests, "calibration", rng), _rows(tests, "validation", rng)
+    adeq = adequacy(np.array([r["z"] for r in rows]), 0)
+    lines = compare_lines(title="KFS", tests=tests, grids={t.name: GRID for t in tests}, rows=rows,
+                          validation_rows=vrows, adequacy=adeq, error_total=sum(r["z"] ** 2 for r in rows),
+                          validation_error=sum(r["z"] ** 2 for r in vrows), n_seeds=2, dem_runs=28,
+                          out=Path("out/kfs"))
+    text = "\n".join(lines)
+    assert len(lines) <= 20, text
+    worst = max(rows + vrows, key=lambda r: abs(r["z"]))
+    assert f"{worst['z']:+.1f}" in text                     # the worst feature is listed
+    assert "kPa" in text and "q@" in text and "%" in text    # in the user's units, with the abscissa
+    labels = re.findall(r"\bq@[0-9.]+%?", text)
+    assert labels and all(lab.endswith("%") for lab in labels), labels   # never a bare index 'q@3'
+    chi2 = [ln for ln in lines if "chi2 =" in ln]
+    assert len(chi2) == 2 and all(ln.count("chi2 =") == 1 for ln in chi2)
+    assert "calibration" in chi2[0] and "validation" in chi2[1] and "never fitted" in chi2[1]
+    assert lines[-1].startswith("report: out/kfs/report.md")
+    assert any(ln.startswith("verdict:") for ln in lines)
+    assert "9 tests" in text and "sigma3 100-300 kPa" in text
+    few = compare_lines(title="KFS", tests=tests[:1], grids={}, rows=rows[:3], validation_rows=[], adequacy=adeq,
+                        error_total=1.0, validation_error=None, n_seeds=1, dem_runs=1, out=Path("o"))
+    assert "TMD1 (sigma3 100 kPa, ID0 0.8)" in few[1] and not any("validation" in ln for ln in few)

@@ -358,10 +358,10 @@ class Loop:
 _EPS_A = "axial strain eps_a [%]"
 _AXES = {"drained_triaxial": [("axial_strain", "q", _EPS_A, "deviator stress q = s1 - s3 [kPa]", 1e-3, 100.0),
                               ("axial_strain", "volumetric_strain", _EPS_A,
-                               "volumetric strain eps_v [%] (contraction > 0)", 100.0, 100.0)],
+                               "volumetric strain eps_v [%]\n(contraction > 0, dilation < 0)", 100.0, 100.0)],
          "drained_biaxial": [("axial_strain", "q", _EPS_A, "deviator stress q = s1 - s2 [kPa]", 1e-3, 100.0),
                              ("axial_strain", "volumetric_strain", _EPS_A,
-                              "volumetric (areal) strain eps_v [%] (contraction > 0)", 100.0, 100.0)],
+                              "areal (2D volumetric) strain eps_v [%]\n(contraction > 0, dilation < 0)", 100.0, 100.0)],
          "cyclic_biaxial": [("cycle", "p", "cycle", "mean stress p [kPa]", 1e-3, 1.0)],
          "undrained_triaxial": [("axial_strain", "q", "axial strain eps_a [%] (< 0 extension)",
                                  "deviator stress q = s1 - s3 [kPa]", 1e-3, 100.0),

@@ -538,7 +538,8 @@ def _own_noise_adequacy(loop: Loop, version: Version, label: str) -> dict:
     mean = loop.mean_features(per_seed, keys)
     r = np.array([(mean[k] - meas[k]) / nz.sigma[k] for k in keys])
     ad = adequacy(r, len(version.free), noise_dof=nz.dof)
-    note = f"{label}: against its own seed scatter, {ad['note']}"
+    note = (f"{label}: against its own seed scatter (error_total is against the starting model's, so that "
+            f"versions compare), {ad['note']}")
     loop.notes.append(note)
     loop.log(f"  {note}")
     return ad

@@ -146,6 +146,6 @@ def compare_lines(*, title: str, tests: Sequence, grids: Mapping, rows: Sequence
     lines.append(f"verdict: the model is {'consistent' if ok else 'not consistent'} with the noise on the calibration "
                  f"tests (p = {_g(adequacy.get('p_value', math.nan), 3)}, {adequacy.get('test', 'chi2')} test on "
                  f"{adequacy.get('dof')} dof)" + ("" if ok else "; liquefy diagnose names the effect that is missing"))
-    lines.append(f"report: {Path(out) / 'report.md'} (every feature, overlays, where_it_fails_*.png)"
+    lines.append(f"report: {Path(out) / 'report.md'} (every feature, overlays and figures)"
                  + (f"; {n_notes} note(s) there" if n_notes else ""))
     return lines

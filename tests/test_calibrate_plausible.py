@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from liquefy.calibrate.measurements import MeasurementError, read_measurements, read_model
-from liquefy.calibrate.plausible import JITTER_STEPS, MIN_ROWS
+from liquefy.calibrate.plausible import JITTER_STEPS, MIN_ROWS, MIN_STAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -108,8 +108,23 @@ def test_swapped_rows_are_refused_and_a_one_step_jitter_is_kept(tmp_path):
 
 def test_too_few_rows_are_refused(tmp_path):
     rows = np.column_stack(dense_curve(MIN_ROWS - 1))
-    refused(write_test(tmp_path, rows), f"{MIN_ROWS - 1} data rows", str(MIN_ROWS))
+    refused(write_test(tmp_path, rows), f"{MIN_ROWS - 1} data rows along its axial_strain", str(MIN_ROWS))
     assert read_measurements(write_test(tmp_path, np.column_stack(dense_curve(MIN_ROWS))))
+
+
+def test_an_isotropic_test_of_a_few_stages_is_plausible_and_two_rows_are_not(tmp_path):
+    p = np.geomspace(20, 1000, 6)     # kPa: the start and five stages, as tests/test_loop.py's Hertz data
+    ev = 0.002 * (p / 20) ** (2 / 3) - 0.002
+    toml = tmp_path / "M.toml"
+
+    def write(k):
+        (tmp_path / "iso.csv").write_text("p,ev\n" + "".join(f"{a:.6g},{b:.6g}\n" for a, b in zip(p[:k], ev[:k])))
+        toml.write_text('[material]\ngsd = "kfs"\n[[tests]]\nname = "d100"\nkind = "isotropic_compression"\n'
+                        'sigma3 = "20 kPa"\ncompaction_friction_deg = 10\ncurve = "iso.csv"\n'
+                        'columns = { p = "p", volumetric_strain = "ev" }\nunits = { p = "kPa" }\n')
+        return toml
+    assert read_measurements(write(6)).test("d100").curve["p"][-1] == pytest.approx(1e6)
+    refused(write(MIN_STAGES - 1), f"{MIN_STAGES - 1} data rows", "no shape")
 
 
 @pytest.mark.parametrize("line, hint", [("sigma3 = 50", 'did you mean "50 kPa"'),

@@ -24,9 +24,12 @@ the file, the test, the column and (where one reading would be plausible) what w
   more than :data:`JITTER_STEPS` sampling steps below the largest value before it: the rows are out
   of order (two swapped rows, a pasted block). A lab transducer jitters by about one sampling step
   (a reading one step back, as four KFS files have), which is kept;
-* fewer data rows than :data:`MIN_ROWS`: the loop compares a curve at
+* too few data rows. A curve logged along its loading (an ``axial_strain`` or ``cycle`` column: a
+  shear or cyclic test) needs :data:`MIN_ROWS`: the loop compares it at
   ``liquefy.calibrate.dem.CURVE_POINTS`` points after its start, and with fewer rows those points
-  are straight lines between rows, counted as if they were measured.
+  are straight lines between rows, counted as if they were measured (such a file is truncated or
+  thinned). A curve of stages (isotropic compression: one row per pressure) needs
+  :data:`MIN_STAGES`: two rows are a straight line, with no shape to compare.
 
 ``allow_implausible = true`` in a test reads it as written (the ``[test] allow_implausible`` of
 ``liquefy run``). A check only refuses; it never changes a value.
@@ -39,7 +42,7 @@ import numpy as np
 
 from liquefy.units import CYCLIC_STRAIN, SOIL_STRESS, Plausible, implausible
 
-__all__ = ["OVERRIDE", "JITTER_STEPS", "MIN_ROWS", "STRAIN", "STRESS_COLUMNS", "condition_message",
+__all__ = ["OVERRIDE", "JITTER_STEPS", "MIN_ROWS", "MIN_STAGES", "RECORD_COLUMNS", "STRAIN", "STRESS_COLUMNS", "condition_message",
            "curve_message"]
 
 #: how a test is read anyway (named in every message)
@@ -63,8 +66,12 @@ def _min_rows() -> int:
     return CURVE_POINTS + 1
 
 
-#: fewest data rows of a curve: the start and one per curve point the loop compares
+#: fewest data rows of a curve logged along its loading: the start and one per curve point the loop compares
 MIN_ROWS = _min_rows()
+#: fewest data rows of a curve of stages (no column of RECORD_COLUMNS): a line has no shape
+MIN_STAGES = 3
+#: the columns of a curve logged along its loading (each must advance with the loading)
+RECORD_COLUMNS = ("axial_strain", "cycle")
 
 
 def condition_message(key: str, value) -> str | None:
@@ -115,10 +122,15 @@ def curve_message(curve: Mapping[str, np.ndarray], units: Mapping[str, str | Non
     conditions : the test's conditions in SI (its sigma3 or p0 is the stress columns' reference).
     """
     n = min((np.asarray(v).size for v in curve.values()), default=0)
-    if n < MIN_ROWS:
-        return (f"the curve has {n} data rows, fewer than the {MIN_ROWS} the loop needs (its start and the "
-                f"{MIN_ROWS - 1} curve points it compares): the points between rows would be straight lines "
-                f"counted as measurements; give the full curve, or set {OVERRIDE} to read it anyway")
+    record = [c for c in RECORD_COLUMNS if c in curve]
+    if record and n < MIN_ROWS:
+        return (f"the curve has {n} data rows along its {record[0]}, fewer than the {MIN_ROWS} the loop needs (its "
+                f"start and the {MIN_ROWS - 1} curve points it compares): the points between rows would be "
+                f"straight lines counted as measurements; give the full record, or set {OVERRIDE} to read it "
+                "anyway")
+    if n < MIN_STAGES:
+        return (f"the curve has {n} data rows, fewer than {MIN_STAGES}: a straight line has no shape to compare; "
+                f"give every stage, or set {OVERRIDE} to read it anyway")
     conditions = conditions or {}
     ref_key = next((k for k in ("sigma3", "p0") if isinstance(conditions.get(k), (int, float))), None)
     reference = float(conditions[ref_key]) if ref_key else None
@@ -139,7 +151,7 @@ def curve_message(curve: Mapping[str, np.ndarray], units: Mapping[str, str | Non
         meant = _meant(col, raw, declared, unit_tables[col], reference)
         return (f"{describe(col)} reaches {written}, read as {as_read}: implausible for {what}:"
                 + (meant or " check the file's unit;") + f" (or set {OVERRIDE} to read it anyway)")
-    for col, sign in (("axial_strain", None), ("cycle", 1.0)):
+    for col, sign in zip(RECORD_COLUMNS, (None, 1.0)):
         if col not in curve:
             continue
         msg = _out_of_order(np.asarray(curve[col], dtype=float), sign, describe(col), _is_strain(col))

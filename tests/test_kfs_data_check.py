@@ -60,3 +60,10 @@ def test_a_lab_name_the_data_do_not_have_is_a_config_error(tmp_path):
     with pytest.raises(ValueError, match=r"\[compare\] lab = 'TMD99': no KFS drained test TMD99 .*TMD17"):
         triaxial.CompareSection(lab="TMD99")
     assert triaxial.CompareSection(lab="TMD17").lab == "TMD17" and kfs.require(["TMD17"]) == root
+
+
+def test_a_study_whose_base_names_a_lab_still_reads_without_the_data(tmp_path, monkeypatch):
+    """liquefy study draws the measurement when the data are there and notes it when they are not."""
+    from liquefy.study.spec import read_study
+    monkeypatch.setenv("LIQUEFY_KFS_DATA", str(tmp_path / "no_such_folder"))
+    assert read_study(ROOT / "experiments" / "parametric_kfs.toml").measurement == "TMD18"

@@ -180,7 +180,11 @@ def read_study(path) -> Study:
             raise _err(path, "[base] needs a [base.test] table with kind = one of " + str(protocols.kinds()))
     try:
         spec = protocols.get(base["test"]["kind"])
-        parsed = spec.parse(base)
+        # [compare] lab is checked against the KFS data by liquefy run; a study draws the measurement
+        # when the data are there and notes it when they are not (runner._measurement)
+        cmp_ = base.get("compare")
+        parsed = spec.parse({**base, "compare": {k: v for k, v in cmp_.items() if k != "lab"}}
+                            if isinstance(cmp_, dict) else base)
     except ValueError as exc:
         raise _err(path, f"base config: {exc}") from None
     base.get("test", {}).pop("out", None)

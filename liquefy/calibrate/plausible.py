@@ -23,7 +23,9 @@ the file, the test, the column and (where one reading would be plausible) what w
 * the loading abscissa (``axial_strain`` along its loading direction, ``cycle``) falling back by
   more than :data:`JITTER_STEPS` sampling steps below the largest value before it: the rows are out
   of order (two swapped rows, a pasted block). A lab transducer jitters by about one sampling step
-  (a reading one step back, as four KFS files have), which is kept;
+  (a reading one step back, as four KFS files have), which is kept. An unload-reload loop inside a
+  monotonic test is refused too: the loop compares curves as functions of the axial strain, which
+  such a curve is not (the override reads it, and the loop then sorts it by strain);
 * too few data rows. A curve logged along its loading (an ``axial_strain`` or ``cycle`` column: a
   shear or cyclic test) needs :data:`MIN_ROWS`: the loop compares it at
   ``liquefy.calibrate.dem.CURVE_POINTS`` points after its start, and with fewer rows those points
@@ -42,8 +44,8 @@ import numpy as np
 
 from liquefy.units import CYCLIC_STRAIN, SOIL_STRESS, Plausible, implausible
 
-__all__ = ["OVERRIDE", "JITTER_STEPS", "MIN_ROWS", "MIN_STAGES", "RECORD_COLUMNS", "STRAIN", "STRESS_COLUMNS", "condition_message",
-           "curve_message"]
+__all__ = ["OVERRIDE", "JITTER_STEPS", "MIN_ROWS", "MIN_STAGES", "RECORD_COLUMNS", "STRAIN", "STRESS_RATIO",
+           "STRESS_COLUMNS", "CONDITIONS", "condition_message", "curve_message"]
 
 #: how a test is read anyway (named in every message)
 OVERRIDE = "allow_implausible = true in this test"

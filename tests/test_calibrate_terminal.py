@@ -27,7 +27,7 @@ def test_values_are_in_the_unit_of_the_users_file():
     assert shown("q_peak", 372.6e3, KPA) == "372.6 kPa"
     assert shown("q@3", 150e3, KPA) == "150 kPa"
     assert shown("eps_a_peak", 0.0412, KPA) == "4.12 %"
-    assert shown("q_peak", 372.6e3, {"q": "Pa"}) == "3.726e+05 Pa"
+    assert shown("q_peak", 372.6e3, {"q": "Pa"}) == "372.6e3 Pa"
     assert shown("phi_peak_deg", 38.21, KPA) == "38.21 deg"
     assert shown("dilatancy_max", 0.61, KPA) == "0.61"
 

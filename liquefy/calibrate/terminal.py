@@ -70,6 +70,9 @@ def shown(feature: str, value: float, units: Mapping[str, str]) -> str:
     if col.endswith("_deg"):
         return f"{_g(value)} deg"
     unit, f = _unit_of(units, _QUANTITY.get(col, col))
+    if unit == "Pa":   # a file in Pa: exponents in steps of 3 (202.6e3 Pa), as liquefy run echoes bare numbers
+        from liquefy.units import engineering
+        return f"{engineering(value)} Pa"
     return f"{_g(value * f)}{' ' + unit if unit else ''}"
 
 

@@ -77,3 +77,16 @@ def test_compare_prints_at_most_20_lines_with_the_worst_features_and_one_chi2_pe
     few = compare_lines(title="KFS", tests=tests[:1], grids={}, rows=rows[:3], validation_rows=[], adequacy=adeq,
                         error_total=1.0, validation_error=None, n_seeds=1, dem_runs=1, out=Path("o"))
     assert "TMD1 (sigma3 100 kPa, ID0 0.8)" in few[1] and not any("validation" in ln for ln in few)
+
+
+def test_loop_usage_errors_are_one_line_and_help_is_plain_text():
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[1]
+    for cmd in ("compare", "diagnose", "calibrate"):
+        r = subprocess.run([sys.executable, "-m", "liquefy.cli", cmd, "MODEL.toml"], capture_output=True, text=True,
+                           cwd=root)
+        assert r.returncode == 2 and r.stderr.startswith("liquefy: error: ") and len(r.stderr.splitlines()) == 1, r
+        h = subprocess.run([sys.executable, "-m", "liquefy.cli", cmd, "--help"], capture_output=True, text=True,
+                           cwd=root)
+        assert h.returncode == 0 and "`" not in h.stdout and "MEASUREMENTS.toml" in h.stdout, h.stdout

@@ -325,6 +325,7 @@ def plot_error_history(path, histories: Mapping[str, Sequence[float]], *, title:
                     color=color)
         last = (xs[-1], h[-1])
         start = xs[-1] + 1
+    ax.margins(y=0.12)   # room for the value written beside the highest and lowest points
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlim(-0.5, max(start - 0.5, 1.5))
     ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))   # labelled ticks within a decade too

@@ -115,7 +115,9 @@ def compare_lines(*, title: str, tests: Sequence, grids: Mapping, rows: Sequence
     validation_error: sums of z^2; out: the output folder.
     """
     by_name = {t.name: t for t in tests}
-    lines = [f"compare: {title}: {len(tests)} tests x {n_seeds} seed(s), {dem_runs} DEM runs"]
+    cached = len(tests) * n_seeds - dem_runs
+    lines = [f"compare: {title}: {len(tests)} tests x {n_seeds} seed(s), {dem_runs} DEM runs"
+             + (f" ({cached} more from the cache)" if cached > 0 else "")]
     for role in ("calibration", "validation"):
         ts = [t for t in tests if t.role == role]
         if not ts:

@@ -113,18 +113,21 @@ def test_too_few_rows_are_refused(tmp_path):
 
 
 def test_an_isotropic_test_of_a_few_stages_is_plausible_and_two_rows_are_not(tmp_path):
-    p = np.geomspace(20, 1000, 6)     # kPa: the start and five stages, as tests/test_loop.py's Hertz data
-    ev = 0.002 * (p / 20) ** (2 / 3) - 0.002
     toml = tmp_path / "M.toml"
 
-    def write(k):
-        (tmp_path / "iso.csv").write_text("p,ev\n" + "".join(f"{a:.6g},{b:.6g}\n" for a, b in zip(p[:k], ev[:k])))
+    def write(p):
+        """An isotropic compression from p[0] [kPa] through the stages p, Hertz-like eps_v [-]."""
+        ev = 0.002 * (p / p[0]) ** (2 / 3) - 0.002
+        (tmp_path / "iso.csv").write_text("p,ev\n" + "".join(f"{a:.6g},{b:.6g}\n" for a, b in zip(p, ev)))
         toml.write_text('[material]\ngsd = "kfs"\n[[tests]]\nname = "d100"\nkind = "isotropic_compression"\n'
-                        'sigma3 = "20 kPa"\ncompaction_friction_deg = 10\ncurve = "iso.csv"\n'
+                        f'sigma3 = "{p[0]:g} kPa"\ncompaction_friction_deg = 10\ncurve = "iso.csv"\n'
                         'columns = { p = "p", volumetric_strain = "ev" }\nunits = { p = "kPa" }\n')
         return toml
-    assert read_measurements(write(6)).test("d100").curve["p"][-1] == pytest.approx(1e6)
-    refused(write(MIN_STAGES - 1), f"{MIN_STAGES - 1} data rows", "no shape")
+    # the start and five stages, as tests/test_loop.py's Hertz data
+    assert read_measurements(write(np.geomspace(20, 1000, 6))).test("d100").curve["p"][-1] == pytest.approx(1e6)
+    # a compression curve grows by design: 500 times its start is plausible (the q band does not apply)
+    assert read_measurements(write(np.geomspace(10, 5000, 8))).test("d100").curve["p"][-1] == pytest.approx(5e6)
+    refused(write(np.geomspace(20, 1000, MIN_STAGES - 1)), f"{MIN_STAGES - 1} data rows", "no shape")
 
 
 @pytest.mark.parametrize("line, hint", [("sigma3 = 50", 'did you mean "50 kPa"'),

@@ -14,8 +14,10 @@ the file, the test, the column and (where one reading would be plausible) what w
   p0): a dense test at 400 kPa peaks at q ~ 1500 kPa, which read as Pa (1.5 kPa) is a plausible
   stress alone but not beside sigma3 = 400 kPa (``did you mean units = { q = "kPa" }?``). The
   band is two decades either side of 1, wide enough for any soil's strength (q / sigma3 =
-  tan^2(45 + phi/2) - 1 is 13 at phi = 60 deg) and narrow enough to catch a factor of 1000. Only
-  the largest magnitude is checked: a curve starts near zero. The excess pore pressure is not
+  tan^2(45 + phi/2) - 1 is 13 at phi = 60 deg) and narrow enough to catch a factor of 1000. The
+  band applies to q and sigma1, and to p of a shear or cyclic record; p of a compression curve
+  grows by design (10 kPa to 5 MPa is a plausible isotropic test). Only the largest magnitude is
+  checked: a curve starts near zero. The excess pore pressure is not
   checked, its magnitude can stay near zero in a test that neither contracts nor dilates;
 * a bare condition (sigma3, p0, q_amp: :data:`~liquefy.units.SOIL_STRESS`; gamma_amp:
   :data:`~liquefy.units.CYCLIC_STRAIN`), by :func:`liquefy.units.implausible`, the rule of
@@ -100,7 +102,17 @@ def _stress_ok(top: float, reference: float | None) -> bool:
 
 
 def _ok(column: str, top: float, reference: float | None) -> bool:
+    """Is the largest magnitude ``top`` (SI) plausible? reference: the stress the column is bounded
+    by (None: the absolute range alone)."""
     return STRAIN.contains(top) if _is_strain(column) else _stress_ok(top, reference)
+
+
+def _reference_of(column: str, curve: Mapping, reference: float | None) -> float | None:
+    """The test's stress a column's peak is bounded by: q and sigma1 by the strength, p in a shear
+    or cyclic record; None for a compression curve's p (it grows by design) and other columns."""
+    if column in ("q", "sigma1") or (column == "p" and any(c in curve for c in RECORD_COLUMNS)):
+        return reference
+    return None
 
 
 def _meant(column: str, raw: float, declared, factors: Mapping, reference: float | None) -> str:
@@ -140,7 +152,8 @@ def curve_message(curve: Mapping[str, np.ndarray], units: Mapping[str, str | Non
         if not (_is_strain(col) or col in STRESS_COLUMNS) or col not in unit_tables:
             continue
         top = _largest(np.asarray(a, dtype=float))
-        if _ok(col, top, reference):
+        ref = _reference_of(col, curve, reference)
+        if _ok(col, top, ref):
             continue
         declared = units.get(col)
         raw = top / unit_tables[col][declared]
@@ -148,9 +161,9 @@ def curve_message(curve: Mapping[str, np.ndarray], units: Mapping[str, str | Non
         written = f'{raw:.4g} "{declared}"' if declared else f"{raw:.4g} with no unit"
         what = STRAIN.what if _is_strain(col) else (
             "the peak of a stress in Pa (a soil test: 1 kPa to 100 MPa"
-            + (f", and {STRESS_RATIO[0]:g} to {STRESS_RATIO[1]:g} times its {ref_key} = {reference / 1e3:g} kPa)"
-               if reference else ")"))
-        meant = _meant(col, raw, declared, unit_tables[col], reference)
+            + (f", and {STRESS_RATIO[0]:g} to {STRESS_RATIO[1]:g} times its {ref_key} = {ref / 1e3:g} kPa)"
+               if ref else ")"))
+        meant = _meant(col, raw, declared, unit_tables[col], ref)
         return (f"{describe(col)} reaches {written}, read as {as_read}: implausible for {what}:"
                 + (meant or " check the file's unit;") + f" (or set {OVERRIDE} to read it anyway)")
     for col, sign in zip(RECORD_COLUMNS, (None, 1.0)):

@@ -24,7 +24,7 @@ def _kfs_root():
 
 KFS = _kfs_root()
 needs_kfs = pytest.mark.skipif(KFS is None, reason="KFS data folder not found: set LIQUEFY_KFS_DATA (docs/data.md); "
-                                                   "the synthetic curves below are checked without it")
+                                                   "the synthetic curves of this file are checked without it")
 
 
 def dense_curve(n=40):

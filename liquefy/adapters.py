@@ -85,6 +85,9 @@ class LoopAdapter:
     curve_columns : the columns compared as curve points along ``x_column``.
     axes : figures of the loop, ((x column, y column, x label, y label, x scale, y scale), ...).
     loading_keys : the MODEL.toml ``[loading]`` keys a run of this kind takes.
+    record_column : the column a measured test of the kind is logged along, which must advance
+        with the loading (the axial strain of a shear test, the cycle count; None for a curve of
+        stages such as an isotropic compression); checked by the reader with :meth:`record`.
     kfs_prefix : names of KFS database tests of this kind start with it (None: none).
     kfs_has_density : the KFS files of this kind give the initial density (e0, ID0).
     """
@@ -105,6 +108,7 @@ class LoopAdapter:
     loading_keys: tuple = ("inertial_number", "strain_rate", "max_strain")
     kfs_prefix: str | None = None
     kfs_has_density: bool = False
+    record_column: str | None = "axial_strain"
 
     # --- what a test of the kind is -------------------------------------------------------------
     def dim_of(self, conditions=None) -> int:
@@ -124,6 +128,11 @@ class LoopAdapter:
         conditions with what follows from the curve added. Raises :class:`ConditionError`."""
         self.stress_of(conditions)
         return conditions
+
+    def record(self, curve: dict) -> dict:
+        """The part of a measured curve the loop compares (all of it; an oedometer test: its first
+        loading branch), {column: (M,) array}."""
+        return curve
 
     def read_kfs(self, name: str) -> tuple[dict, dict]:
         """(conditions, curve) of the KFS database test ``name`` (SI), for ``kfs = "..."``."""

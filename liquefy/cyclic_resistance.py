@@ -104,6 +104,7 @@ class ResistanceAdapter(LoopAdapter):
     stress_key = "p0"
     columns = ("CSR", "N")
     x_column, x_label, x_scale, x_limit_key = "CSR", "CSR={}", 1.0, None
+    record_column = None   # one row per test
     curve_columns = ("log10_N",)
     axes = (("N", "CSR", "cycles to initial liquefaction N", "CSR = q_amp / (2 p0)", 1.0, 1.0),)
     loading_keys = CyclicAdapter.loading_keys

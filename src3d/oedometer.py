@@ -193,6 +193,7 @@ class OedometerAdapter(LoopAdapter):
     stress_key = "sigma0"
     columns = ("axial_stress", "axial_strain")
     x_column, x_label, x_scale, x_limit_key = "axial_stress", "{}kPa", 1e-3, None
+    record_column = "axial_stress"
     curve_columns = ("axial_strain",)
     axes = (("axial_stress", "axial_strain", "axial stress [kPa]", "axial strain [%] (compression +)", 1e-3, 100.0),)
     loading_keys = ("inertial_number", "strain_rate")
@@ -201,6 +202,11 @@ class OedometerAdapter(LoopAdapter):
     conditions = {}
     #: the stress a KFS oedometer test is compared from (the files start at 0 kPa)
     KFS_SIGMA0 = 10e3
+
+    def record(self, curve):
+        s = np.asarray(curve["axial_stress"], float)
+        end = int(np.argmax(s)) + 1
+        return {c: np.asarray(v, float)[:end] for c, v in curve.items()}
 
     def read_kfs(self, name):
         from . import kfs

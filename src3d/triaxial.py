@@ -177,6 +177,15 @@ class CompareSection(Options):
     lab: str | None = option(None, type=str, doc="KFS test name of the same kind: TMDk (drained), TMUk (undrained), "
                                                  "OEk (oedometer)")
 
+    def __post_init__(self):
+        super().__post_init__()
+        if self.lab is not None:   # the data are outside liquefy: checked with the config, before any work
+            from . import kfs
+            try:
+                kfs.require([self.lab], kfs.kind_of(self.lab))
+            except FileNotFoundError as exc:
+                raise ValueError(f"[compare] lab = {self.lab!r}: {exc}") from None
+
 
 def history_column(name: str) -> property:
     """A read-only attribute of a result that is the column ``name`` of its ``history`` ((K,) array)."""
@@ -629,14 +638,16 @@ class DrainedAdapter(LoopAdapter):
     columns = ("axial_strain", "q", "volumetric_strain")
     residual_keys = ("E50", "q_peak", "eps_a_peak", "dilatancy_max", "eps_v_max")
     curve_columns = ("q", "volumetric_strain")
-    axes = (("axial_strain", "q", "axial strain [%]", "q [kPa]", 100.0, 1e-3),
-            ("axial_strain", "volumetric_strain", "axial strain [%]",
-             "volumetric strain [%] (contraction +)", 100.0, 100.0))
     kfs_has_density = True
 
     def __init__(self, dim: int):
         self.dim = dim
         self.kfs_prefix = "TMD" if dim == 3 else None   # the KFS drained tests are triaxial
+        q, ev = (("q = s1 - s3", "volumetric strain eps_v") if dim == 3
+                 else ("q = s1 - s2", "areal (2D volumetric) strain eps_v"))
+        self.axes = (("axial_strain", "q", "axial strain eps_a [%]", f"deviator stress {q} [kPa]", 100.0, 1e-3),
+                     ("axial_strain", "volumetric_strain", "axial strain eps_a [%]",
+                      f"{ev} [%]\n(contraction > 0, dilation < 0)", 100.0, 100.0))
 
     def read_kfs(self, name):
         from . import kfs

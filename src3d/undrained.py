@@ -284,8 +284,10 @@ class UndrainedAdapter(LoopAdapter):
                                          doc="axial compression or extension (default: the sign of the curve)")}
     residual_keys = ("q_pt", "p_pt", "eps_a_pt", "q_peak_pre_pt", "phi_pt_deg")
     curve_columns = ("q", "p")
-    axes = (("axial_strain", "q", "axial strain [%] (< 0 extension)", "q [kPa]", 100.0, 1e-3),
-            ("axial_strain", "p", "axial strain [%] (< 0 extension)", "p' [kPa]", 100.0, 1e-3))
+    axes = (("axial_strain", "q", "axial strain eps_a [%] (< 0 extension)", "deviator stress q = s1 - s3 [kPa]",
+             100.0, 1e-3),
+            ("axial_strain", "p", "axial strain eps_a [%] (< 0 extension)", "mean effective stress p' [kPa]",
+             100.0, 1e-3))
     kfs_prefix = "TMU"
 
     def check(self, conditions, curve):

@@ -376,11 +376,6 @@ def _where(loop: Loop, rows: list[dict], prefix: str) -> list[str]:
     return figs
 
 
-def _print_table(rows: list[dict], log) -> None:
-    from .report import terminal_table
-    log(terminal_table(rows, ("test", "feature", "measured", "model", "z")))
-
-
 # --- the commands --------------------------------------------------------------------------------
 def compare(model_toml, measurements_toml, out, **kw) -> dict:
     """Where does the model fail? Runs the model (every test, every seed) and writes the errors
@@ -411,9 +406,13 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"compare: {loop.measurements.title}", rows=rows, validation_rows=vrows,
                  adequacy=adeq, figures=figs, notes=loop.notes)
-    _print_table(rows + vrows, loop.log)
-    loop.log(f"error_total = {summary['error_total']:.4g} over {len(cal)} residuals; {adeq['note']}; "
-             f"{loop.dem_runs} DEM runs; written to {loop.out}")
+    from .terminal import compare_lines
+    for line in compare_lines(title=loop.measurements.title, tests=loop.measurements.tests,
+                              rows=rows, validation_rows=vrows, adequacy=adeq, error_total=summary["error_total"],
+                              validation_error=summary["validation_error"],
+                              n_seeds=len(loop.spec.sample.get("seeds", (1,))), dem_runs=loop.dem_runs,
+                              out=loop.out, n_notes=len(loop.notes)):
+        loop.log(line)
     loop.executor.close()
     return summary
 
@@ -513,7 +512,8 @@ def _own_noise_adequacy(loop: Loop, version: Version, label: str) -> dict:
     mean = loop.mean_features(per_seed, keys)
     r = np.array([(mean[k] - meas[k]) / nz.sigma[k] for k in keys])
     ad = adequacy(r, len(version.free), noise_dof=nz.dof)
-    note = f"{label}: against its own seed scatter, {ad['note']}"
+    note = (f"{label}: against its own seed scatter (error_total is against the starting model's, so that "
+            f"versions compare), {ad['note']}")
     loop.notes.append(note)
     loop.log(f"  {note}")
     return ad

@@ -1,8 +1,12 @@
 """Read and check the two files a user writes: MEASUREMENTS.toml (the lab tests) and MODEL.toml.
 
 The keys are exactly those of issue 9; an unknown key, a missing column, a curve with NaN, an
-unknown test kind, e0 outside (0, 5) or a bound with low > high raises `MeasurementError`
-naming the file, the test and the key (a typo must not fall back to a default silently).
+unknown test kind, e0 outside (0, 5), a bound with low > high or a [free] parameter the model does
+not have raises `MeasurementError` naming the file, the test and the key, with the closest key for
+a typo (a typo must not fall back to a default silently). A curve or a bare condition implausible
+for its declared units (a strain column in % read as a fraction, a q in kPa read as Pa,
+``sigma3 = 50``, rows out of order, too few rows) is refused too, saying what was probably meant
+(:mod:`liquefy.calibrate.plausible`), unless the test sets ``allow_implausible = true``.
 
 Units on return are SI: strains are fractions [-] (a column whose ``units`` entry is "%" is
 divided by 100), stresses are Pa (a column whose ``units`` entry is "kPa" is multiplied by 1e3),
@@ -26,6 +30,10 @@ from pathlib import Path
 from typing import Callable, Iterable, Mapping
 
 import numpy as np
+
+from liquefy.errors import did_you_mean
+
+from . import plausible
 
 __all__ = [
     "MeasurementError", "ReadOnlyDict", "allowed_kinds",
@@ -66,7 +74,7 @@ class MeasurementError(ValueError):
 _STRESS_COLUMNS = {"p", "q", "sigma1", "sigma3", "u", "pore_pressure", "axial_stress"}
 #: Keys every test may have (the consolidation stress and the kind's own conditions come from its adapter).
 _TEST_KEYS = {"name", "kind", "role", "curve", "columns", "units", "noise", "kfs", "kfs_density",
-              "e0", "ID0", "compaction_friction_deg"}
+              "e0", "ID0", "compaction_friction_deg", "allow_implausible"}
 #: Keys of a test that become its ``conditions`` (SI: Pa, fractions, degrees).
 _DENSITY_KEYS = ("e0", "ID0", "compaction_friction_deg")
 _MATERIAL_KEYS = {"density", "gsd", "scale", "diameters", "passing", "by"}
@@ -117,6 +125,8 @@ class TestSpec:
     role : "calibration" (fitted) or "validation" (never fitted; reported as prediction error).
     noise : feature or curve-column name -> the measurement's own standard deviation, SI.
     source : where the curve came from (CSV path or "kfs:TMD17").
+    units : curve column -> the unit of the user's file ("%", "-", "kPa", "Pa"; a KFS test: its
+        file's), for showing values as the user wrote them; the curve itself is SI.
     """
 
     __test__ = False  # not a pytest class despite the name
@@ -127,6 +137,7 @@ class TestSpec:
     role: str = "calibration"
     noise: Mapping[str, float] = field(default_factory=dict)
     source: str = ""
+    units: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -209,7 +220,8 @@ def _load_toml(path: Path) -> dict:
 def _unknown(path, test, d: Mapping, allowed: set, what: str):
     bad = sorted(set(d) - allowed)
     if bad:
-        _fail(path, test, bad[0], f"unknown {what} key (allowed: {', '.join(sorted(allowed))})")
+        _fail(path, test, bad[0], f"unknown {what} key;{did_you_mean(bad[0], allowed)} allowed: "
+                                  f"{', '.join(sorted(allowed))}")
 
 
 def _number(path, test, key, v, low=-math.inf, high=math.inf, open_=True) -> float:
@@ -266,14 +278,17 @@ def read_curve(csv_path: Path, columns: Mapping[str, str], units: Mapping[str, s
     return out
 
 
+def unit_table(canon: str) -> dict:
+    """The units a curve column may be declared in: {unit: factor to SI}, None the default (SI)."""
+    if canon.endswith("strain") or canon in ("gamma", "eps"):
+        return {None: 1.0, "-": 1.0, "fraction": 1.0, "%": 1e-2}
+    if canon in _STRESS_COLUMNS:
+        return {None: 1.0, "Pa": 1.0, "kPa": 1e3}
+    return {None: 1.0, "-": 1.0}
+
+
 def _unit_factor(file, test, canon, unit) -> float:
-    is_strain = canon.endswith("strain") or canon in ("gamma", "eps")
-    if is_strain:
-        table = {None: 1.0, "-": 1.0, "fraction": 1.0, "%": 1e-2}
-    elif canon in _STRESS_COLUMNS:
-        table = {None: 1.0, "Pa": 1.0, "kPa": 1e3}
-    else:
-        table = {None: 1.0, "-": 1.0}
+    table = unit_table(canon)
     if unit not in table:
         _fail(file, test, f"units.{canon}", f"unit {unit!r} not allowed for {canon!r} "
                                            f"(allowed: {', '.join(u for u in table if u)})")
@@ -289,6 +304,17 @@ def _kfs_kind(name, kinds) -> str | None:
         if pre and str(name).strip().upper().startswith(pre) and (best is None or len(pre) > len(best[1])):
             best = (k, pre)
     return best[0] if best else None
+
+
+#: the units of the KFS files' columns (strains in %, stresses in kPa; src3d.kfs reads them to SI)
+KFS_UNITS = {"axial_strain": "%", "volumetric_strain": "%", "q": "kPa", "p": "kPa", "pore_pressure": "kPa",
+             "axial_stress": "kPa"}
+
+
+def file_units(curve: Mapping, declared: Mapping[str, str]) -> dict[str, str]:
+    """column -> the unit the file is in: the declared one, else the SI default's name."""
+    return {c: declared.get(c) or next((u for u, f in unit_table(c).items() if u and f == 1.0), "")
+            for c in curve}
 
 
 # --- MEASUREMENTS.toml ---------------------------------------------------------------------------
@@ -322,6 +348,21 @@ def _material(path, d) -> Material:
     return Material(density, None, None, tuple(dia), tuple(pas), d["by"])
 
 
+def _implausible(path, name, d, cond, curve, units, describe, ad) -> None:
+    """Refuse a bare condition, then a curve, implausible for its units (:mod:`.plausible`); after
+    the ranges and the required keys, as a value out of range is wrong in any unit. ad: the kind's
+    adapter (the part of the curve it compares, the column it is logged along, its stress)."""
+    for k in (ad.stress_key, *ad.conditions):
+        msg = plausible.condition_message(k, d[k]) if k in d else None
+        if msg:
+            _fail(path, name, None, msg)
+    curve = ad.record(curve)
+    msg = plausible.curve_message(curve, units, {c: unit_table(c) for c in curve}, describe, cond,
+                                  record=ad.record_column, reference_key=ad.stress_key)
+    if msg:
+        _fail(path, name, None, msg)
+
+
 def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     from liquefy.adapters import ConditionError
     if not isinstance(d, dict):
@@ -333,7 +374,8 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
         _fail(path, name, "name", "duplicate test name")
     kind = d.get("kind", _kfs_kind(d["kfs"], kinds) if "kfs" in d else None)
     if kind not in kinds:
-        _fail(path, name, "kind", f"unknown kind {kind!r} (known: {', '.join(sorted(kinds))})")
+        _fail(path, name, "kind", f"unknown kind {kind!r};{did_you_mean(str(kind), kinds)} known: "
+                                  f"{', '.join(sorted(kinds))}")
     ad = _adapter(kind)
     _unknown(path, name, d, _TEST_KEYS | {ad.stress_key} | set(ad.conditions), f"{kind} test")
     role = d.get("role", "calibration")
@@ -400,6 +442,10 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     for c, v in curve.items():
         if not np.all(np.isfinite(v)):
             _fail(path, name, f"columns.{c}", "curve has NaN or infinite values")
+    allow = d.get("allow_implausible", False)
+    if not isinstance(allow, bool):
+        _fail(path, name, "allow_implausible", f"= {allow!r} must be true or false")
+    shown = KFS_UNITS if "kfs" in d else units
 
     if ad.stress_key in d:
         k = ad.stress_key
@@ -430,11 +476,17 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     except ConditionError as exc:
         _fail(path, name, exc.key, str(exc))
 
+    if not allow:
+        _implausible(path, name, d, cond, curve, {} if "kfs" in d else units,
+                     (lambda c: f"column {c!r} of KFS test {d['kfs']!r}") if "kfs" in d else
+                     (lambda c: f"column {c!r} ({cols[c]!r} of {csv_path.name})"), ad)
+
     noise = d.get("noise", {})
     if not isinstance(noise, dict):
         _fail(path, name, "noise", "must be a table of feature = standard deviation (SI)")
     noise = {k: _number(path, name, f"noise.{k}", v, 0.0) for k, v in noise.items()}
-    return TestSpec(name, kind, _frozen(cond), _frozen(curve), role, _frozen(noise), source)
+    return TestSpec(name, kind, _frozen(cond), _frozen(curve), role, _frozen(noise), source,
+                    _frozen(file_units(curve, shown)))
 
 
 def read_measurements(path, *, kinds: Iterable[str] | None = None,
@@ -501,6 +553,12 @@ def read_model(path, *, check_model: bool = True) -> ModelSpec:
         except (ValueError, TypeError, KeyError) as exc:
             _fail(path, None, "model", str(exc))
     free = tuple(_free(path, k, v) for k, v in d.get("free", {}).items())
+    if check_model:
+        params = sorted(ContactModel.from_dict(model).params)
+        for p in free:
+            if p.name not in params:
+                _fail(path, None, f"free.{p.name}", f"is not a parameter of the model;{did_you_mean(p.name, params)} "
+                                                    f"its parameters are {params}")
     sections = {}
     for sec, allowed in (("sample", _SAMPLE_KEYS), ("engine", _ENGINE_KEYS), ("loading", _LOADING_KEYS),
                          ("diagnose", _DIAGNOSE_KEYS)):

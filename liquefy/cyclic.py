@@ -437,6 +437,8 @@ class CyclicAdapter(LoopAdapter):
         nliq = f["cycles_to_liquefaction"]
         # censored at the cycles run: a model that does not liquefy scores its run length
         f["cycles_to_liquefaction"] = nliq if nliq is not None and math.isfinite(nliq) else f["cycles_done"]
+        # the residual takes the mean single amplitude after liquefaction (NaN, left out, if none)
+        f["strain_amplitude_after"] = f["strain_amplitude_after_mean"]
         return f
 
 

@@ -52,7 +52,7 @@ def _rows(tests, role, rng):
     for t in tests:
         if t.role != role:
             continue
-        for f in ("q_peak", "eps_a_peak", "phi_peak_deg", *(f"q@{i}" for i in range(8))):
+        for f in ("q_peak", "eps_a_peak", "phi_peak_deg", *(f"q@{2.5 * (i + 1):g}%" for i in range(8))):
             z = rng.normal(0, 3)
             rows.append({"test": t.name, "feature": f, "measured": 3e5, "model": 3e5 + z * 1e4, "error": z * 1e4,
                          "sigma": 1e4, "z": z})

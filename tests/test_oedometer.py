@@ -71,8 +71,8 @@ def test_max_stress_must_be_above_sigma0():
 
 def _oe_reader(name):
     # the shape of a KFS OE file: load to 400 kPa, unload, reload (a branch the loop must ignore)
-    s = np.array([0, 5, 10, 50, 100, 200, 400, 100, 10, 100, 400.0]) * 1e3
-    eps = np.array([0, 0.1, 0.2, 0.5, 0.7, 0.95, 1.2, 1.1, 0.95, 1.05, 1.25]) * 1e-2
+    s = np.array([0, 5, 10, 25, 50, 75, 100, 150, 200, 300, 400, 100, 10, 100, 400.0]) * 1e3
+    eps = np.array([0, 0.1, 0.2, 0.35, 0.5, 0.6, 0.7, 0.83, 0.95, 1.08, 1.2, 1.1, 0.95, 1.05, 1.25]) * 1e-2
     return ({"sigma0": 10e3, "e0": 0.74, "ID0": 0.83}, {"axial_stress": s, "axial_strain": eps})
 
 
@@ -88,7 +88,7 @@ def test_kfs_oedometer_tests_are_read_and_compared_on_their_first_loading_branch
     # the strain gained from sigma0 along the loading branch: at 400 kPa 1.2 % - 0.2 %
     assert f["OE11/axial_strain@400kPa"] == pytest.approx(1.0e-2)
     s, eps = loading_branch(t.curve["axial_stress"], t.curve["axial_strain"])
-    assert s.max() == 400e3 and len(s) == 7 and eps[-1] == 1.2e-2
+    assert s.max() == 400e3 and len(s) == 11 and eps[-1] == 1.2e-2
 
 
 def test_a_measured_oedometer_test_without_a_stress_above_sigma0_is_refused(tmp_path):

@@ -158,6 +158,11 @@ class LoopAdapter:
         {column: list} of the curves (at most :data:`MAX_CURVE_POINTS` rows)."""
         raise NotImplementedError(f"{type(self).__name__} does not say how its DEM test runs")
 
+    def nrmse_axes(self) -> tuple:
+        """The (x column, y column) pairs whose curve NRMSE the loop reports (default: every
+        figure's axes)."""
+        return tuple((a[0], a[1]) for a in self.axes)
+
     # --- features -------------------------------------------------------------------------------
     def x_of(self, conditions, curves) -> np.ndarray:
         """The abscissa of the curve points along the test (SI)."""

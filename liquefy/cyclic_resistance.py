@@ -129,6 +129,9 @@ class ResistanceAdapter(LoopAdapter):
         h = spec.history(sim, loading)
         return {k: h[k].tolist() for k in COLUMNS}
 
+    def nrmse_axes(self):
+        return ()   # a few points, one per test: the comparison is log10 N at each CSR, not a curve
+
     def grids(self, curves, x_max=None, conditions=None):
         return {"log10_N": np.sort(np.asarray(curves["CSR"], float))}
 

@@ -394,7 +394,7 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
     for t in loop.measurements.tests:
         curves = loop.curves["model"][t.name]
         nr = {}
-        for x, y, *_ in dem.adapter_of(t.kind).axes:
+        for x, y in dem.adapter_of(t.kind).nrmse_axes():
             vals = [ft.curve_nrmse(c[x], c[y], t.curve[x], t.curve[y])["nrmse"] for c in curves]
             nr[y] = float(np.nanmean(vals))
         tests[t.name] = {"kind": t.kind, "role": t.role, "conditions": dict(t.conditions), "nrmse": nr,

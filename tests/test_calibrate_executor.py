@@ -155,7 +155,6 @@ def test_batch_commands_refuse_a_worker_count_below_one(argv, capsys):
     """Every command that runs a batch takes the same options (liquefy.calibrate.executor.add_batch_arguments)."""
     from liquefy import cli
 
-    with pytest.raises(SystemExit) as exc:
-        cli.main([*argv, "--out", "o", "--workers", "0"])
-    assert exc.value.code == 2
-    assert "argument --workers: must be >= 1, got 0" in capsys.readouterr().err
+    assert cli.main([*argv, "--out", "o", "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("liquefy: error:") and "argument --workers: must be >= 1, got 0" in err

@@ -27,9 +27,9 @@ DESCRIPTIONS = {
 
 
 def _parser(cmd: str) -> argparse.ArgumentParser:
-    from liquefy.cli import _Parser   # a usage error is one line "liquefy: error: ...", status 2
+    from liquefy.cliargs import Parser   # a usage error is one line "liquefy: error: ...", status 2
 
-    ap = _Parser(prog=f"liquefy {cmd}", description=DESCRIPTIONS[cmd],
+    ap = Parser(prog=f"liquefy {cmd}", description=DESCRIPTIONS[cmd],
                  epilog="A mistake in either file (a bad key, value or unit, a curve implausible for its units) "
                         "is one line liquefy: error: ... and exit status 2, before any DEM run.")
     ap.add_argument("model", help="MODEL.toml: [model], [free], [sample], [engine], [loading], [diagnose]")
@@ -45,7 +45,7 @@ def _parser(cmd: str) -> argparse.ArgumentParser:
 
 
 def main(cmd: str, argv) -> int:
-    from liquefy.cli import UsageError
+    from liquefy.cliargs import UsageError
 
     from . import loop
     from .measurements import MeasurementError

@@ -9,10 +9,12 @@ from __future__ import annotations
 import argparse
 
 from liquefy.calibrate.executor import add_batch_arguments
+from liquefy.cliargs import Parser
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="liquefy study", description="run a study: a base config, the parameters "
+    """The options of ``liquefy study`` (a usage error is one line ``liquefy: error: ...``, status 2)."""
+    ap = Parser(prog="liquefy study", description="run a study: a base config, the parameters "
                                  "to vary (oat, grid, lhs, morris) and the seeds, every run cached")
     ap.add_argument("study", help="STUDY.toml: [study] (base, design, seeds, ...) and [parameters]")
     return add_batch_arguments(ap, "features.csv, report.md, PNGs")

@@ -43,7 +43,7 @@ point and :func:`run_cyclic_config` the TOML runner; the kind is registered in
 
 TOML sections (SI units or strings with units; every key optional): [test] kind =
 "cyclic_biaxial", out, title; [sample] (:class:`CyclicSample`: n, seed, p0,
-compaction_friction_deg, method, scale, by, density, e_min, e_max, cache); [model] (the contact
+compaction_friction_deg, method, scale, by, density, e_min, e_max, find_limits, cache); [model] (the contact
 law, ``liquefy.laws.describe_submodels()``); [engine] damping, threads; [loading]
 (:class:`CyclicBiaxial`). ``liquefy keys cyclic_biaxial`` lists every key with its type, unit,
 default and range.
@@ -119,6 +119,8 @@ class CyclicSample(Options):
                                  doc="e_min of this cloud at p0 (with e_max: ID is reported)")
     e_max: float | None = option(None, type=float, low=0.0, low_open=True,
                                  doc="e_max of this cloud at p0 (kind limit_void_ratios finds both)")
+    find_limits: bool = option(False, doc="find e_min / e_max of this cloud at p0 (compaction friction 0 / 60 deg; "
+                                          "cached in OUTDIR/limits_<hash>.json), so the run reports ID")
     cache: str | None = option(None, type=str, doc="prepared sample (.npz): loaded if it exists, else written "
                                                    "(default OUTDIR/sample_<hash>.npz)")
 
@@ -351,6 +353,9 @@ def run_cyclic_config(cfg: dict, outdir) -> CyclicResult:
         numba.set_num_threads(eng.threads)
     if (s.e_min is None) != (s.e_max is None):
         raise ValueError("[sample] needs both e_min and e_max, or neither")
+    if s.find_limits and s.e_min is not None:
+        raise ValueError("[sample] find_limits = true finds e_min / e_max of the cloud: give it or e_min / e_max, "
+                         "not both")
     limits = VoidRatioLimits(s.e_min, s.e_max, s.p0, s.n) if s.e_min is not None else None
     outdir = Path(outdir)
     # the prepared sample is cached under a name that depends on everything that shapes it
@@ -361,9 +366,14 @@ def run_cyclic_config(cfg: dict, outdir) -> CyclicResult:
     key = hashlib.sha1(json.dumps([shape, model.to_dict(), eng.damping] + ([rule] if rule else []), sort_keys=True,
                                   default=str).encode()).hexdigest()[:12]
     cache = Path(s.cache) if s.cache is not None else outdir / f"sample_{key}.npz"
+    # the limits depend on the cloud, not on the compaction friction of the sample
+    cloud = {k: v for k, v in shape.items() if k not in ("compaction_friction_deg", "find_limits")}
+    lkey = hashlib.sha1(json.dumps([cloud, model.to_dict(), eng.damping] + ([rule] if rule else []), sort_keys=True,
+                                   default=str).encode()).hexdigest()[:12]
     sim, info = prepare_sample(2, s.n, s.p0, model, seed=s.seed, compaction_friction_deg=s.compaction_friction_deg,
                                method=s.method, scale=s.scale, by=s.by, density=s.density, damping=eng.damping,
-                               cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print)
+                               cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print,
+                               find_limits=s.find_limits, limits_cache=cache.with_name(f"limits_{lkey}.json"))
     amp = (f"q_amp = {format_quantity(ld.q_amp, 'Pa')}" if ld.mode == "stress"
            else f"gamma_amp = {format_quantity(ld.gamma_amp, '-')}")
     print(f"{ld.mode} cycles at {amp}, at most {ld.max_cycles:g} cycles ...", flush=True)

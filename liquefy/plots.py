@@ -11,6 +11,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
+
+#: most major ticks on an axis of a test figure: a 4.7-inch panel holds 6 labels such as "-0.015" apart
+MAX_TICKS = 6
 
 
 def cyclic_figure(hist: dict, path, title: str = "", p0: float | None = None,
@@ -19,6 +23,12 @@ def cyclic_figure(hist: dict, path, title: str = "", p0: float | None = None,
 
     hist: history columns (p, q, gamma, cycle) in Pa and [-]. Writes a PNG to ``path``.
     """
+    fig = cyclic_panels(hist, p0, liquefaction_cycle)
+    return save_figure(fig, path, title, dpi=120)
+
+
+def cyclic_panels(hist: dict, p0: float | None = None, liquefaction_cycle: float | None = None):
+    """The open matplotlib figure of :func:`cyclic_figure` (not laid out, not saved)."""
     p = np.asarray(hist["p"]) / 1e3
     q = np.asarray(hist["q"]) / 1e3
     g = np.asarray(hist["gamma"]) * 100
@@ -44,7 +54,11 @@ def cyclic_figure(hist: dict, path, title: str = "", p0: float | None = None,
         ax[2].legend(loc="upper right", fontsize=8)
     for a in ax:
         a.grid(alpha=0.3)
-    return save_figure(fig, path, title, dpi=120)
+        # matplotlib's default locator puts 7 labels of "-0.010" width on the strain axis of a shakedown,
+        # which touch: fewer ticks keep the labels apart at any range
+        a.xaxis.set_major_locator(MaxNLocator(nbins=MAX_TICKS))
+        a.yaxis.set_major_locator(MaxNLocator(nbins=MAX_TICKS))
+    return fig
 
 
 def save_figure(fig, path, title: str | None = None, dpi: int = 120) -> Path:

@@ -70,7 +70,7 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                    friction_start_deg: float = 30.0, friction_min_deg: float = 0.0, friction_max_deg: float = 60.0,
                    compaction_rolling: bool = False, settle: bool = True, aspect=None, cache=None,
                    limits_cache=None, progress=None, log=None, gsd: SieveCurve = KFS,
-                   refd_schedule: str | None = None) -> tuple[Simulation, dict]:
+                   refd_schedule: str | None = None, find_limits: bool = False) -> tuple[Simulation, dict]:
     """``n`` particles (discs for dim 2, spheres for 3) of the sieve curve ``gsd`` (default KFS)
     up-scaled by ``scale``, at p0 [Pa] (or a string with its unit, "30 kPa"; density likewise).
 
@@ -80,7 +80,9 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     ``friction_max_deg`` and saved there), or a target ``porosity`` (both by REFD from
     ``friction_start_deg``, lowering the friction by ``refd_schedule``: "secant" or "factor", None:
     :data:`liquefy.prepare.REFD_SCHEDULE`; see :func:`liquefy.prepare.compress_to_porosity`), or
-    plain compression at ``compaction_friction_deg``. The compaction law
+    plain compression at ``compaction_friction_deg``. find_limits: without ``limits``, find e_min /
+    e_max of the same cloud as ``ID0`` does (from ``limits_cache`` or computed and saved there), so
+    that a sample compacted at a friction reports its ID. The compaction law
     is ``model`` with that friction and, unless ``compaction_rolling``, no rolling resistance.
     method: 'servo' walls or 'growth' of the radii. settle: after compaction, set the test law and
     re-equilibrate at p0 (else only set it: the state is the compacted one). cache: .npz loaded if
@@ -104,7 +106,7 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     model = model or ContactModel()
     say = log or (lambda msg: None)
     cache = Path(cache) if cache is not None else None
-    if ID0 is not None and limits is None:
+    if (ID0 is not None or find_limits) and limits is None:
         if limits_cache is not None and Path(limits_cache).exists():
             limits = VoidRatioLimits.load(limits_cache)
             # limits saved before the rule was an option name none: they were found with the legacy rule

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import time
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from liquefy import config
 from liquefy.cyclic import SPEC, cyclic_biaxial
+from liquefy.docs_figures import write_block
 from liquefy.laws import ContactModel
 from liquefy.sample import prepare_sample
 
@@ -87,13 +87,7 @@ def table(rows: list[dict]) -> str:
 
 
 def write_docs(rows: list[dict], doc: Path = DOC) -> None:
-    text = doc.read_text()
-    block = f"{BEGIN}\n{table(rows)}\n{END}"
-    if BEGIN in text:
-        text = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
-    else:
-        text = text.rstrip("\n") + "\n\n" + block + "\n"
-    doc.write_text(text)
+    write_block(doc, BEGIN, END, table(rows))
 
 
 def main(argv=None):

@@ -56,8 +56,8 @@ def cyclic_panels(hist: dict, p0: float | None = None, liquefaction_cycle: float
         a.grid(alpha=0.3)
         # matplotlib's default locator puts 7 labels of "-0.010" width on the strain axis of a shakedown,
         # which touch: fewer ticks keep the labels apart at any range
-        a.xaxis.set_major_locator(MaxNLocator(nbins=MAX_TICKS))
-        a.yaxis.set_major_locator(MaxNLocator(nbins=MAX_TICKS))
+        a.xaxis.set_major_locator(MaxNLocator(nbins=MAX_TICKS, steps=[1, 2, 2.5, 5, 10]))
+        a.yaxis.set_major_locator(MaxNLocator(nbins=MAX_TICKS, steps=[1, 2, 2.5, 5, 10]))
     return fig
 
 

@@ -43,7 +43,8 @@ point and :func:`run_cyclic_config` the TOML runner; the kind is registered in
 
 TOML sections (SI units or strings with units; every key optional): [test] kind =
 "cyclic_biaxial", out, title; [sample] (:class:`CyclicSample`: n, seed, p0,
-compaction_friction_deg, method, scale, by, density, e_min, e_max, find_limits, cache); [model] (the contact
+compaction_friction_deg, preparation, tamping_pressure, tamping_cohesion, method, scale, by, density, e_min,
+e_max, find_limits, cache); [model] (the contact
 law, ``liquefy.laws.describe_submodels()``); [engine] damping, threads; [loading]
 (:class:`CyclicBiaxial`). ``liquefy keys cyclic_biaxial`` lists every key with its type, unit,
 default and range.
@@ -68,6 +69,7 @@ from .inertial import inertial_number, inertial_strain_rate, median_diameter
 from .options import CYCLIC_STRAIN, SOIL_STRESS, EngineSection, Options, option
 from .protocols import ProtocolSpec, register
 from .simulation import timestep_rule_inputs
+from .tamping import preparation_option, tamping_cohesion_option, tamping_pressure_option
 
 COLUMNS = ("step", "time", "cycle", "direction", "gamma", "eps_h", "eps_v", "s_h", "s_v", "p", "q", "u", "ru",
            "e", "Z", "unbalanced", "area")
@@ -119,6 +121,9 @@ class CyclicSample(Options):
                                  doc="e_min of this cloud at p0 (with e_max: ID is reported)")
     e_max: float | None = option(None, type=float, low=0.0, low_open=True,
                                  doc="e_max of this cloud at p0 (kind limit_void_ratios finds both)")
+    preparation: str = preparation_option()
+    tamping_pressure: float | None = tamping_pressure_option()
+    tamping_cohesion: float | None = tamping_cohesion_option()
     find_limits: bool = option(False, doc="find e_min / e_max of this cloud at p0 (compaction friction 0 / 60 deg; "
                                           "cached in OUTDIR/limits_<hash>.json), so the run reports ID")
     cache: str | None = option(None, type=str, doc="prepared sample (.npz): loaded if it exists, else written "
@@ -367,13 +372,16 @@ def run_cyclic_config(cfg: dict, outdir) -> CyclicResult:
                                   default=str).encode()).hexdigest()[:12]
     cache = Path(s.cache) if s.cache is not None else outdir / f"sample_{key}.npz"
     # the limits depend on the cloud, not on the compaction friction of the sample
-    cloud = {k: v for k, v in shape.items() if k not in ("compaction_friction_deg", "find_limits")}
+    cloud = {k: v for k, v in shape.items()
+             if k not in ("compaction_friction_deg", "find_limits", "preparation", "tamping_pressure", "tamping_cohesion")}
     lkey = hashlib.sha1(json.dumps([cloud, model.to_dict(), eng.damping] + ([rule] if rule else []), sort_keys=True,
                                    default=str).encode()).hexdigest()[:12]
     sim, info = prepare_sample(2, s.n, s.p0, model, seed=s.seed, compaction_friction_deg=s.compaction_friction_deg,
                                method=s.method, scale=s.scale, by=s.by, density=s.density, damping=eng.damping,
                                cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print,
-                               find_limits=s.find_limits, limits_cache=cache.with_name(f"limits_{lkey}.json"))
+                               find_limits=s.find_limits, limits_cache=cache.with_name(f"limits_{lkey}.json"),
+                               preparation=s.preparation, tamping_pressure=s.tamping_pressure,
+                               tamping_cohesion=s.tamping_cohesion)
     amp = (f"q_amp = {format_quantity(ld.q_amp, 'Pa')}" if ld.mode == "stress"
            else f"gamma_amp = {format_quantity(ld.gamma_amp, '-')}")
     print(f"{ld.mode} cycles at {amp}, at most {ld.max_cycles:g} cycles ...", flush=True)

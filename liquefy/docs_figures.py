@@ -114,9 +114,21 @@ def write_block(doc: Path, begin: str, end: str, body: str) -> None:
     doc.write_text(text)
 
 
+#: a frame of the tqdm bar ("  6%|▌   | 2.21/40.0 cycles [...]")
+_BAR = re.compile(r"^\s*\d+%\|")
+
+
 def _last_frames(text: str) -> str:
-    """Each line as a terminal shows it at the end: of the frames a carriage return separates, the last."""
-    return "\n".join(line.split("\r")[-1] if line.rstrip("\r") else line for line in text.split("\n"))
+    """The text as a terminal shows it at the end: of the frames of the progress bar (separated by
+    carriage returns, or by newlines when the output is not a terminal) the last, blank lines dropped."""
+    lines = [line.split("\r")[-1] if line.rstrip("\r") else line for line in text.replace("\r\n", "\n").split("\n")]
+    out = []
+    for line in lines:
+        if _BAR.match(line) and out and (_BAR.match(out[-1]) or not out[-1].strip()):
+            out[-1] = line
+        elif line.strip() or not out or not _BAR.match(out[-1]):
+            out.append(line)
+    return "\n".join(x for x in out if x.strip())
 
 
 def run_command(args: list[str], env: dict) -> tuple[str, int, float]:

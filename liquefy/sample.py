@@ -25,6 +25,7 @@ from .laws import ContactModel
 from .prepare import (VoidRatioLimits, cloud_simulation, compaction_model, compress_to_porosity,
                       isotropic_compression, limit_void_ratio_curve, limits_inputs, preparation_inputs)
 from .simulation import Simulation, resolved_timestep_rule
+from .tamping import PREPARATIONS, TAMPING_PRESSURE_RATIO, moist_tamp
 from .units import SOIL_STRESS, to_unit
 
 #: why ID is unknown, and how to get it (the sample's e_min / e_max)
@@ -70,7 +71,9 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                    friction_start_deg: float = 30.0, friction_min_deg: float = 0.0, friction_max_deg: float = 60.0,
                    compaction_rolling: bool = False, settle: bool = True, aspect=None, cache=None,
                    limits_cache=None, progress=None, log=None, gsd: SieveCurve = KFS,
-                   refd_schedule: str | None = None, find_limits: bool = False) -> tuple[Simulation, dict]:
+                   refd_schedule: str | None = None, find_limits: bool = False, preparation: str = "compaction",
+                   tamping_pressure: float | None = None,
+                   tamping_cohesion: float | None = None) -> tuple[Simulation, dict]:
     """``n`` particles (discs for dim 2, spheres for 3) of the sieve curve ``gsd`` (default KFS)
     up-scaled by ``scale``, at p0 [Pa] (or a string with its unit, "30 kPa"; density likewise).
 
@@ -82,7 +85,11 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     :data:`liquefy.prepare.REFD_SCHEDULE`; see :func:`liquefy.prepare.compress_to_porosity`), or
     plain compression at ``compaction_friction_deg``. find_limits: without ``limits``, find e_min /
     e_max of the same cloud as ``ID0`` does (from ``limits_cache`` or computed and saved there), so
-    that a sample compacted at a friction reports its ID. The compaction law
+    that a sample compacted at a friction reports its ID. preparation: "compaction" (the above) or
+    "moist_tamping", the loose, metastable analogue of :mod:`liquefy.tamping` (compression to
+    ``tamping_pressure`` [Pa] with a temporary cohesion ``tamping_cohesion`` [Pa] and the test law's
+    friction, then to p0 without it; defaults there; not with ``ID0`` or ``porosity``, and
+    ``compaction_friction_deg`` is not used). The compaction law
     is ``model`` with that friction and, unless ``compaction_rolling``, no rolling resistance.
     method: 'servo' walls or 'growth' of the radii. settle: after compaction, set the test law and
     re-equilibrate at p0 (else only set it: the state is the compacted one). cache: .npz loaded if
@@ -103,6 +110,15 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     """
     p0, density = to_unit(p0, "Pa", "p0"), to_unit(density, "kg/m3", "density")  # "30 kPa" as 30e3
     _check_arguments(dim, n, p0, seed, scale, density, damping, method, by)
+    if preparation not in PREPARATIONS:
+        raise ValueError(f"preparation = {preparation!r} must be one of {list(PREPARATIONS)}")
+    tamped = preparation == "moist_tamping"
+    if tamped and (ID0 is not None or porosity is not None):
+        raise ValueError("preparation = 'moist_tamping' sets the density by tamping_pressure and tamping_cohesion: "
+                         "give neither ID0 nor porosity")
+    if not tamped and (tamping_pressure is not None or tamping_cohesion is not None):
+        raise ValueError(f"tamping_pressure / tamping_cohesion apply to preparation = 'moist_tamping' only "
+                         f"(preparation = {preparation!r})")
     model = model or ContactModel()
     say = log or (lambda msg: None)
     cache = Path(cache) if cache is not None else None
@@ -170,9 +186,17 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     r = sample_radii(gsd, n, seed, scale=scale, by=by, dim=dim)
     t = time.perf_counter()
     start = friction_start_deg if (ID0 is not None or porosity is not None) else compaction_friction_deg
+    if tamped:
+        start = model.params["friction_deg"]  # moist grains keep their own friction
     sim = cloud_simulation(r, dim, seed, compaction_model(model, start, compaction_rolling), damping=damping,
                            density=density, aspect=aspect, for_growth=method == "growth")
-    if ID0 is not None or porosity is not None:
+    if tamped:
+        say(f"moist tamping {n} particles (to {(tamping_pressure or TAMPING_PRESSURE_RATIO * p0) / 1e3:g} kPa with "
+            f"a temporary cohesion), then to {p0 / 1e3:g} kPa without it ...")
+        _, res = moist_tamp(sim, p0, compaction_model(model, start, compaction_rolling),
+                            tamping_pressure=tamping_pressure, tamping_cohesion=tamping_cohesion, method=method,
+                            limits=limits, progress=progress)
+    elif ID0 is not None or porosity is not None:
         target_n = float(limits.porosity(ID0)) if ID0 is not None else float(porosity)
         say(f"compressing {n} particles to {p0 / 1e3:g} kPa and porosity {target_n:.4f} (REFD from {start:g} deg) ...")
         res = compress_to_porosity(sim, p0, target_n, method=method, limits=limits, progress=progress,
@@ -203,6 +227,7 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
         if not res.converged:
             raise RuntimeError(f"the sample did not settle at p0 = {p0:g} Pa with the test law: {res}")
     info = SampleInfo(e0=res.void_ratio, porosity=res.porosity, ID=res.ID, compaction_friction_deg=friction_end,
+                      preparation=preparation,
                       limits=limits.to_dict() if limits is not None else None, loaded_from_cache=False,
                       prepare_wallclock_s=time.perf_counter() - t, cache=str(cache) if cache else None)
     if refd:

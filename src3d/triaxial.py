@@ -101,6 +101,7 @@ from liquefy.inertial import inertial_strain_rate, median_diameter
 from liquefy.laws import ContactModel
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.prepare import VoidRatioLimits, isotropic_compression
+from liquefy.tamping import preparation_option, tamping_cohesion_option, tamping_pressure_option
 from liquefy.protocols import ProtocolSpec, register
 from liquefy.sample import prepare_sample
 
@@ -156,6 +157,9 @@ class TriaxialSample(Options):
     friction_min_deg: float = option(0.0, low=0.0, high=90.0, high_open=True, unit="deg", doc="e_min friction")
     friction_max_deg: float = option(60.0, low=0.0, high=90.0, high_open=True, unit="deg", doc="e_max friction")
     compaction_rolling: bool = option(False, doc="keep the model's rolling resistance during compaction")
+    preparation: str = preparation_option()
+    tamping_pressure: float | None = tamping_pressure_option()
+    tamping_cohesion: float | None = tamping_cohesion_option()
     cache: str | None = option(None, type=str, doc="prepared sample .npz (default OUTDIR/sample.npz)")
     limits_cache: str | None = option(None, type=str, doc="e_min/e_max JSON (default OUTDIR/limits.json)")
 
@@ -540,6 +544,7 @@ def prepare_from_section(s: TriaxialSample, eng: EngineSection, model: ContactMo
         compaction_friction_deg=s.compaction_friction_deg, friction_start_deg=s.friction_start_deg,
         friction_min_deg=s.friction_min_deg, friction_max_deg=s.friction_max_deg,
         compaction_rolling=s.compaction_rolling, cache=s.cache if s.cache is not None else outdir / "sample.npz",
+        preparation=s.preparation, tamping_pressure=s.tamping_pressure, tamping_cohesion=s.tamping_cohesion,
         limits_cache=s.limits_cache if s.limits_cache is not None else outdir / "limits.json")
     if abs(sim.damping - eng.damping) > 0:
         sim.damping = eng.damping

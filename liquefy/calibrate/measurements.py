@@ -75,11 +75,15 @@ REQUIRED_COLUMNS = {
     "isotropic_compression": ("p", "volumetric_strain"),
     "undrained_triaxial": ("axial_strain", "q", "p"),
 }
+#: how the sample is made, the [sample] keys of `liquefy run` (liquefy.tamping)
+_PREPARATION_KEYS = ("preparation", "tamping_pressure", "tamping_cohesion")
 _STRESS_COLUMNS = {"p", "q", "sigma1", "sigma3", "u", "pore_pressure"}
 _TEST_KEYS = {"name", "kind", "role", "curve", "columns", "units", "noise", "kfs", "kfs_density",
-              "e0", "ID0", "compaction_friction_deg", "sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction"}
+              "e0", "ID0", "compaction_friction_deg", "sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction",
+              *_PREPARATION_KEYS}
 #: Keys of a test that become its ``conditions`` (SI: Pa, fractions, degrees).
-CONDITION_KEYS = ("sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction", "e0", "ID0", "compaction_friction_deg")
+CONDITION_KEYS = ("sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction", "e0", "ID0", "compaction_friction_deg",
+                  *_PREPARATION_KEYS)
 _DENSITY_KEYS = ("e0", "ID0", "compaction_friction_deg")
 _MATERIAL_KEYS = {"density", "gsd", "scale", "diameters", "passing", "by"}
 _MODEL_SECTIONS = {"model", "free", "sample", "engine", "loading", "diagnose"}
@@ -444,7 +448,22 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     if "compaction_friction_deg" in d:
         cond["compaction_friction_deg"] = _number(path, name, "compaction_friction_deg",
                                                   d["compaction_friction_deg"], 0.0, 90.0, open_=False)
+    if "preparation" in d:
+        from liquefy.tamping import PREPARATIONS
+        if d["preparation"] not in PREPARATIONS:
+            _fail(path, name, "preparation", f"= {d['preparation']!r}: must be one of {list(PREPARATIONS)}")
+        cond["preparation"] = d["preparation"]
+    for k in ("tamping_pressure", "tamping_cohesion"):
+        if k in d:
+            if cond.get("preparation") != "moist_tamping":
+                _fail(path, name, k, "applies to preparation = \"moist_tamping\" only")
+            cond[k] = _number(path, name, k, _with_unit(path, name, k, d[k], "Pa"), 0.0)
     dens = [k for k in _DENSITY_KEYS if k in cond]
+    if cond.get("preparation") == "moist_tamping":
+        if dens:
+            _fail(path, name, dens[0], "preparation = \"moist_tamping\" sets the density itself (tamping_pressure, "
+                                       "tamping_cohesion): give no e0, ID0 or compaction_friction_deg")
+        dens = ["preparation"]
     if "kfs" in d and kind == "undrained_triaxial" and not dens:
         _fail(path, name, "e0", "the KFS undrained files carry no void ratio: give the test's density as one of "
                                 "e0, ID0 or compaction_friction_deg")

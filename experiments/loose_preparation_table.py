@@ -1,18 +1,23 @@
-"""e0 and fabric of moist-tamped samples against REFD / friction compaction (docs/preparation.md).
+"""e0 and fabric of moist-tamped samples against friction compaction (REFD's e_min / e_max) (docs/preparation.md).
 
-For each seed (its own cloud of the up-scaled KFS curve, 2D, 100 discs at p0 = 30 kPa, test law linear
-E_c 5e8 Pa, friction 30 deg): compaction at 0 deg (e_min), 30 deg, 60 deg (e_max, REFD's loosest) and moist
-tamping (liquefy.tamping) at the default tamping stress 0.1 p0 with cohesions of 3, 10 (the default) and 30
-times it. For every sample: e0, ID against e_min / e_max of the same cloud, Z (contacts per particle, all
-particles), the rattler-free mechanical Z_m (fabric.coordination), and the bond-orientational order psi6
-(global and local, fabric.order; random level 1/sqrt(bonds)).
+For each seed (its own cloud of the up-scaled KFS curve, 2D, 400 discs at p0 = 30 kPa, test law linear
+E_c 5e8 Pa, friction 30 deg) and each of two test laws (the report's cyclic law, without rolling resistance,
+and the same with the report's rolling resistance k_r = 0.15, eta = 0.5): compaction at 0 deg (e_min) and
+60 deg (e_max, the loosest friction compaction; the test law is then set without re-settling, as the
+cyclic test takes its sample, and once more settled at p0 with the test law) and moist tamping (liquefy.tamping) at the default tamping
+stress 0.1 p0 with cohesions of 10 (the default) and 30 times it. For every sample: e0, ID against e_min /
+e_max of the same cloud and law, Z (contacts per particle), the rattler-free mechanical Z_m
+(fabric.coordination) and the bond-orientational order psi6 (global and local, fabric.order); for the tamped
+ones also e and Z as tamped, before saturation. Rows are cached in --cache (one JSON per sample).
 
-    PYTHONPATH=. python experiments/loose_preparation_table.py [--seeds 1 2 3 4 5] [--n 100] [--write-docs]
+    PYTHONPATH=. python experiments/loose_preparation_table.py [--seeds 1 2 3 4] [--n 400] [--write-docs]
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import math
 import time
 from pathlib import Path
 
@@ -32,11 +37,14 @@ END = "<!-- end of preparation table -->"
 P0 = 30e3
 #: (label, prepare_sample keywords)
 METHODS = (("compaction 0 deg (e_min)", {"compaction_friction_deg": 0.0}),
-           ("compaction 30 deg", {"compaction_friction_deg": 30.0}),
            ("compaction 60 deg (e_max)", {"compaction_friction_deg": 60.0}),
-           ("moist tamping, cohesion 3 x 3 kPa", {"preparation": "moist_tamping", "tamping_cohesion": 9e3}),
-           ("moist tamping, cohesion 10 x 3 kPa (default)", {"preparation": "moist_tamping"}),
-           ("moist tamping, cohesion 30 x 3 kPa", {"preparation": "moist_tamping", "tamping_cohesion": 90e3}))
+           ("compaction 60 deg, then settled at p0 with the test law", {"compaction_friction_deg": 60.0, "settle": True}),
+           ("moist tamping, 3 kPa, cohesion 30 kPa (default)", {"preparation": "moist_tamping"}),
+           ("moist tamping, 3 kPa, cohesion 90 kPa", {"preparation": "moist_tamping", "tamping_cohesion": 90e3}))
+#: (label, test law)
+LAWS = (("no rolling resistance (the report's cyclic law)", ContactModel(params={"friction_deg": 30.0})),
+        ("rolling resistance k_r 0.15, eta 0.5", ContactModel(rolling="rolling", params={
+            "friction_deg": 30.0, "rolling_stiffness": 0.15, "rolling_coefficient": 0.5})))
 
 
 def fabric_of(sim) -> dict:
@@ -48,45 +56,67 @@ def fabric_of(sim) -> dict:
             "psi6": g, "psi6_local": loc, "random_level": 1.0 / np.sqrt(max(len(bonds), 1))}
 
 
+def row_of(n: int, seed: int, law, kw: dict, cache: Path) -> dict:
+    """One sample's row (cached as JSON in ``cache``)."""
+    key = json.dumps([n, seed, law.to_dict(), kw], sort_keys=True)
+    path = cache / f"{hashlib.sha1(key.encode()).hexdigest()[:16]}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    t = time.perf_counter()
+    kw = {"settle": False, **kw}  # as the cyclic test takes its sample: the test law set without re-settling
+    sim, info = prepare_sample(2, n, P0, law, seed=seed, compaction_rolling=True, **kw)
+    row = {"e0": info.e0, **fabric_of(sim), "moist_e": info.get("moist_e", math.nan),
+           "moist_Z": info.get("moist_Z", math.nan), "wallclock_s": time.perf_counter() - t}
+    path.write_text(json.dumps(row))
+    return row
+
+
+def _cell(values, digits):
+    v = np.asarray(values, float)
+    if np.all(np.isnan(v)):
+        return "-"
+    return f"{np.nanmean(v):.{digits}f} ({np.nanmin(v):.{digits}f}-{np.nanmax(v):.{digits}f})"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3, 4, 5])
-    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3, 4])
+    ap.add_argument("--n", type=int, default=400)
     ap.add_argument("--write-docs", action="store_true")
     ap.add_argument("--cache", default=str(ROOT / "out" / "loose_preparation"))
     a = ap.parse_args(argv)
     cache = Path(a.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    model = ContactModel(params={"friction_deg": 30.0})
     rows = []
-    for seed in a.seeds:
-        e = {}
-        for label, kw in METHODS:
-            t = time.perf_counter()
-            key = "_".join(f"{k}{v}" for k, v in kw.items())
-            sim, info = prepare_sample(2, a.n, P0, model, seed=seed, compaction_rolling=True, settle=False,
-                                       cache=cache / f"n{a.n}_seed{seed}_{key}.npz", **kw)
-            e[label] = info.e0
-            rows.append({"seed": seed, "method": label, "e0": info.e0, **fabric_of(sim),
-                         "wallclock_s": time.perf_counter() - t})
-        e_min, e_max = e[METHODS[0][0]], e[METHODS[2][0]]
-        for r in rows[-len(METHODS):]:
-            r["ID"] = (e_max - r["e0"]) / (e_max - e_min)
-            print(f"seed {seed}, {r['method']}: e0 {r['e0']:.4f}, ID {r['ID']:.2f}, Z {r['Z']:.2f}, Z_m {r['Z_m']:.2f}, "
-                  f"psi6 {r['psi6']:.3f} (local {r['psi6_local']:.3f}) ({r['wallclock_s']:.0f} s)", flush=True)
-    (cache / "rows.json").write_text(json.dumps(rows, indent=2))
-    lines = ["| preparation | e0 (mean, min-max) | ID (mean, min-max) | Z | Z_m | psi6 global | psi6 local |",
-             "|---|---|---|---|---|---|---|"]
-    for label, _ in METHODS:
-        sel = [r for r in rows if r["method"] == label]
-        col = {k: np.array([r[k] for r in sel]) for k in ("e0", "ID", "Z", "Z_m", "psi6", "psi6_local")}
-        lines.append(f"| {label} | {col['e0'].mean():.4f} ({col['e0'].min():.4f}-{col['e0'].max():.4f}) | "
-                     f"{col['ID'].mean():.2f} ({col['ID'].min():.2f}-{col['ID'].max():.2f}) | {col['Z'].mean():.2f} | "
-                     f"{col['Z_m'].mean():.2f} | {col['psi6'].mean():.3f} | {col['psi6_local'].mean():.3f} |")
+    for law_label, law in LAWS:
+        for seed in a.seeds:
+            group = []
+            for label, kw in METHODS:
+                r = {"law": law_label, "seed": seed, "method": label, **row_of(a.n, seed, law, kw, cache)}
+                group.append(r)
+            e_min, e_max = group[0]["e0"], group[1]["e0"]
+            for r in group:
+                r["ID"] = (e_max - r["e0"]) / (e_max - e_min)
+                print(f"{law_label}, seed {seed}, {r['method']}: e0 {r['e0']:.4f} (as tamped {r['moist_e']:.4f}), "
+                      f"ID {r['ID']:.2f}, Z {r['Z']:.2f}, Z_m {r['Z_m']:.2f}, psi6 {r['psi6']:.3f} "
+                      f"(local {r['psi6_local']:.3f})", flush=True)
+            rows += group
+    lines = ["| test law | preparation | e0 | ID | looser than 60 deg | e as tamped | Z | Z_m | psi6 global | "
+             "psi6 local |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for law_label, _ in LAWS:
+        for label, _ in METHODS:
+            sel = [r for r in rows if r["method"] == label and r["law"] == law_label]
+            looser = sum(r["ID"] < 0 for r in sel) if "tamping" in label else None
+            lines.append(f"| {law_label} | {label} | {_cell([r['e0'] for r in sel], 4)} | "
+                         f"{_cell([r['ID'] for r in sel], 2)} | "
+                         f"{'-' if looser is None else f'{looser} of {len(sel)}'} | "
+                         f"{_cell([r['moist_e'] for r in sel], 4)} | {_cell([r['Z'] for r in sel], 2)} | "
+                         f"{_cell([r['Z_m'] for r in sel], 2)} | {_cell([r['psi6'] for r in sel], 3)} | "
+                         f"{_cell([r['psi6_local'] for r in sel], 3)} |")
     levels = np.array([r["random_level"] for r in rows])
-    lines.append("")
-    lines.append(f"{len(a.seeds)} seeds ({', '.join(map(str, a.seeds))}), {a.n} discs each; means over the seeds. "
-                 f"Random level of the global psi6 (1/sqrt(contacts)): {levels.min():.3f}-{levels.max():.3f}.")
+    lines += ["", f"Mean (min-max) over {len(a.seeds)} seeds ({', '.join(map(str, a.seeds))}), {a.n} discs each, "
+                  f"p0 = {P0 / 1e3:g} kPa. ID against e_min / e_max of the same cloud and law. Random level of "
+                  f"the global psi6 (1/sqrt(contacts)): {levels.min():.3f}-{levels.max():.3f}."]
     text = "\n".join(lines)
     print(text)
     if a.write_docs:

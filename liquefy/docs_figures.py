@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -58,6 +59,9 @@ PATTERNS = (
     ("stopped", r"stopped because: (\w+)"),
     ("test_wallclock_s", r"wall clock: test ([\d.]+) s"),
     ("total_wallclock_s", r"wall clock: test [\d.]+ s, total ([\d.]+) s"),
+    ("command_wall_s", r"\[time: ([\d.]+) s wall"),
+    ("command_cpu_s", r"\[time: [\d.]+ s wall, ([\d.]+) s cpu"),
+    ("load_average", r"load average ([\d.]+ [\d.]+ [\d.]+)"),
 )
 #: the meaning of each key in docs/cyclic.md's table
 MEANINGS = {
@@ -66,14 +70,18 @@ MEANINGS = {
     "e_max": "e of the cloud compacted at 60 deg", "outcome": "what the test reached",
     "N": "cycles to initial liquefaction (p <= 0.05 p0)", "cycles": "cycles run (N + post_cycles)",
     "steps": "time steps of the test", "stopped": "why the test stopped",
-    "test_wallclock_s": "wall clock of the test [s]", "total_wallclock_s": "wall clock of the whole command [s]",
+    "test_wallclock_s": "wall clock of the test [s]", "total_wallclock_s": "wall clock of the command as it reports it [s]",
+    "command_wall_s": "wall clock of the command, process start to exit [s]",
+    "command_cpu_s": "CPU time of the command, user + sys [s] (on an idle 2-core machine the wall clock is about this)",
+    "load_average": "load average (1, 5, 15 min) when the transcript was made (the machine is shared)",
 }
 
 
 def transcript_figures(text: str) -> dict:
     """The main-job figures of a transcript of ``liquefy run``: {key: the text printed} for every key of
     :data:`PATTERNS` that the first run (the part before the second ``$`` command) shows."""
-    first = text.split("\n$ ")[1] if "\n$ " in text else text
+    head, _, rest = text.partition("\n$ ")
+    first = head + "\n$ " + rest.split("\n$ ")[0] if rest else text  # the header and the first command
     out = {}
     for key, pattern in PATTERNS:
         m = re.search(pattern, first)
@@ -131,12 +139,17 @@ def _last_frames(text: str) -> str:
     return "\n".join(x for x in out if x.strip())
 
 
-def run_command(args: list[str], env: dict) -> tuple[str, int, float]:
-    """Run ``python -m liquefy.cli ARGS`` in the checkout; (what it printed, exit status, wall clock [s])."""
+def run_command(args: list[str], env: dict) -> tuple[str, int, float, float]:
+    """Run ``python -m liquefy.cli ARGS`` in the checkout; (what it printed, exit status, wall clock [s],
+    CPU time user + sys [s]). On a shared machine the CPU time is the figure that carries over to an idle
+    one (the wall clock there is about the CPU time, less with two threads)."""
     t = time.perf_counter()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     p = subprocess.run([sys.executable, "-m", "liquefy.cli", *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                        stderr=subprocess.STDOUT, text=True)
-    return _last_frames(p.stdout), p.returncode, time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return _last_frames(p.stdout), p.returncode, time.perf_counter() - t, cpu
 
 
 def _header(cold: bool) -> str:
@@ -176,9 +189,9 @@ def main(argv=None) -> int:
         shutil.rmtree(main_out)  # a fresh folder, as a new user's
     shown = str(main_out.relative_to(ROOT) if main_out.is_relative_to(ROOT) else main_out)
     for args in (["run", MAIN, "--out", shown], ["run", MAIN, "--out", shown]):  # the second is refused
-        text, rc, wall = run_command(args, env)
-        parts.append(f"$ python -m liquefy.cli {' '.join(args)}\n{text.rstrip()}\n[time: {wall:.2f} s wall]\n"
-                     f"[exit status {rc}]\n")
+        text, rc, wall, cpu = run_command(args, env)
+        parts.append(f"$ python -m liquefy.cli {' '.join(args)}\n{text.rstrip()}\n"
+                     f"[time: {wall:.2f} s wall, {cpu:.2f} s cpu (user + sys)]\n[exit status {rc}]\n")
         print(parts[-1], flush=True)
     TRANSCRIPT.write_text(header + "\n" + "\n".join(parts))
     fig = transcript_figures(TRANSCRIPT.read_text())
@@ -190,7 +203,7 @@ def main(argv=None) -> int:
     dense_out = out / "dense"
     args = ["run", DENSE, "--out", str(dense_out.relative_to(ROOT) if dense_out.is_relative_to(ROOT) else dense_out),
             "--overwrite"]
-    text, rc, wall = run_command(args, env)
+    text, rc, wall, cpu = run_command(args, env)
     print(text, flush=True)
     if rc != 0:
         print(f"liquefy: error: {DENSE} exited with {rc}", file=sys.stderr)
@@ -198,7 +211,7 @@ def main(argv=None) -> int:
     shutil.copyfile(dense_out / "cyclic.png", DOCS / "cyclic_stress_dense.png")
     DENSE_TRANSCRIPT.write_text(header.replace("the README's main command", DENSE) + "\n"
                                 + f"$ python -m liquefy.cli {' '.join(args)}\n{text.rstrip()}\n"
-                                  f"[time: {wall:.2f} s wall]\n[exit status {rc}]\n")
+                                  f"[time: {wall:.2f} s wall, {cpu:.2f} s cpu (user + sys)]\n[exit status {rc}]\n")
     write_block(CYCLIC_DOC, BEGIN, END, figures_table(fig))
     write_block(CYCLIC_DOC, DENSE_BEGIN, DENSE_END, figures_table(transcript_figures(DENSE_TRANSCRIPT.read_text())))
     print(f"wrote {TRANSCRIPT}, {DENSE_TRANSCRIPT}, {DOCS / 'cyclic_stress.png'}, {DOCS / 'cyclic_stress_dense.png'} "

@@ -193,7 +193,7 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     if tamped:
         say(f"moist tamping {n} particles (to {(tamping_pressure or TAMPING_PRESSURE_RATIO * p0) / 1e3:g} kPa with "
             f"a temporary cohesion), then to {p0 / 1e3:g} kPa without it ...")
-        _, res = moist_tamp(sim, p0, compaction_model(model, start, compaction_rolling),
+        moist, res = moist_tamp(sim, p0, compaction_model(model, start, compaction_rolling),
                             tamping_pressure=tamping_pressure, tamping_cohesion=tamping_cohesion, method=method,
                             limits=limits, progress=progress)
     elif ID0 is not None or porosity is not None:
@@ -232,6 +232,8 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                       prepare_wallclock_s=time.perf_counter() - t, cache=str(cache) if cache else None)
     if refd:
         info["refd_schedule"] = schedule
+    if tamped:  # the fabric as tamped, before saturation
+        info.update(moist_e=moist.void_ratio, moist_Z=moist.coordination)
     if cache is not None:
         io.save_state(sim, cache)
         if refd:

@@ -83,9 +83,13 @@ def test_find_limits_reports_the_id_of_the_same_cloud(tmp_path):
     meta = json.loads((tmp_path / "meta.json").read_text())
     lim, e0 = meta["sample"]["limits"], meta["sample"]["e0"]
     assert len(list(tmp_path.glob("limits_*.json"))) == 1
+    # the limits of this cloud (the same radii and seed), as limit_void_ratio_curve finds them
+    from liquefy.gsd import KFS, sample_radii
+    from liquefy.prepare import compaction_model, limit_void_ratio_curve
     model = ContactModel(params={"friction_deg": 30.0})
-    e = {f: make_sample(2, 40, P0, seed=2, model=model, compaction_friction_deg=f).prepared.e0 for f in (0.0, 60.0)}
-    assert lim["e_min"] == pytest.approx(e[0.0], abs=0.01) and lim["e_max"] == pytest.approx(e[60.0], abs=0.01)
+    ref = limit_void_ratio_curve(sample_radii(KFS, 40, 2, dim=2), 2, [P0], seed=2, model=compaction_model(model, 0.0))[0]
+    assert lim["e_min"] == pytest.approx(ref.e_min, rel=1e-12) and lim["e_max"] == pytest.approx(ref.e_max, rel=1e-12)
+    assert lim["e_min"] < lim["e_max"]
     assert meta["sample"]["ID"] == pytest.approx((lim["e_max"] - e0) / (lim["e_max"] - lim["e_min"]))
     assert res.cycles_done > 0
     cfg["sample"].update(e_min=0.2, e_max=0.3)

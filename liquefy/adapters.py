@@ -109,6 +109,8 @@ class LoopAdapter:
     kfs_prefix: str | None = None
     kfs_has_density: bool = False
     record_column: str | None = "axial_strain"
+    #: fewest rows of a measured curve (None: the reader's rule for a record or a curve of stages)
+    min_rows: int | None = None
 
     # --- what a test of the kind is -------------------------------------------------------------
     def dim_of(self, conditions=None) -> int:

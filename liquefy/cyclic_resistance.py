@@ -105,6 +105,7 @@ class ResistanceAdapter(LoopAdapter):
     columns = ("CSR", "N")
     x_column, x_label, x_scale, x_limit_key = "CSR", "CSR={}", 1.0, None
     record_column = None   # one row per test
+    min_rows = 1           # each row is a test of its own: one is a comparison
     curve_columns = ("log10_N",)
     axes = (("N", "CSR", "cycles to initial liquefaction N", "CSR = q_amp / (2 p0)", 1.0, 1.0),)
     loading_keys = CyclicAdapter.loading_keys

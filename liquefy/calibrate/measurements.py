@@ -359,7 +359,7 @@ def _implausible(path, name, d, cond, curve, units, describe, ad) -> None:
             _fail(path, name, None, msg)
     curve = ad.record(curve)
     msg = plausible.curve_message(curve, units, {c: unit_table(c) for c in curve}, describe, cond,
-                                  record=ad.record_column, reference_key=ad.stress_key)
+                                  record=ad.record_column, reference_key=ad.stress_key, min_rows=ad.min_rows)
     if msg:
         _fail(path, name, None, msg)
 

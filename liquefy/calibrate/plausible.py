@@ -126,7 +126,8 @@ def _meant(column: str, raw: float, declared, factors: Mapping, reference: float
 
 def curve_message(curve: Mapping[str, np.ndarray], units: Mapping[str, str | None],
                   unit_tables: Mapping[str, Mapping], describe, conditions: Mapping | None = None,
-                  record: str | None = None, reference_key: str | None = None) -> str | None:
+                  record: str | None = None, reference_key: str | None = None,
+                  min_rows: int | None = None) -> str | None:
     """The message for the first implausible column of a measured curve, or None.
 
     curve : column -> (N,) array in SI as read (the part the loop compares: the kind adapter's
@@ -135,15 +136,19 @@ def curve_message(curve: Mapping[str, np.ndarray], units: Mapping[str, str | Non
     names the column (e.g. "column 'q' ('q_kPa' of a.csv)"); conditions : the test's conditions in
     SI; record : the column the test is logged along (the adapter's ``record_column``: axial strain,
     cycle, axial stress; None for a curve of stages); reference_key : the condition that is the
-    test's stress (sigma3, p0, sigma0), the stress columns' reference.
+    test's stress (sigma3, p0, sigma0), the stress columns' reference; min_rows : the kind's own
+    fewest rows (None: :data:`MIN_ROWS` for a record, :data:`MIN_STAGES` for stages).
     """
     n = min((np.asarray(v).size for v in curve.values()), default=0)
-    if record is not None and record in curve and n < MIN_ROWS:
+    if min_rows is not None:
+        if n < min_rows:
+            return f"the curve has {n} data rows, fewer than the {min_rows} a test of this kind needs"
+    elif record is not None and record in curve and n < MIN_ROWS:
         return (f"the curve has {n} data rows along its {record}, fewer than the {MIN_ROWS} the loop needs (its "
                 f"start and the {MIN_ROWS - 1} curve points it compares): the points between rows would be "
                 f"straight lines counted as measurements; give the full record, or set {OVERRIDE} to read it "
                 "anyway")
-    if n < MIN_STAGES:
+    elif n < MIN_STAGES:
         return (f"the curve has {n} data rows, fewer than {MIN_STAGES}: a straight line has no shape to compare; "
                 f"give every stage, or set {OVERRIDE} to read it anyway")
     conditions = conditions or {}

@@ -59,12 +59,12 @@ def test_bad_tamping_inputs_are_named():
 def test_cyclic_config_prepares_by_moist_tamping(tmp_path):
     import json
 
-    from liquefy.cyclic import run_cyclic_config
+    from liquefy import config
     cfg = {"test": {"kind": "cyclic_biaxial"},
            "sample": {"n": 40, "seed": 2, "p0": P0, "preparation": "moist_tamping", "tamping_pressure": "3 kPa",
                       "tamping_cohesion": "30 kPa"},
            "model": {"params": {"friction_deg": 30.0}}, "loading": {"max_cycles": 0.25, "post_cycles": 0.0}}
-    run_cyclic_config(cfg, tmp_path)
+    config.run(cfg, tmp_path)
     meta = json.loads((tmp_path / "meta.json").read_text())
     assert meta["sample"]["preparation"] == "moist_tamping"
     sim, info = prepare_sample(2, 40, P0, MODEL, seed=2, preparation="moist_tamping", tamping_pressure=3e3,
@@ -72,7 +72,7 @@ def test_cyclic_config_prepares_by_moist_tamping(tmp_path):
     assert info.e0 == pytest.approx(meta["sample"]["e0"], abs=1e-12)  # the same seed, the same sample
     cfg["sample"]["preparation"] = "tamping"
     with pytest.raises(ValueError, match="preparation"):
-        run_cyclic_config(cfg, tmp_path / "bad")
+        config.run(cfg, tmp_path / "bad")
 
 
 MEAS = """
@@ -94,7 +94,7 @@ units = {{ p = "Pa", q = "Pa" }}
 
 
 def _read(tmp_path, extra=""):
-    (tmp_path / "c.csv").write_text("cycle,p,q,gamma\n" + "\n".join(f"{c},{30e3 - c},{0.0},{0.0}" for c in range(6)))
+    (tmp_path / "c.csv").write_text("cycle,p,q,gamma\n" + "\n".join(f"{c},{30e3 - 1e3 * c},{1e4 * (-1) ** c},{0.0}" for c in range(12)))
     p = tmp_path / "MEASUREMENTS.toml"
     p.write_text(textwrap.dedent(MEAS.format(extra=extra)))
     return read_measurements(p)

@@ -15,11 +15,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import pickle
 import shutil
 import time
 from pathlib import Path
 
+from liquefy import plainfile
 from liquefy.calibrate import loop
 from liquefy.calibrate.synthetic import write_measurements
 
@@ -50,12 +50,12 @@ HIDDEN = {"normal": "linear", "rolling": "rolling",
 
 def _cpu_seconds(cache: Path, skip: set) -> tuple[float, set]:
     """CPU seconds recorded by the cached results not in ``skip``, and every result file seen."""
-    files = set(cache.glob("runs/**/*.pkl"))
+    files = set(cache.glob("runs/**/*.npz"))
     cpu = 0.0
     for f in files - skip:
         try:
-            r = pickle.loads(f.read_bytes())
-        except (OSError, pickle.UnpicklingError, EOFError):
+            r = plainfile.load(f)
+        except (OSError, plainfile.CorruptFile):
             continue
         if isinstance(r, dict):
             cpu += float(r.get("cpu_s", 0.0))

@@ -3,26 +3,28 @@
 A checkpoint is a folder ``OUTDIR/checkpoints/ckpt_<seq>`` (``seq`` counts up from 1) with
 
   * ``state.npz``: the lossless simulation state (:func:`liquefy.io.save_state`);
-  * ``progress.pkl``: the protocol's own progress (:meth:`liquefy.driver.Protocol.state`: cycle
+  * ``progress.npz``: the protocol's own progress (:meth:`liquefy.driver.Protocol.state`: cycle
     counter, direction, next record and snapshot, ...), the number of history rows written, the
     stop reason if the test had stopped, the meta.json settings, the wall-clock and CPU time
     spent so far [s] and the state of the global random generators (Python's and numpy's
-    legacy one; no protocol draws from them during a test, they are kept so that one may);
+    legacy one; no protocol draws from them during a test, they are kept so that one may), as a
+    plain-data file (:mod:`liquefy.plainfile`: JSON and numpy arrays, nothing that can run code);
   * ``manifest.json``: format, step, row count and the SHA-256 of the two files.
 
 It is written into ``.ckpt_<seq>.tmp`` (files fsync'ed) and renamed in one step, so a kill leaves
 either a complete checkpoint or a temporary folder that is removed on the next write. Loading
-checks the manifest and both checksums before unpickling anything: a corrupt or half-written
-checkpoint is skipped with a message naming it and why, never loaded, and the next older one
-is tried. The pickle is only ever read from a checkpoint whose checksums match the manifest the
-run itself wrote.
+checks the manifest and both checksums: a corrupt or half-written checkpoint is skipped with a
+message naming it and why, never loaded, and the next older one is tried. The checksums find
+damage, not forgery (a forger can rewrite the manifest too); safety against a forged checkpoint
+comes from its formats: neither ``state.npz`` (``allow_pickle=False``) nor ``progress.npz`` can
+name code to run, and a class is only rebuilt if liquefy has imported it already. A checkpoint of
+format 1 (a pickle) is skipped, never read.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
-import pickle
 import random
 import shutil
 import sys
@@ -32,9 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io
+from . import io, plainfile
 
-FORMAT = "liquefy-checkpoint-1"
+FORMAT = "liquefy-checkpoint-2"
 KEEP = 2
 
 
@@ -127,7 +129,8 @@ class Checkpointer:
         return sorted(out)
 
     def write(self, sim, progress: dict) -> Path:
-        """Write a checkpoint of ``sim`` with ``progress`` (a picklable dict; the RNG state is added)
+        """Write a checkpoint of ``sim`` with ``progress`` (a dict of plain data, :mod:`liquefy.plainfile`;
+        the RNG state is added)
         and drop all but the newest ``keep``. Returns its folder."""
         t = time.perf_counter()
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -139,10 +142,9 @@ class Checkpointer:
         tmp.mkdir()
         io.save_state(sim, tmp / "state.npz")
         payload = {**progress, "rng": _rng_state()}
-        with open(tmp / "progress.pkl", "wb") as f:
-            pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
+        plainfile.save(payload, tmp / "progress.npz")
         files = {}
-        for name in ("state.npz", "progress.pkl"):
+        for name in ("state.npz", "progress.npz"):
             _fsync_file(tmp / name)
             files[name] = _sha256(tmp / name)
         manifest = {"format": FORMAT, "seq": seq, "step": int(sim.nstep), "rows": int(progress.get("rows", 0)),
@@ -186,11 +188,14 @@ class Checkpointer:
         manifest = json.loads((path / "manifest.json").read_text())
         if manifest.get("format") != FORMAT:
             raise ValueError(f"format {manifest.get('format')!r}, expected {FORMAT!r}")
+        if set(manifest["files"]) != {"state.npz", "progress.npz"}:
+            raise ValueError(f"the manifest lists {sorted(manifest['files'])}, not state.npz and progress.npz")
         for name, digest in manifest["files"].items():
             if _sha256(path / name) != digest:
                 raise ValueError(f"{name} does not match its checksum")
-        with open(path / "progress.pkl", "rb") as f:
-            progress = pickle.load(f)
+        progress = plainfile.load(path / "progress.npz")
+        if not isinstance(progress, dict):
+            raise ValueError("progress.npz does not hold a dict")
         sim = io.load_state(path / "state.npz")
         if int(sim.nstep) != int(manifest["step"]):
             raise ValueError(f"state is at step {sim.nstep}, manifest says {manifest['step']}")

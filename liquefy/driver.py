@@ -162,11 +162,12 @@ class Protocol(abc.ABC):
     stop_reasons: dict = {}
 
     def state(self) -> dict:
-        """The protocol's progress for a checkpoint (picklable): by default every attribute (cycle
+        """The protocol's progress for a checkpoint (plain data, :mod:`liquefy.plainfile`: numbers,
+        strings, lists, dicts, numpy arrays, dataclasses of them): by default every attribute (cycle
         counter, direction, next record / snapshot, ...). They come back as copies, so a protocol
         must not keep references into the simulation (its walls or arrays) between blocks: it gets
         ``sim`` in every call. Override together with :meth:`restore` for a protocol that holds
-        something that does not pickle."""
+        something that is not plain data."""
         return dict(self.__dict__)
 
     def restore(self, state: dict) -> None:

@@ -128,7 +128,7 @@ def test_a_programming_error_in_a_job_still_raises(tmp_path):
     with Executor(workers=1, cache_dir=tmp_path, progress=False) as ex:
         with pytest.raises(TypeError, match="programming error"):
             ex.run([Job(failing_job, (2, str(tmp_path), "bug"), inputs={"seed": 2, "bug": True})])
-    assert not list(tmp_path.rglob("*.pkl"))
+    assert not list(tmp_path.rglob("*.npz"))
 
 
 def test_the_default_code_version_follows_the_job_functions_package():

@@ -81,7 +81,7 @@ def test_interrupted_fit_resumes_from_cache_to_the_same_model(tmp_path):
     with Executor(workers=1, cache_dir=tmp_path, progress=False) as ex:
         with pytest.raises(Interrupt):
             fit(_evaluate_many(ex, budget=4), S.BASE_FREE, meas, nz.sigma, start=start)
-        cached = len(list(tmp_path.rglob("*.pkl")))
+        cached = len(list(tmp_path.rglob("*.npz")))
         assert cached > 0
         computed = []
         ev = _evaluate_many(ex)

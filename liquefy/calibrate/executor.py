@@ -3,11 +3,14 @@
 A `Job` is a picklable callable with its arguments and the inputs that identify its result
 (model, test, seed, settings). Its cache key is the SHA-256 of the canonical JSON of those inputs
 (`canonical_json`: sorted keys, no whitespace, numpy values as lists, floats by their shortest
-round-trip ``repr``, so 1e-3 and 0.001 hash alike while 0.1 + 0.2 and 0.3 do not). A finished result is pickled to
-``cache_dir/ab/abcdef...pkl`` through a temporary file and ``os.replace`` (atomic on POSIX), as
-soon as it finishes, so a batch interrupted midway (a crash, Ctrl-C, a killed node) resumes with
-the finished jobs as cache hits. The canonical inputs are written beside it (``.json``) so a cache
-entry can be read by a person.
+round-trip ``repr``, so 1e-3 and 0.001 hash alike while 0.1 + 0.2 and 0.3 do not). A finished result is written to
+``cache_dir/ab/abcdef...npz`` as a plain-data file (:mod:`liquefy.plainfile`: JSON and numpy arrays
+read with ``allow_pickle=False``, so a planted or forged cache file cannot run code) through a
+temporary file and ``os.replace`` (atomic on POSIX), as soon as it finishes, so a batch
+interrupted midway (a crash, Ctrl-C, a killed node) resumes with the finished jobs as cache hits.
+An entry that cannot be read (truncated, foreign) is reported with its file name and computed
+again. The canonical inputs are written beside it (``.json``) so a cache entry can be read by a
+person.
 
 Back ends: ``workers=1`` runs in this process (debugging, tests); otherwise a
 ``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes (default ``os.cpu_count()``);
@@ -33,7 +36,7 @@ import hashlib
 import json
 import multiprocessing
 import os
-import pickle
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +44,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
+
+from .. import plainfile
 
 __all__ = ["canonical_json", "job_key", "Job", "Failed", "source_version", "Executor"]
 
@@ -195,7 +200,7 @@ class Executor:
 
     # --- cache ---------------------------------------------------------------------------------
     def _path(self, key: str) -> Path:
-        return self.cache_dir / key[:2] / f"{key}.pkl"
+        return self.cache_dir / key[:2] / f"{key}.npz"
 
     def _version(self, job: Job) -> str:
         if self.code_version is not None:
@@ -211,8 +216,10 @@ class Executor:
         for k in (key, self._failure_key(job, key)):
             p = self._path(k)
             if p.is_file():
-                with open(p, "rb") as f:
-                    return True, pickle.load(f)
+                try:
+                    return True, plainfile.load(p)
+                except plainfile.CorruptFile as exc:   # never trusted, never fatal: computed again
+                    print(f"liquefy: cache entry skipped and computed again: {exc}", file=sys.stderr, flush=True)
         return False, None
 
     def _store(self, job: Job, key: str, result) -> None:
@@ -226,12 +233,12 @@ class Executor:
                                                        "inputs": job.inputs if job.inputs is not None
                                                        else {"args": job.args, "kwargs": dict(job.kwargs)}}
                                                       ).encode()),
-                             (".pkl", pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))):
+                             (".npz", plainfile.dumps(result))):
             fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=".tmp-")
             try:
                 with os.fdopen(fd, "wb") as f:
                     f.write(data)
-                os.replace(tmp, p.with_suffix(suffix))   # the .pkl last: it marks the entry complete
+                os.replace(tmp, p.with_suffix(suffix))   # the .npz last: it marks the entry complete
             except BaseException:
                 if os.path.exists(tmp):
                     os.unlink(tmp)

@@ -363,7 +363,8 @@ def run_cyclic_config(cfg: dict, outdir) -> CyclicResult:
     cache = Path(s.cache) if s.cache is not None else outdir / f"sample_{key}.npz"
     sim, info = prepare_sample(2, s.n, s.p0, model, seed=s.seed, compaction_friction_deg=s.compaction_friction_deg,
                                method=s.method, scale=s.scale, by=s.by, density=s.density, damping=eng.damping,
-                               cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print)
+                               cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print,
+                               own_cache=s.cache is None)
     amp = (f"q_amp = {format_quantity(ld.q_amp, 'Pa')}" if ld.mode == "stress"
            else f"gamma_amp = {format_quantity(ld.gamma_amp, '-')}")
     print(f"{ld.mode} cycles at {amp}, at most {ld.max_cycles:g} cycles ...", flush=True)

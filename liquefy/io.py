@@ -31,8 +31,10 @@ _SIM = ("force", "torque", "_pos_ref", "pi", "pj", "istart", "history", "touch",
 _OLD_HISTORY = (("hs", "tangential", 3), ("hr", "rolling", 3), ("hb", "cohesion", 1))
 
 
-def save_state(sim: Simulation, path) -> Path:
-    """Write the complete state of ``sim`` to ``path`` (.npz)."""
+def save_state(sim: Simulation, path, made_of: dict | None = None) -> Path:
+    """Write the complete state of ``sim`` to ``path`` (.npz), atomically (a temporary file renamed).
+    made_of: what made the state (a prepared sample's inputs, plain JSON data), read back by
+    :func:`state_made_of`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = {f"particle_{k}": getattr(sim.particles, k) for k in _PARTICLE}
@@ -46,11 +48,21 @@ def save_state(sim: Simulation, path) -> Path:
         "overlap_limit": sim.overlap_limit, "must_rebuild": sim._must_rebuild,
         "wall_damping": sim.walls.wall_damping, "format": "liquefy-state-2",
     }
+    if made_of is not None:
+        meta["made_of"] = made_of
     data["meta"] = np.array(json.dumps(meta))
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, **data)
     tmp.replace(path)
     return path
+
+
+def state_made_of(path) -> dict | None:
+    """What made the state in ``path`` (the ``made_of`` given to :func:`save_state`), or None for a
+    state saved without it (before samples recorded their inputs)."""
+    with np.load(Path(path), allow_pickle=False) as z:
+        made = json.loads(str(z["meta"])).get("made_of")
+    return made if isinstance(made, dict) else None
 
 
 def load_state(path) -> Simulation:

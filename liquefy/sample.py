@@ -12,7 +12,8 @@ Simulation as ``sim.prepared`` (``make_sample(...).prepared.e0``).
 """
 from __future__ import annotations
 
-import json
+import functools
+import hashlib
 import math
 import numbers
 import time
@@ -39,7 +40,8 @@ class SampleInfo(dict):
     e0: void ratio after preparation [-]; porosity [-]; ID: relative density
     (e_max - e0)/(e_max - e_min) [-] (NaN without e_min / e_max: :attr:`ID_text` says why);
     limits: e_min / e_max as a dict (or None); compaction_friction_deg [deg] at the end of
-    compaction (not for a sample loaded from its cache); refd_schedule: the REFD friction schedule
+    compaction (for a sample loaded from its cache, as the file records it); inputs: what made the
+    sample (:func:`sample_inputs`); refd_schedule: the REFD friction schedule
     (a sample at an ID0 or porosity); loaded_from_cache; cache: the file (or None);
     prepare_wallclock_s [s] (not when loaded).
     """
@@ -70,7 +72,7 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                    friction_start_deg: float = 30.0, friction_min_deg: float = 0.0, friction_max_deg: float = 60.0,
                    compaction_rolling: bool = False, settle: bool = True, aspect=None, cache=None,
                    limits_cache=None, progress=None, log=None, gsd: SieveCurve = KFS,
-                   refd_schedule: str | None = None) -> tuple[Simulation, dict]:
+                   refd_schedule: str | None = None, own_cache: bool = False) -> tuple[Simulation, dict]:
     """``n`` particles (discs for dim 2, spheres for 3) of the sieve curve ``gsd`` (default KFS)
     up-scaled by ``scale``, at p0 [Pa] (or a string with its unit, "30 kPa"; density likewise).
 
@@ -84,17 +86,18 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     is ``model`` with that friction and, unless ``compaction_rolling``, no rolling resistance.
     method: 'servo' walls or 'growth' of the radii. settle: after compaction, set the test law and
     re-equilibrate at p0 (else only set it: the state is the compacted one). cache: .npz loaded if
-    it exists, written otherwise (with a REFD density, beside it ``<cache>.prep.json`` names the
-    schedule; a cache made with another schedule, or without that file, i.e. before the secant
-    schedule was the default and so by "factor", is prepared anew and overwritten; so is a cache
-    prepared under another time-step rule than the one in force, :func:`liquefy.simulation.resolved_timestep_rule`,
-    a state saved before the rule was an option counting as made under "bound"; a ``limits_cache``
-    likewise names its rule, ``extra["timestep_rule"]``, and is recomputed under another). progress: passed to the compressions (a tqdm bar); log: a
+    it exists and was made of the same inputs (:func:`sample_inputs`, recorded in the file: grading,
+    n, seed, p0, compaction law, method and its parameters, time-step rule, preparation code
+    version), written otherwise; a cache made of other inputs, or one saved before samples recorded
+    their inputs, is a ValueError naming the keys that differ, unless ``own_cache`` (the file is
+    liquefy's own, e.g. a default path under the output folder): then it is prepared anew and
+    overwritten. A ``limits_cache`` names its time-step rule, ``extra["timestep_rule"]``, and is
+    recomputed under another. progress: passed to the compressions (a tqdm bar); log: a
     callable for one-line messages (None: silent).
 
     Returns (sim, info), info a :class:`SampleInfo` (also ``sim.prepared``): e0, porosity, ID
-    (NaN without limits), compaction_friction_deg at the end of compaction, refd_schedule (REFD
-    densities only), limits (dict or None),
+    (NaN without limits), compaction_friction_deg at the end of compaction (a cached sample's as
+    recorded), refd_schedule (REFD densities only), inputs (:func:`sample_inputs`), limits (dict or None),
     loaded_from_cache, cache, prepare_wallclock_s. ``log`` gets "sample loaded from cache (path)"
     or "sample prepared in N s" with e0, porosity and ID.
     Raises RuntimeError if a compression does not reach a quasi-static state (naming p0).
@@ -137,29 +140,21 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     if refd:  # the schedule REFD will use: without e_min / e_max (a bare porosity) it is "factor"
         schedule = preparation_inputs(refd_schedule).get("refd_schedule", "factor") \
             if (limits is not None or ID0 is not None) else "factor"
-    record = cache.with_name(cache.name + ".prep.json") if cache is not None else None
-    if cache is not None and cache.exists() and refd:
-        made_by = json.loads(record.read_text()).get("refd_schedule") if record.exists() else "factor"
-        if made_by != schedule:
-            say(f"the sample in {cache} was made with the {made_by!r} REFD schedule, not {schedule!r}: preparing anew")
-            cache.unlink()
-    rule = resolved_timestep_rule()
-    sim = _load_cache(cache) if cache is not None and cache.exists() else None
-    if sim is not None and sim.timestep_rule != rule:  # a state saved before the option: the legacy rule
-        say(f"the sample in {cache} was prepared under the {sim.timestep_rule!r} time-step rule, not {rule!r}: "
-            "preparing anew")
-        cache.unlink()
-        sim = None
+    inputs = sample_inputs(dim, n, p0, model, seed=seed, scale=scale, by=by, density=density, damping=damping,
+                           method=method, ID0=ID0, porosity=porosity, limits=limits,
+                           compaction_friction_deg=compaction_friction_deg, friction_start_deg=friction_start_deg,
+                           compaction_rolling=compaction_rolling, settle=settle, aspect=aspect, gsd=gsd,
+                           refd_schedule=schedule if refd else None)
+    sim = _cached_sample(cache, inputs, own_cache, say) if cache is not None and cache.exists() else None
     if sim is not None:
-        if sim.particles.n != n or sim.dim != dim:
-            raise ValueError(f"the sample cache {cache} holds {sim.particles.n} particles in {sim.dim}D, the config "
-                             f"asks for n = {n} in {dim}D: delete the cache or point [sample] cache elsewhere")
+        made = io.state_made_of(cache)
         sim.model = model
         e = measure.void_ratio(sim)
         info = SampleInfo(e0=e, porosity=measure.porosity(sim),
                           ID=limits.relative_density(e) if limits is not None else math.nan,
+                          compaction_friction_deg=made["compaction_friction_deg"],
                           limits=limits.to_dict() if limits is not None else None, loaded_from_cache=True,
-                          cache=str(cache))
+                          cache=str(cache), inputs=inputs)
         if refd:
             info["refd_schedule"] = schedule
         say(f"sample loaded from cache ({cache}): {info}")
@@ -202,27 +197,104 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
             raise RuntimeError(f"the sample did not settle at p0 = {p0:g} Pa with the test law: {res}")
     info = SampleInfo(e0=res.void_ratio, porosity=res.porosity, ID=res.ID, compaction_friction_deg=friction_end,
                       limits=limits.to_dict() if limits is not None else None, loaded_from_cache=False,
-                      prepare_wallclock_s=time.perf_counter() - t, cache=str(cache) if cache else None)
+                      prepare_wallclock_s=time.perf_counter() - t, cache=str(cache) if cache else None,
+                      inputs=inputs)
     if refd:
         info["refd_schedule"] = schedule
     if cache is not None:
-        io.save_state(sim, cache)
-        if refd:
-            record.write_text(json.dumps({"refd_schedule": schedule}))
+        io.save_state(sim, cache, made_of={"inputs": inputs, "compaction_friction_deg": friction_end})
     say(f"sample prepared in {info.prepare_wallclock_s:.1f} s: {info}; compaction friction {friction_end:.3g} deg, "
         f"Z = {res.coordination:.2f}" + (f"; cached in {cache}" if cache is not None else ""))
     sim.prepared = info
     return sim, info
 
 
-def _load_cache(path: Path):
-    """A cached sample; a file that is not a readable liquefy state is a ValueError naming it."""
+#: the modules whose code makes a sample: their source hash is the preparation's code version
+PREPARATION_MODULES = ("gsd", "packing", "prepare", "sample")
+
+
+def preparation_code_version() -> str:
+    """SHA-256 (16 hex digits) of the source of :data:`PREPARATION_MODULES`: a sample made by other
+    preparation code is another sample."""
+    return _code_version(PREPARATION_MODULES)
+
+
+@functools.lru_cache(maxsize=None)
+def _code_version(names: tuple) -> str:
+    h = hashlib.sha256()
+    here = Path(__file__).parent
+    for name in names:
+        h.update(name.encode() + b"\0" + (here / f"{name}.py").read_bytes())
+    return h.hexdigest()[:16]
+
+
+def sample_inputs(dim: int, n: int, p0: float, model: ContactModel, *, seed: int, scale: float, by: str,
+                  density: float, damping: float, method: str, ID0, porosity, limits, compaction_friction_deg: float,
+                  friction_start_deg: float, compaction_rolling: bool, settle: bool, aspect, gsd: SieveCurve,
+                  refd_schedule: str | None) -> dict:
+    """What makes a prepared sample (plain JSON data; arguments as :func:`prepare_sample` takes them,
+    SI units): grading (sieve curve, scale, by mass or number), n, seed, p0 [Pa], dimension, grain
+    density and damping, the compaction law, the preparation method and its parameters (the
+    compaction friction, or the REFD target, start friction and schedule, with the e_min / e_max it
+    aims by), the time-step rule and :func:`preparation_code_version`. Two samples with equal
+    inputs are the same sample; :func:`prepare_sample` keeps them in its cache file."""
+    if ID0 is not None or porosity is not None:
+        prep = {"density_by": "REFD", "ID0": ID0, "porosity": porosity, "friction_start_deg": friction_start_deg,
+                "refd_schedule": refd_schedule}
+        if ID0 is not None:
+            prep["limits"] = [limits.e_min, limits.e_max] if limits is not None else None
+    else:
+        prep = {"density_by": "compaction_friction", "compaction_friction_deg": float(compaction_friction_deg)}
+    return {"dim": int(dim), "n": int(n), "seed": int(seed), "p0": float(p0),
+            "grading": {"sieve_diameters": [float(d) for d in gsd.diameters],
+                        "percent_finer": [float(x) for x in gsd.percent_finer], "scale": float(scale), "by": by},
+            "density": float(density), "damping": float(damping), "aspect": None if aspect is None else
+            [float(a) for a in aspect], "model": model.to_dict(), "compaction_rolling": bool(compaction_rolling),
+            "settle": bool(settle), "method": method, "preparation": prep,
+            "timestep_rule": resolved_timestep_rule(), "preparation_code": preparation_code_version()}
+
+
+def input_differences(made: dict, asked: dict, prefix: str = "") -> list[str]:
+    """The keys in which two :func:`sample_inputs` differ, ``key (made -> asked)`` (long values by
+    their key alone), dotted for nested ones (``preparation.compaction_friction_deg``)."""
+    out = []
+    for k in sorted(set(made) | set(asked)):
+        a, b = made.get(k, "not set"), asked.get(k, "not set")
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += input_differences(a, b, f"{prefix}{k}.")
+        elif a != b:
+            shown = f" ({a!r} -> {b!r})" if len(repr(a)) + len(repr(b)) < 60 else ""
+            out.append(f"{prefix}{k}{shown}")
+    return out
+
+
+def _cached_sample(cache: Path, inputs: dict, own: bool, say):
+    """The sample in ``cache`` if it was made of ``inputs``; else, for liquefy's own cache (``own``),
+    None after removing it (it is prepared anew), and for a cache the user named a ValueError that
+    names the keys that differ. A file that is not a readable liquefy state is a ValueError naming it."""
     import zipfile
     try:
-        return io.load_state(path)
-    except (zipfile.BadZipFile, EOFError, KeyError, ValueError) as exc:
-        raise ValueError(f"the sample cache {path} is not a readable liquefy state ({type(exc).__name__}: {exc}); "
+        made = io.state_made_of(cache)
+        sim = io.load_state(cache)
+    except (zipfile.BadZipFile, EOFError, KeyError, ValueError, OSError) as exc:
+        if own:
+            say(f"the sample cache {cache} is not a readable liquefy state ({type(exc).__name__}): preparing anew")
+            cache.unlink()
+            return None
+        raise ValueError(f"the sample cache {cache} is not a readable liquefy state ({type(exc).__name__}); "
                          "delete it or point [sample] cache elsewhere") from None
+    if made is None or not isinstance(made.get("inputs"), dict):
+        why = "holds no record of the inputs that made it (it was saved before samples recorded them)"
+    else:
+        diffs = input_differences(made["inputs"], inputs)
+        if not diffs:
+            return sim
+        why = f"was made with other inputs than the config asks for: {', '.join(diffs)}"
+    if own:
+        say(f"the sample in {cache} {why}: preparing anew")
+        cache.unlink()
+        return None
+    raise ValueError(f"the sample cache {cache} {why}; delete it or point [sample] cache elsewhere")
 
 
 def _check_arguments(dim, n, p0, seed, scale, density, damping, method, by) -> None:

@@ -540,7 +540,8 @@ def prepare_from_section(s: TriaxialSample, eng: EngineSection, model: ContactMo
         compaction_friction_deg=s.compaction_friction_deg, friction_start_deg=s.friction_start_deg,
         friction_min_deg=s.friction_min_deg, friction_max_deg=s.friction_max_deg,
         compaction_rolling=s.compaction_rolling, cache=s.cache if s.cache is not None else outdir / "sample.npz",
-        limits_cache=s.limits_cache if s.limits_cache is not None else outdir / "limits.json")
+        limits_cache=s.limits_cache if s.limits_cache is not None else outdir / "limits.json",
+        own_cache=s.cache is None)
     if abs(sim.damping - eng.damping) > 0:
         sim.damping = eng.damping
     return sim, info

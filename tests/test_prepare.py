@@ -126,8 +126,8 @@ def test_secant_friction_schedule_takes_fewer_steps(limits500):
 
 
 def test_sample_cache_names_its_schedule(tmp_path, limits):
-    """A sample cached by another REFD schedule (or before the schedule was recorded: "factor") is
-    prepared anew, not reused; one made by the same schedule is loaded."""
+    """A sample cached by another REFD schedule is not reused: a cache the user named is refused
+    naming the key, liquefy's own is prepared anew; one made by the same schedule is loaded."""
     from liquefy.sample import prepare_sample
     cache = tmp_path / "s.npz"
     # from the e_max friction, whose packing is ID 0, so that ID0 is reachable whatever the 30 deg
@@ -135,13 +135,14 @@ def test_sample_cache_names_its_schedule(tmp_path, limits):
     kw = dict(seed=3, ID0=0.3, limits=limits, cache=cache, friction_start_deg=60.0)
     _, info = prepare_sample(3, N, P, MODEL, refd_schedule="factor", **kw)
     assert info.refd_schedule == "factor" and not info.loaded_from_cache
-    (tmp_path / "s.npz.prep.json").unlink()  # as a cache written before the record existed
     _, info = prepare_sample(3, N, P, MODEL, refd_schedule="factor", **kw)
-    assert info.loaded_from_cache
+    assert info.loaded_from_cache and info.inputs["preparation"]["refd_schedule"] == "factor"
+    with pytest.raises(ValueError, match=r"preparation\.refd_schedule \('factor' -> 'secant'\)"):
+        prepare_sample(3, N, P, MODEL, refd_schedule="secant", **kw)
     msgs = []
-    _, info = prepare_sample(3, N, P, MODEL, refd_schedule="secant", log=msgs.append, **kw)
+    _, info = prepare_sample(3, N, P, MODEL, refd_schedule="secant", log=msgs.append, own_cache=True, **kw)
     assert not info.loaded_from_cache and info.refd_schedule == "secant"
-    assert any("'factor' REFD schedule" in m for m in msgs), msgs
+    assert any("preparation.refd_schedule ('factor' -> 'secant')" in m and "preparing anew" in m for m in msgs), msgs
     _, info = prepare_sample(3, N, P, MODEL, refd_schedule="secant", **kw)
     assert info.loaded_from_cache
 

@@ -221,7 +221,7 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
                 raise RuntimeError(f"the DEM sample for a {kind} test at {conditions} (n = {n}, seed = {seed}) could "
                                    f"not be prepared: {exc}") from None
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
-    io.save_state(sim, tmp)
+    io.save_state(sim, tmp, made_of={"inputs": info["inputs"], "compaction_friction_deg": info.compaction_friction_deg})
     os.replace(tmp, path)
     info = {k: v for k, v in info.items() if k in ("e0", "porosity", "ID", "compaction_friction_deg")}
     tmp = info_path.with_name(f".{info_path.name}.{os.getpid()}")

@@ -168,7 +168,7 @@ def ensure_sample(plan: dict, sample_dir) -> tuple[Path, dict]:
         raise RuntimeError(f"the sample (n = {plan['n']}, seed = {plan['seed']}, {plan['prepare']}) at "
                            f"{plan['stress']:g} Pa could not be prepared: {exc}") from None
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
-    io.save_state(sim, tmp)
+    io.save_state(sim, tmp, made_of={"inputs": info["inputs"], "compaction_friction_deg": info.compaction_friction_deg})
     os.replace(tmp, path)
     keep = {k: info[k] for k in ("e", "porosity", "ID", "compaction_friction_deg") if k in info}
     keep.update({"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0})

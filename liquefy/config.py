@@ -160,6 +160,7 @@ def main(args) -> int:
         parsed = spec.parse(cfg)  # every section checked before any work is done
     except ValueError as exc:
         raise _in_file(path, exc) from None
+    _check_sizes(path, spec, parsed)
     outdir = Path(args.out) if args.out is not None else Path(parsed["test"].out or Path("out") / path.stem)
     every = parsed["engine"].checkpoint_every_s if "engine" in parsed else 60.0
     threads = parsed["engine"].threads if "engine" in parsed else None
@@ -203,6 +204,19 @@ def main(args) -> int:
     for line in summary(outdir, time.perf_counter() - t_start, compiling.seconds()):
         print(line, flush=True)
     return 0
+
+
+def _check_sizes(path, spec, parsed: dict) -> None:
+    """Refuse a ``[sample] n`` whose simulation cannot fit in this machine's memory (one line naming
+    the key, the estimate and the memory; :mod:`liquefy.sizes`), before anything is allocated."""
+    from .sizes import check_particles
+
+    n = getattr(parsed.get("sample"), "n", None)
+    if isinstance(n, int):
+        try:
+            check_particles("[sample] n", n, max(spec.dims))
+        except ValueError as exc:
+            raise _in_file(path, exc) from None
 
 
 def summary(outdir, total_s: float, compile_s: float = 0.0) -> list[str]:

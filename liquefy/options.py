@@ -36,6 +36,7 @@ from typing import ClassVar
 import numpy as np
 
 from .errors import check_range, did_you_mean
+from .sizes import check_text
 from .units import CYCLIC_STRAIN, SOIL_STRESS, Plausible, implausible, to_unit
 
 __all__ = ["Options", "option", "describe", "TestSection", "EngineSection", "MODEL_KEYS", "check_model_table",
@@ -95,7 +96,7 @@ def _coerce(where: str, name: str, value, meta):
             if hasattr(value, "__fspath__"):
                 return str(value)
             raise ValueError(f"{where}{name} = {value!r} must be a string")
-        return value
+        return check_text(f"{where}{name}", value)
     if kind is list:
         if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
             raise ValueError(f"{where}{name} = {value!r} must be a list")

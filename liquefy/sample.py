@@ -21,6 +21,7 @@ from pathlib import Path
 
 from . import io, measure
 from .errors import check_range
+from .sizes import check_particles
 from .gsd import DEFAULT_SCALE, KFS, SieveCurve, sample_radii
 from .laws import ContactModel
 from .prepare import (VoidRatioLimits, cloud_simulation, compaction_model, compress_to_porosity,
@@ -305,6 +306,7 @@ def _check_arguments(dim, n, p0, seed, scale, density, damping, method, by) -> N
     for name, v, lo in (("n", n, 2), ("seed", seed, 0)):
         if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
             raise ValueError(f"{name} = {v!r} must be an integer >= {lo}")
+    check_particles("n", n, dim)   # before any array of n particles is made
     check_range("p0", p0, 0.0, math.inf, low_open=True, high_open=True)
     check_range("scale", scale, 0.0, math.inf, low_open=True, high_open=True)
     check_range("density", density, 0.0, math.inf, low_open=True, high_open=True)

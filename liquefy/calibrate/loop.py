@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +61,74 @@ def effect_by_name(name: str):
             return models[name]
     known = sorted({n for m in effects.registry().values() for n in m if n != "none"})
     raise ValueError(f"effect {name!r} is not registered; effects: {known}")
+
+
+#: what an effect name looks like (a registered sub-model's module name): anything else, code or a
+#: path, is refused without being looked up
+_EFFECT_NAME = re.compile(r"[a-z][a-z0-9_]{0,39}")
+
+
+def _shown(value, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"
+
+
+def check_effect_name(name, what: str, model_names: dict, dims: set, *, in_model_ok: bool = False):
+    """The registered effect ``name`` may be added to a model with sub-models ``model_names``
+    ({slot: name}) for samples of dimensions ``dims``: else ValueError naming ``what``
+    (``--add``, ``[diagnose] candidates``) and why (not an effect name, not registered, already in
+    the model, not in this dimension). Returns the effect."""
+    from liquefy import effects
+    from liquefy.errors import did_you_mean
+    known = sorted({n for m in effects.registry().values() for n in m if n != "none"})
+    if not isinstance(name, str) or not _EFFECT_NAME.fullmatch(name):
+        raise ValueError(f"{what} {_shown(name)} is not an effect name (lower-case letters, digits and _); "
+                         f"effects: {known}")
+    if name not in known:
+        raise ValueError(f"{what} {name!r} is not a registered effect;{did_you_mean(name, known)} effects: {known}")
+    e = effect_by_name(name)
+    if e.name in model_names.values() and not in_model_ok:
+        raise ValueError(f"{what} {name!r} is already in the model ([model] {e.slot} = {name!r}): nothing to add; "
+                         f"effects not in it: {[k for k in known if k not in model_names.values()]}")
+    if not dims <= set(e.dims):
+        raise ValueError(f"{what} {name!r} works in {'/'.join(f'{d}D' for d in e.dims)} only, the measurements "
+                         f"need {'/'.join(f'{d}D' for d in sorted(dims))}")
+    return e
+
+
+def check_before_runs(spec: ModelSpec, meas: Measurements, add: str | None = None) -> None:
+    """Everything MODEL.toml and the command ask for, checked before any sample or DEM run: the
+    effect to ``add`` and ``[diagnose] candidates`` (:func:`check_effect_name`), ``[engine]``
+    (:class:`liquefy.options.EngineSection`), ``[loading]`` against each measured kind's own
+    parameters (its protocol's ``config_class``), and ``[sample] n`` against the machine's memory
+    (:mod:`liquefy.sizes`). Raises ValueError naming the file and the key."""
+    from liquefy import protocols
+    from liquefy.laws import ContactModel
+    from liquefy.options import EngineSection
+    from liquefy.sizes import check_particles
+
+    where = f"{spec.path}: " if spec.path is not None else ""
+    dims = {dem.dim_of(t.kind, t.conditions) for t in meas.tests}
+    names = ContactModel.from_dict(dict(spec.model)).names()
+    try:
+        for c in spec.candidates or ():
+            check_effect_name(c, "[diagnose] candidates: the entry", names, dims, in_model_ok=True)
+        if add is not None:
+            e = check_effect_name(add, "--add", names, dims)
+            ContactModel.from_dict(dict(spec.model)).with_effect(e.slot, e.name)   # e.g. needs another first
+        n = spec.sample.get("n", 1000)
+        for d in sorted(dims):
+            check_particles("[sample] n", n, d)
+        EngineSection.from_section(dict(spec.engine))
+        for kind in sorted({t.kind for t in meas.tests}):
+            cls = protocols.get(kind).config_class
+            own = {k: v for k, v in spec.loading.items() if k in cls.keys() and v is not None}
+            try:
+                cls.from_section(own)
+            except ValueError as exc:
+                raise ValueError(f"{exc} (for the {kind} tests)") from None
+    except ValueError as exc:
+        raise ValueError(f"{where}{exc}") from None
 
 
 def _model_params(names: dict) -> set[str]:
@@ -113,9 +182,12 @@ class Loop:
 
     @classmethod
     def open(cls, model_toml, measurements_toml, out, *, workers=None, scheduler=None, cache=None,
-             progress: bool = True, log=print) -> "Loop":
+             progress: bool = True, log=print, add: str | None = None) -> "Loop":
+        """Read and check both files, every setting and the effect to ``add`` (:func:`check_before_runs`),
+        then prepare the samples: a bad input is refused before the first DEM run."""
         meas = read_measurements(measurements_toml, kinds=dem.KIND_DIM)
         spec = read_model(model_toml)
+        check_before_runs(spec, meas, add)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         cache = Path(cache) if cache is not None else out / "cache"
@@ -652,16 +724,21 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     Writes model.toml (the calibrated model), error_history.png (error against fit iteration, one
     line per version), before/after overlays, the validation tests' prediction errors and
     summary.json {"versions": [{"added", "model", "error_total", "validation_error",
-    "iterations", "dem_runs"}], "adequate"}, the first version being the fitted starting model.
+    "iterations", "dem_runs"}], "calibrated", "adequate"}, the first version being the fitted starting
+    model. A result with a larger error_total than the fitted start is never written as the
+    calibrated model: model.toml is then the fitted start ("calibrated": "fitted start") and the
+    report's notes say so. The effect to add, the candidates and every setting are checked before
+    the first DEM run (:func:`check_before_runs`).
     """
     from .report import plot_error_history, write_report, write_summary
     if (add is None) == (not auto):
         raise ValueError("calibrate needs exactly one of add=EFFECT or auto=True")
-    loop = Loop.open(model_toml, measurements_toml, out, **kw)
+    loop = Loop.open(model_toml, measurements_toml, out, add=add, **kw)
     v = _start(loop)
     versions, histories = [], {}
     fitted, res, runs = _fit_version(loop, v, max_iter=fit_iterations)
     label = "fitted start"
+    start_fit = (fitted, res, label)
     verr, _ = _validation(loop, fitted, label)
     versions.append({"added": None, "model": fitted.model(), "error_total": res.error_total, "validation_error": verr,
                      "iterations": len(res.history), "dem_runs": runs,
@@ -721,6 +798,14 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
                  + (f", validation {versions[-2]['validation_error']:.4g} -> {verr:.4g}" if verr is not None else ""))
         if not auto:
             break
+    if versions[-1]["error_total"] > versions[0]["error_total"]:
+        # a worse model is never the calibrated one: the fitted start stays, and the report says so
+        loop.notes.append(f"the calibrated model with {', '.join(v['added'] for v in versions[1:])} has a larger "
+                          f"error_total ({versions[-1]['error_total']:.4g}) than the fitted start "
+                          f"({versions[0]['error_total']:.4g}): model.toml is the fitted start, not the worse model")
+        loop.log(f"note: {loop.notes[-1]}")
+        fitted, res, label = start_fit
+        adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
     write_model_toml(loop.out / "model.toml", loop.spec, fitted)
     plot_error_history(loop.out / "error_history.png", histories, title="error_total against fit iteration")
     keys = loop.keys("calibration")
@@ -729,7 +814,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     loop.evaluate_one(fitted.model(), loop.measurements.by_role("calibration"), label=label,
                       what="the calibrated model")
     figs = ["error_history.png"] + _overlays(loop, "start", "before_") + _overlays(loop, label, "after_")
-    summary = {"command": "calibrate", "versions": versions, "adequate": bool(adeq["adequate"]),
+    summary = {"command": "calibrate", "versions": versions, "calibrated": label, "adequate": bool(adeq["adequate"]),
                "adequacy": adeq, "diagnoses": diagnoses, "dem_runs": loop.dem_runs, "notes": loop.notes}
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"calibrate: {loop.measurements.title}", rows=rows, validation_rows=vrows,

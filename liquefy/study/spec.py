@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from liquefy.sizes import check_text
+
 DESIGNS = ("oat", "grid", "lhs", "morris")
 #: sections of the base config whose keys a parameter may name (besides the contact law's parameters)
 SECTIONS = ("sample", "loading", "engine")
@@ -217,8 +219,42 @@ def read_study(path) -> Study:
     title = st.get("title", path.stem)
     if not isinstance(title, str):
         raise _err(path, f"[study] title = {title!r} must be a string")
+    _check_design_size(path, design, params, seeds, points, trajectories)
+    try:
+        check_text("[study] title", title)
+    except ValueError as exc:
+        raise _err(path, str(exc)) from None
     return Study(path, title, base, spec.kind, design, params, seeds, points, trajectories, morris_levels,
                  design_seed, measurement)
+
+
+def design_size(design: str, params, points: int | None, trajectories: int | None) -> int:
+    """The number of design points, counted without making them: oat 1 + sum(K_i - 1) (at most),
+    grid prod(K_i), lhs ``points``, morris ``trajectories`` * (D + 1)."""
+    counts = [len(p.values) if p.values is not None else int(p.levels or 1) for p in params]
+    if design == "oat":
+        return 1 + sum(k - 1 for k in counts)
+    if design == "grid":
+        return math.prod(counts) if counts else 1
+    if design == "lhs":
+        return int(points)
+    return int(trajectories) * (len(params) + 1)
+
+
+def _check_design_size(path, design, params, seeds, points, trajectories) -> None:
+    """Refuse a design whose runs cannot fit in memory (:mod:`liquefy.sizes`), before it is made."""
+    from liquefy.sizes import BYTES_PER_DESIGN_POINT, check_fits
+
+    size = design_size(design, params, points, trajectories)
+    key = {"lhs": ("[study] points", points), "morris": ("[study] trajectories", trajectories)}.get(design)
+    if key is None:
+        key = ("[parameters] levels / values", " x ".join(str(len(p.values) if p.values is not None else p.levels)
+                                                          for p in params) or "1")
+    try:
+        check_fits(key[0], key[1], size * len(seeds) * BYTES_PER_DESIGN_POINT,
+                   f"{size:.4g} design points x {len(seeds)} seeds, {BYTES_PER_DESIGN_POINT} B a run")
+    except ValueError as exc:
+        raise _err(path, str(exc)) from None
 
 
 def _parameters(path, table, base, spec, parsed, design) -> tuple:

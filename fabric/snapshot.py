@@ -290,10 +290,27 @@ def _from_mapping(data, source):
 def load_snapshot(path) -> Snapshot:
     """Read one solver snapshot (``.npz`` with the keys of the module docstring)."""
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{path} is a folder, not a snapshot file")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"snapshot file not found: {path}")
-    with np.load(path, allow_pickle=False) as data:
-        return _from_mapping({k: data[k] for k in data.files}, source=path)
+    return _from_mapping(read_npz(path), source=path)
+
+
+def read_npz(path) -> dict:
+    """Every array of the ``.npz`` at ``path`` (no pickles); ValueError naming the file for one that
+    is truncated, damaged or not an ``.npz`` (the error of the zip or numpy reader does not)."""
+    import zipfile
+    import zlib
+
+    try:
+        with np.load(os.fspath(path), allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, zlib.error, AttributeError, OSError) as exc:
+        if isinstance(exc, FileNotFoundError):
+            raise
+        raise ValueError(f"{os.fspath(path)} is not a readable snapshot (truncated, damaged or not written by "
+                         f"liquefy: {type(exc).__name__})") from None
 
 
 def save_snapshot(snapshot: Snapshot, path) -> None:

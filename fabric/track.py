@@ -34,7 +34,7 @@ import sys
 import numpy as np
 
 from .describe import COLUMNS, describe
-from .snapshot import load_snapshot
+from .snapshot import load_snapshot, read_npz
 from .tessellation import tessellate
 from .voids import mnpd
 
@@ -43,8 +43,16 @@ HISTORY_COLUMNS = (("p", "p_kPa"), ("q", "q_kPa"), ("gamma", "gamma"), ("eps_a",
 
 
 def read_history(path) -> dict:
-    """history.csv as a dict of float arrays (non-numeric cells become NaN)."""
-    with open(path, newline="") as fh:
+    """history.csv as a dict of float arrays (non-numeric cells become NaN); a file that is not
+    UTF-8 text is a ValueError naming it."""
+    try:
+        return _read_history(path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"history file {path} is not UTF-8 text (byte {exc.start} cannot be decoded)") from None
+
+
+def _read_history(path) -> dict:
+    with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)
         if reader.fieldnames is None:
             raise ValueError(f"history file {path} is empty")
@@ -89,8 +97,8 @@ def check_run(outdir, files) -> None:
         return
     foreign = []
     for f in files:
-        with np.load(f, allow_pickle=False) as data:
-            rid = str(data["run_id"]) if "run_id" in data.files else None
+        data = read_npz(f)
+        rid = str(data["run_id"]) if "run_id" in data else None
         if rid != run_id:
             foreign.append((os.path.basename(f), rid))
     if foreign:
@@ -333,6 +341,14 @@ def main(argv=None) -> int:
     parser.add_argument("--chain-angle", type=float, default=45.0,
                         help="force-chain angle criterion in degrees (default 45)")
     args = parser.parse_args(argv)
+    for flag, value, ok, allowed in (("--every", args.every, args.every >= 1, "an integer >= 1"),
+                                     ("--liquefaction-ratio", args.liquefaction_ratio,
+                                      0.0 < args.liquefaction_ratio < 1.0, "in (0, 1)"),
+                                     ("--chain-angle", args.chain_angle, 0.0 < args.chain_angle <= 90.0,
+                                      "in (0, 90] degrees")):
+        if not ok:   # NaN fails every comparison above too
+            print(f"liquefy fabric: error: {flag} {value:g} is outside the allowed range: {allowed}", file=sys.stderr)
+            return 2
     try:
         path = analyse_run(args.outdir, every=args.every, plots=not args.no_plots,
                            progress=not args.quiet, liquefaction_ratio=args.liquefaction_ratio,

@@ -175,6 +175,7 @@ def main(args) -> int:
         raise ValueError("--resume continues the run in the output folder and --overwrite clears it: give one")
     saved = outdir / "config.json"
     run_id = None
+    before = {p.name for p in outdir.iterdir()} if outdir.is_dir() else set()
     if resume and saved.exists():
         diffs = config_differences(json.loads(saved.read_text()), cfg)
         if diffs:
@@ -189,6 +190,7 @@ def main(args) -> int:
         if held:
             print(f"cleared {outdir} (--overwrite): {', '.join(held)} of the run before", flush=True)
         outdir.mkdir(parents=True, exist_ok=True)
+        before = {p.name for p in outdir.iterdir()}
         run_id = runfolder.new_run_id()
         tmp = saved.with_name("config.json.tmp")
         tmp.write_text(json.dumps(cfg, indent=1, default=str))
@@ -198,9 +200,12 @@ def main(args) -> int:
     for line in keys.echo(cfg, parsed, notes):
         print(f"  {line}", flush=True)
     compiling.watch()
-    with driver.session(checkpoint_every_s=every, resume=resume, run_id=run_id,
-                        meta={"inputs": keys.inputs(spec, parsed)}):
-        run(cfg, outdir)
+    try:
+        with driver.session(checkpoint_every_s=every, resume=resume, run_id=run_id,
+                            meta={"inputs": keys.inputs(spec, parsed)}):
+            run(cfg, outdir)
+    finally:   # meta.json lists what this run wrote: what a later --overwrite may remove
+        runfolder.record_written(outdir, before)
     for line in summary(outdir, time.perf_counter() - t_start, compiling.seconds()):
         print(line, flush=True)
     return 0

@@ -69,14 +69,58 @@ def claim(outdir, *, overwrite: bool = False,
                      f"{f'; run id {rid}' if rid else ''}): {how}")
 
 
+#: names liquefy itself gives to what it writes into a run folder (besides meta.json's ``files``)
+OWN_NAMES = (*RESULTS, "config.json", "config.json.tmp", "final_state.npz", "sample.npz", "sample_*.npz",
+             "limits.json", "vtk", "fabric")
+
+
+def written_by_liquefy(outdir) -> set[str]:
+    """The entries of ``outdir`` liquefy wrote: those its meta.json lists under ``files``
+    (:func:`record_written`) and those with one of liquefy's own names (:data:`OWN_NAMES`)."""
+    import fnmatch
+
+    d = Path(outdir)
+    try:
+        listed = json.loads((d / "meta.json").read_text()).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        listed = []
+    listed = {str(x) for x in listed} if isinstance(listed, list) else set()
+    return {p.name for p in d.iterdir() if p.name in listed or any(fnmatch.fnmatch(p.name, pat) for pat in OWN_NAMES)}
+
+
+def record_written(outdir, before: set[str]) -> None:
+    """Add to ``outdir/meta.json``'s ``files`` every entry of the folder not in ``before`` (what the
+    command found there when it started): the list ``--overwrite`` may remove later."""
+    d = Path(outdir)
+    meta_path = d / "meta.json"
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError):
+        return
+    if not isinstance(meta, dict):
+        return
+    old = meta.get("files") if isinstance(meta.get("files"), list) else []
+    meta["files"] = sorted(set(old) | {p.name for p in d.iterdir()} - (set(before) - set(old)))
+    tmp = meta_path.with_name("meta.json.tmp")
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, meta_path)
+
+
 def clear(outdir) -> None:
-    """Remove everything inside ``outdir`` (the folder stays). Refuses the working folder, one that
-    contains it, the home folder and the root."""
+    """Remove everything inside ``outdir`` (the folder stays), if liquefy wrote all of it
+    (:func:`written_by_liquefy`); else ValueError naming what it did not write, and nothing is
+    removed. Refuses the working folder, one that contains it, the home folder and the root."""
     d = Path(outdir).resolve()
     cwd = Path.cwd().resolve()
     if d == Path(d.anchor) or d == Path.home().resolve() or d == cwd or d in cwd.parents:
         raise ValueError(f"will not clear {outdir}: it is the working folder, one that contains it, the home "
                          "folder or the root; give the run its own output folder")
+    own = written_by_liquefy(d)
+    foreign = sorted(p.name + ("/" if p.is_dir() else "") for p in d.iterdir() if p.name not in own)
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise ValueError(f"will not clear {outdir}: it holds {shown}, which liquefy did not write (not listed in "
+                         "its meta.json); move them away or give another output folder")
     for entry in d.iterdir():
         if entry.is_dir() and not entry.is_symlink():
             shutil.rmtree(entry)

@@ -80,38 +80,115 @@ def snapshot_files(outdir) -> list[Path]:
     return files
 
 
+#: the arrays of a snapshot the export needs (``velocities`` and ``run_id`` are optional)
+_NEEDED = ("step", "time", "positions", "radii", "contact_ids", "contact_fn", "contact_force", "contact_sliding",
+           "box_lo", "box_hi")
+
+
+def read_snapshot(f: Path) -> dict:
+    """The arrays of one snapshot the export needs (plus ``velocities``, ``run_id`` if there);
+    ValueError naming the file for one that is truncated, damaged or not a snapshot."""
+    import zipfile
+    import zlib
+
+    if f.is_dir():
+        raise ValueError(f"{f} is a folder, not a snapshot file")
+    try:
+        with np.load(f, allow_pickle=False) as z:
+            missing = [k for k in _NEEDED if k not in z.files]
+            if missing:
+                raise ValueError(f"lacks {missing}")
+            return {k: z[k] for k in (*_NEEDED, "velocities", "run_id") if k in z.files}
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError, zlib.error, AttributeError) as exc:
+        if isinstance(exc, FileNotFoundError):
+            raise
+        raise ValueError(f"{f} is not a readable snapshot (truncated, damaged or not written by liquefy: "
+                         f"{type(exc).__name__}{': ' + str(exc)[:80] if str(exc) else ''})") from None
+
+
+def check_snapshots(outdir, files) -> None:
+    """Read every snapshot once (a damaged one is a ValueError naming it) and refuse a mix of runs:
+    every snapshot must carry the run id of ``outdir/meta.json`` (when it names one), else the run
+    id of the first snapshot, and the particle count of the first."""
+    import json
+
+    try:
+        in_meta = json.loads((Path(outdir) / "meta.json").read_text()).get("run_id")
+    except (OSError, ValueError, AttributeError):
+        in_meta = None
+    expected, source, first = (in_meta, f"{Path(outdir) / 'meta.json'}", None) if isinstance(in_meta, str) \
+        else (None, None, None)
+    for f in files:
+        z = read_snapshot(f)
+        rid = str(z["run_id"]) if "run_id" in z else None
+        n = int(np.asarray(z["radii"]).size)
+        if first is None:
+            first = (f, n)
+            if source is None:
+                expected, source = rid, f.name
+        if rid != expected:
+            raise ValueError(f"{f} is of run {rid or 'unknown'}, not of run {expected or 'unknown'} ({source}): "
+                             "snapshots of two runs are not exported together")
+        if n != first[1]:
+            raise ValueError(f"{f} has {n} particles, {first[0].name} {first[1]}: not one run")
+
+
 def export_vtk(outdir, dest=None) -> dict:
     """Write every snapshot of the run in ``outdir`` as VTK (module docstring) into ``dest``
     (default ``outdir/vtk``). Returns {dest, snapshots: count, pvd: {particles, contacts, walls}:
-    paths, velocity: whether the snapshots held velocities (older runs' did not: zeros written)}."""
-    import meshio
+    paths, velocity: whether the snapshots held velocities (older runs' did not: zeros written)}.
+
+    Whole or nothing: every snapshot is read and checked first (:func:`check_snapshots`: a
+    truncated one, or snapshots of two runs, is a ValueError naming the file, and nothing is
+    written); the files are written into a temporary folder beside ``dest`` and moved into it at
+    the end, the ``.pvd`` collections last."""
+    import os
+    import shutil
+    import tempfile
 
     files = snapshot_files(outdir)
+    check_snapshots(outdir, files)
     dest = Path(dest) if dest is not None else Path(outdir) / "vtk"
-    dest.mkdir(parents=True, exist_ok=True)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{dest.name}.tmp-"))
+    try:
+        has_vel, pvd_names = _write_series(files, tmp)
+        if not dest.exists():
+            os.rename(tmp, dest)
+        else:
+            for name in sorted(os.listdir(tmp), key=lambda n: n.endswith(".pvd")):   # the collections last
+                os.replace(tmp / name, dest / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"dest": dest, "snapshots": len(files), "pvd": {k: dest / v for k, v in pvd_names.items()},
+            "velocity": has_vel}
+
+
+def _write_series(files, dest: Path) -> tuple[bool, dict]:
+    """Write the .vtu files of ``files`` and the three .pvd collections into ``dest``."""
+    import meshio
+
     series = {"particles": [], "contacts": [], "walls": []}
     ref = None
     has_vel = True
     for f in files:
-        with np.load(f, allow_pickle=False) as z:
-            step, t = int(z["step"]), float(z["time"])
-            x = _as3(z["positions"])
-            r = np.asarray(z["radii"], float)
-            n = r.size
-            if "velocities" in z.files:
-                v = _as3(z["velocities"])
-            else:
-                has_vel = False
-                v = np.zeros((n, 3))
-            ids = np.asarray(z["contact_ids"], np.int64).reshape(-1, 2)
-            fn = np.asarray(z["contact_fn"], float)
-            force = _as3(z["contact_force"])
-            sliding = np.asarray(z["contact_sliding"]).astype(np.int8)
-            lo, hi = z["box_lo"], z["box_hi"]
+        z = read_snapshot(f)
+        step, t = int(z["step"]), float(z["time"])
+        x = _as3(z["positions"])
+        r = np.asarray(z["radii"], float)
+        n = r.size
+        if "velocities" in z:
+            v = _as3(z["velocities"])
+        else:
+            has_vel = False
+            v = np.zeros((n, 3))
+        ids = np.asarray(z["contact_ids"], np.int64).reshape(-1, 2)
+        fn = np.asarray(z["contact_fn"], float)
+        force = _as3(z["contact_force"])
+        sliding = np.asarray(z["contact_sliding"]).astype(np.int8)
+        lo, hi = z["box_lo"], z["box_hi"]
         if ref is None:
             ref = x.copy()
-        if ref.shape != x.shape:
-            raise ValueError(f"{f} has {n} particles, the first snapshot {ref.shape[0]}: not one run")
         name = f"particles_{step:09d}.vtu"
         meshio.write(dest / name, meshio.Mesh(
             x, [("vertex", np.arange(n).reshape(-1, 1))],
@@ -126,5 +203,6 @@ def export_vtk(outdir, dest=None) -> dict:
         name = f"walls_{step:09d}.vtu"
         meshio.write(dest / name, meshio.Mesh(pts, [cell]))
         series["walls"].append((t, name))
-    pvd = {k: write_pvd(dest / f"{k}.pvd", v) for k, v in series.items()}
-    return {"dest": dest, "snapshots": len(files), "pvd": pvd, "velocity": has_vel}
+    for k, v in series.items():
+        write_pvd(dest / f"{k}.pvd", v)
+    return has_vel, {k: f"{k}.pvd" for k in series}

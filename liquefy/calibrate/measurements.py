@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -206,12 +207,40 @@ def _fail(path, test, key, msg):
 
 def _load_toml(path: Path) -> dict:
     path = Path(path)
-    if not path.is_file():
-        raise MeasurementError(f"{path}: file not found")
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(read_text_file(path))
     except tomllib.TOMLDecodeError as exc:
         raise MeasurementError(f"{path}: not valid TOML: {exc}") from None
+    except ValueError as exc:
+        raise MeasurementError(str(exc)) from None
+
+
+def read_text_file(path: Path, what: str = "file") -> str:
+    """The UTF-8 text of ``path``; ValueError naming the file (never its contents) when it is
+    missing, a folder, not UTF-8 text (the byte offset is named) or unreadable."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder, not a {what}")
+    if not path.exists():
+        raise ValueError(f"{path}: {what} not found")
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text (byte {exc.start} cannot be decoded: {exc.reason}); save the "
+                         f"{what} as UTF-8") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror or type(exc).__name__})") from None
+
+
+#: what a CSV header name may look like to be shown in an error (else only their number is: an
+#: error must not echo the contents of a file that is not the CSV it was meant to be)
+_HEADER_NAME = re.compile(r"[A-Za-z0-9_ .%()\[\]/-]{1,40}")
+
+
+def _header_text(header: list[str]) -> str:
+    if len(header) <= 40 and all(_HEADER_NAME.fullmatch(h) for h in header):
+        return f"header: {header}"
+    return f"its first line has {len(header)} field(s) that are not column names"
 
 
 def _unknown(path, test, d: Mapping, allowed: set, what: str):
@@ -249,10 +278,11 @@ def read_curve(csv_path: Path, columns: Mapping[str, str], units: Mapping[str, s
     Returns canonical name -> float array (N,) in SI. Errors name ``file`` (the TOML) and ``test``.
     """
     file = file or csv_path
-    if not csv_path.is_file():
-        _fail(file, test, "curve", f"file {str(csv_path)!r} not found")
-    lines = [ln for ln in csv_path.read_text(encoding="utf-8").splitlines()
-             if ln.strip() and not ln.lstrip().startswith("#")]
+    try:
+        text = read_text_file(csv_path, "curve file")
+    except ValueError as exc:
+        _fail(file, test, "curve", str(exc))
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if len(lines) < 2:
         _fail(file, test, "curve", f"{csv_path} has no data lines after the header")
     rows = list(csv.reader(io.StringIO("\n".join(lines))))
@@ -260,12 +290,15 @@ def read_curve(csv_path: Path, columns: Mapping[str, str], units: Mapping[str, s
     out = {}
     for canon, col in columns.items():
         if col not in header:
-            _fail(file, test, f"columns.{canon}", f"column {col!r} is not in {csv_path.name} (header: {header})")
+            _fail(file, test, f"columns.{canon}", f"column {col!r} is not in {csv_path.name} ({_header_text(header)})")
         j = header.index(col)
-        try:
-            a = np.array([float(r[j]) if j < len(r) and r[j].strip() else math.nan for r in rows[1:]])
-        except ValueError as exc:
-            _fail(file, test, f"columns.{canon}", f"column {col!r} of {csv_path.name} is not numeric ({exc})")
+        a = np.full(len(rows) - 1, math.nan)
+        for k, r in enumerate(rows[1:]):
+            try:
+                a[k] = float(r[j]) if j < len(r) and r[j].strip() else math.nan
+            except ValueError:   # the row number, not the cell: an error does not echo file contents
+                _fail(file, test, f"columns.{canon}", f"column {col!r} of {csv_path.name} is not numeric "
+                                                      f"(data row {k + 1})")
         if not np.all(np.isfinite(a)):
             k = int(np.flatnonzero(~np.isfinite(a))[0])
             _fail(file, test, f"columns.{canon}",

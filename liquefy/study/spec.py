@@ -146,6 +146,8 @@ def read_study(path) -> Study:
     from liquefy import config, protocols
 
     path = Path(path)
+    if path.is_dir():
+        raise _err(path, "is a folder, not a study file")
     if not path.is_file():
         raise FileNotFoundError(f"study file {path} does not exist")
     try:
@@ -153,6 +155,8 @@ def read_study(path) -> Study:
             doc = tomllib.load(f)
     except tomllib.TOMLDecodeError as exc:
         raise _err(path, f"not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise _err(path, f"not UTF-8 text (byte {exc.start} cannot be decoded: {exc.reason})") from None
     bad = sorted(set(doc) - {"study", "parameters", "base"})
     if bad:
         raise _err(path, f"unknown section(s) {bad}; sections are [study], [parameters] and [base]")

@@ -711,6 +711,12 @@ def write_model_toml(path, spec: ModelSpec, version: Version) -> Path:
     return p
 
 
+def worse_than_start(versions: list[dict]) -> bool:
+    """Whether the last version's error_total is larger than the first's (the fitted start): such a
+    result is not written as the calibrated model (:func:`calibrate`)."""
+    return len(versions) > 1 and versions[-1]["error_total"] > versions[0]["error_total"]
+
+
 def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, auto: bool = False,
               max_versions: int = 3, fit_iterations: int = 20, refit_iterations: int = 8, **kw) -> dict:
     """Add an effect (``add``) or let the diagnosis choose (``auto``), re-fit, and watch the error fall.
@@ -798,7 +804,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
                  + (f", validation {versions[-2]['validation_error']:.4g} -> {verr:.4g}" if verr is not None else ""))
         if not auto:
             break
-    if versions[-1]["error_total"] > versions[0]["error_total"]:
+    if worse_than_start(versions):
         # a worse model is never the calibrated one: the fitted start stays, and the report says so
         loop.notes.append(f"the calibrated model with {', '.join(v['added'] for v in versions[1:])} has a larger "
                           f"error_total ({versions[-1]['error_total']:.4g}) than the fitted start "

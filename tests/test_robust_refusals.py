@@ -1,0 +1,283 @@
+"""Bad input refused before any work, outputs whole or absent (issue 27, items 1, 4, 5 and 6).
+
+Each case: the one-line refusal (status 2) it gets, or the right result. The cases that would
+allocate or run are refused before the first DEM run; in-process on 40 cached discs.
+"""
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from liquefy import cli, io
+from liquefy.laws import ContactModel
+from liquefy.sample import make_sample, prepare_sample
+
+pytestmark = pytest.mark.usefixtures("one_thread")
+
+CYCLIC = """[test]
+kind = "cyclic_biaxial"
+{test}
+[sample]
+n = 40
+seed = {seed}
+cache = "{cache}"
+{sample}
+[loading]
+max_cycles = 0.25
+record_every = 50
+"""
+
+MEASUREMENTS = """title = "dense, drained"
+[material]
+density = 2660.0
+gsd = "kfs"
+scale = 10.0
+[[tests]]
+name = "s100"
+kind = "drained_triaxial"
+sigma3 = 100e3
+e0 = 0.7613
+curve = "{curve}"
+columns = {{ axial_strain = "axial_strain", q = "q_kPa", volumetric_strain = "volumetric_strain" }}
+units = {{ q = "kPa", axial_strain = "%", volumetric_strain = "%" }}
+role = "calibration"
+"""
+CSV = "axial_strain,q_kPa,volumetric_strain\n0.0,0.0,0.0\n0.5,80.0,0.1\n1.0,120.0,-0.2\n2.0,150.0,-1.0\n"
+MODEL = """[model]
+normal = "linear"
+[model.params]
+friction_deg = 30.0
+[free]
+friction_deg = [10.0, 60.0]
+[sample]
+n = {n}
+seeds = [1]
+{extra}
+"""
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    path = tmp_path_factory.mktemp("s") / "cyc.npz"
+    make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def run_dir(cache, tmp_path_factory):
+    """A finished quarter cycle run from the cached sample (two snapshots)."""
+    d = tmp_path_factory.mktemp("run")
+    cfg = d / "c.toml"
+    cfg.write_text(CYCLIC.format(test="", seed=3, cache=cache, sample=""))
+    assert cli.main(["run", str(cfg), "--out", str(d / "out")]) == 0
+    assert len(list((d / "out" / "snapshots").glob("snap_*.npz"))) >= 2
+    return d / "out"
+
+
+def _cli(capsys, *argv):
+    capsys.readouterr()
+    rc = cli.main(list(argv))
+    return rc, capsys.readouterr().err.strip().splitlines()
+
+
+def _refused(capsys, expected, *argv, prefix="liquefy: error: "):
+    rc, err = _cli(capsys, *argv)
+    assert rc == 2 and len(err) == 1 and err[0].startswith(prefix), (argv, err)
+    for e in [expected] if isinstance(expected, str) else expected:
+        assert e in err[0], (e, err[0])
+    return err[0]
+
+
+# ---------------------------------------------------------------------------------- 1. samples
+def test_a_cache_of_other_inputs_is_refused_naming_the_keys(cache, tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    for seed, sample, expected in [
+            (7, "", ["the sample cache", "seed (3 -> 7)"]),
+            (3, 'p0 = "60 kPa"', "p0 (30000.0 -> 60000.0)"),
+            (3, "compaction_friction_deg = 10.0", "preparation.compaction_friction_deg (0.0 -> 10.0)"),
+            (3, 'method = "growth"', "method ('servo' -> 'growth')")]:
+        cfg.write_text(CYCLIC.format(test="", seed=seed, cache=cache, sample=sample))
+        _refused(capsys, expected, "run", str(cfg), "--out", str(tmp_path / "o"))
+        assert not (tmp_path / "o" / "history.csv").exists()
+
+
+def test_a_cached_sample_records_its_inputs_in_meta(run_dir, cache):
+    sample = json.loads((run_dir / "meta.json").read_text())["sample"]
+    assert sample["loaded_from_cache"] and sample["compaction_friction_deg"] == 0.0
+    assert sample["inputs"]["seed"] == 3 and sample["inputs"]["p0"] == 30e3 and sample["inputs"]["n"] == 40
+    assert sample["inputs"] == io.state_made_of(cache)["inputs"]
+
+
+def test_liquefys_own_cache_of_other_inputs_is_prepared_anew(cache, tmp_path):
+    own = tmp_path / "own.npz"
+    shutil.copy(cache, own)
+    said = []
+    sim, info = prepare_sample(2, 40, 30e3, ContactModel(params={"friction_deg": 30.0}), seed=4, cache=own,
+                               own_cache=True, compaction_rolling=True, settle=False, log=said.append)
+    assert not info.loaded_from_cache and io.state_made_of(own)["inputs"]["seed"] == 4
+    assert any("seed (3 -> 4)" in m and "preparing anew" in m for m in said), said
+    # a state saved before samples recorded their inputs: refused when named, never silently reused
+    io.save_state(sim, own)
+    with pytest.raises(ValueError, match="holds no record of the inputs that made it"):
+        prepare_sample(2, 40, 30e3, seed=4, cache=own)
+
+
+# ---------------------------------------------------------------------------------- 4. sizes
+def test_sizes_that_cannot_fit_are_refused_before_allocating(cache, tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CYCLIC.format(test="", seed=3, cache=cache, sample="").replace("n = 40", "n = 1e8"))
+    _refused(capsys, ["[sample] n = 100000000 needs about", "GiB of memory", "this machine has available"],
+             "run", str(cfg), "--out", str(tmp_path / "o"))
+    cfg.write_text(CYCLIC.format(test=f'title = "{"x" * 1_000_000}"', seed=3, cache=cache, sample=""))
+    msg = _refused(capsys, "[test] title is 1000000 characters long; at most 1000", "run", str(cfg))
+    assert "xxxx" not in msg
+    (tmp_path / "base.toml").write_text(CYCLIC.format(test="", seed=3, cache=cache, sample=""))
+    study = tmp_path / "s.toml"
+    for design, params, expected in [
+            ('design = "lhs"\npoints = 1000000000', "friction_deg = { low = 20.0, high = 40.0 }",
+             "[study] points = 1000000000 needs about"),
+            ('design = "grid"', "friction_deg = { low = 20.0, high = 40.0, levels = 100000 }\n"
+                                "young = { low = 1e8, high = 1e9, levels = 100000 }",
+             "[parameters] levels / values = '100000 x 100000' needs about")]:
+        study.write_text(f'[study]\nbase = "base.toml"\n{design}\n[parameters]\n{params}\n')
+        _refused(capsys, [expected, "1e+09 design points" if "lhs" in design else "1e+10 design points"],
+                 "study", str(study), "--out", str(tmp_path / "so"))
+    assert not (tmp_path / "so").exists()
+
+
+# ---------------------------------------------------------------------------------- 5. the loop
+@pytest.fixture
+def loop_files(tmp_path):
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "c.csv").write_text(CSV)
+    meas = tmp_path / "M.toml"
+    meas.write_text(MEASUREMENTS.format(curve="data/c.csv"))
+    return tmp_path, meas
+
+
+def _model(d, n=30, extra=""):
+    p = d / "MODEL.toml"
+    p.write_text(MODEL.format(n=n, extra=extra))
+    return p
+
+
+def test_the_loop_refuses_bad_effects_and_settings_before_any_run(loop_files, capsys):
+    d, meas = loop_files
+    model = _model(d)
+    out = d / "out"
+    for add, expected in [("nosuch", "--add 'nosuch' is not a registered effect"),
+                          ("rollin", "did you mean 'rolling'?"),
+                          ("linear", "--add 'linear' is already in the model ([model] normal = 'linear')"),
+                          ("__import__('os').system('true')", "is not an effect name"),
+                          ("../../etc/passwd", "--add '../../etc/passwd' is not an effect name")]:
+        _refused(capsys, [str(model), expected], "calibrate", str(model), str(meas), "--out", str(out), "--add", add,
+                 "--no-progress", prefix="liquefy calibrate: ")
+    for extra, expected in [('[diagnose]\ncandidates = ["rolling", "os.system"]',
+                             "[diagnose] candidates: the entry 'os.system' is not an effect name"),
+                            ('[diagnose]\ncandidates = ["nosuch"]', "'nosuch' is not a registered effect"),
+                            ("[loading]\ninertial_number = -1.0",
+                             "[loading] inertial_number = -1.0 is outside the allowed range"),
+                            ("[loading]\nmax_strain = 0.0", "[loading] max_strain = 0.0 is outside the allowed range"),
+                            ("[engine]\ndamping = 2.0", "[engine] damping = 2.0 is outside the allowed range")]:
+        model = _model(d, extra=extra)
+        _refused(capsys, [str(model), expected], "diagnose", str(model), str(meas), "--out", str(out),
+                 "--no-progress", prefix="liquefy diagnose: ")
+    model = _model(d, n=10**9)
+    _refused(capsys, "[sample] n = 1000000000 needs about", "compare", str(model), str(meas), "--out", str(out),
+             "--no-progress", prefix="liquefy compare: ")
+    assert not (out / "cache").exists()   # no sample was prepared, no DEM run made
+
+
+def test_a_calibration_worse_than_its_start_is_not_the_calibrated_model():
+    from liquefy.calibrate.loop import worse_than_start
+    assert worse_than_start([{"error_total": 179.0}, {"error_total": 313.0}])
+    assert not worse_than_start([{"error_total": 179.0}, {"error_total": 120.0}])
+    assert not worse_than_start([{"error_total": 179.0}])
+
+
+# ---------------------------------------------------------------------------------- 6. outputs
+def test_export_and_fabric_refuse_a_truncated_snapshot_and_write_nothing(run_dir, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    snap = sorted((run / "snapshots").glob("snap_*.npz"))[-1]
+    snap.write_bytes(snap.read_bytes()[:3000])
+    _refused(capsys, [str(snap), "is not a readable snapshot"], "export", str(run), "--vtk")
+    assert not (run / "vtk").exists() and not list(run.glob(".vtk.tmp-*"))
+    _refused(capsys, [str(snap), "is not a readable snapshot"], "fabric", str(run), "--no-plots", "--quiet",
+             prefix="liquefy fabric: error: ")
+
+
+def test_export_refuses_snapshots_of_two_runs_and_writes_a_whole_series(run_dir, cache, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    rc, _ = _cli(capsys, "export", str(run), "--vtk")
+    assert rc == 0
+    vtus = sorted(p.name for p in (run / "vtk").glob("*.vtu"))
+    assert len(vtus) == 3 * len(list((run / "snapshots").glob("*.npz")))
+    assert {p.name for p in (run / "vtk").glob("*.pvd")} == {"particles.pvd", "contacts.pvd", "walls.pvd"}
+    other = tmp_path / "other"
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CYCLIC.format(test="", seed=3, cache=cache, sample="").replace("0.25", "0.3"))
+    assert cli.main(["run", str(cfg), "--out", str(other)]) == 0
+    stranger = sorted((other / "snapshots").glob("snap_*.npz"))[-1]
+    shutil.copy(stranger, run / "snapshots" / "snap_999999999.npz")
+    shutil.rmtree(run / "vtk")
+    _refused(capsys, ["snap_999999999.npz is of run", "snapshots of two runs are not exported together"],
+             "export", str(run), "--vtk")
+    assert not (run / "vtk").exists()
+
+
+def test_fabric_refuses_meaningless_options(run_dir, capsys):
+    for argv, expected in [(["--chain-angle", "-45"], "--chain-angle -45 is outside the allowed range"),
+                           (["--chain-angle", "nan"], "--chain-angle nan"),
+                           (["--every", "0"], "--every 0"), (["--liquefaction-ratio", "1.5"], "--liquefaction-ratio")]:
+        _refused(capsys, expected, "fabric", str(run_dir), "--no-plots", "--quiet", *argv,
+                 prefix="liquefy fabric: error: ")
+
+
+def test_overwrite_removes_only_what_liquefy_wrote(run_dir, cache, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    listed = json.loads((run / "meta.json").read_text())["files"]
+    assert {"history.csv", "meta.json", "snapshots", "config.json", "cyclic.png"} <= set(listed)
+    (run / "precious.txt").write_text("keep me")
+    (run / "sub").mkdir()
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CYCLIC.format(test="", seed=3, cache=cache, sample=""))
+    _refused(capsys, ["will not clear", "precious.txt, sub/", "which liquefy did not write"],
+             "run", str(cfg), "--out", str(run), "--overwrite")
+    assert (run / "precious.txt").read_text() == "keep me" and (run / "history.csv").exists()
+    (run / "precious.txt").unlink()
+    (run / "sub").rmdir()
+    assert cli.main(["run", str(cfg), "--out", str(run), "--overwrite"]) == 0   # all of it liquefy's: cleared
+
+
+def test_readers_name_the_file_and_never_echo_its_contents(loop_files, tmp_path, capsys):
+    d, meas = loop_files
+    model = _model(d)
+    secret = tmp_path / "secret.txt"
+    secret.write_text("s3cr3t:x:0:0:s3cr3t:/home:/bin/bash\nline two\n")
+    cases = [
+        (MEASUREMENTS.format(curve=str(secret)), ["is not in secret.txt", "are not column names"]),
+        (MEASUREMENTS.format(curve="data"), [str(d / "data"), "is a folder, not a curve file"]),
+        (MEASUREMENTS.format(curve="data/latin1.csv"), [str(d / "data" / "latin1.csv"), "not UTF-8 text (byte"]),
+        (MEASUREMENTS.format(curve="data/text.csv"), ["column 'q_kPa' of text.csv is not numeric (data row 2)"]),
+    ]
+    (d / "data" / "latin1.csv").write_bytes(CSV.replace("q_kPa", "q_kPa_\u00e9").encode("latin-1"))
+    (d / "data" / "text.csv").write_text(CSV.replace("80.0", "s3cr3t:x:0:0"))
+    for text, expected in cases:
+        meas.write_text(text)
+        msg = _refused(capsys, expected, "compare", str(model), str(meas), "--out", str(d / "out"),
+                       prefix="liquefy compare: ")
+        assert "s3cr3t" not in msg and "bin/bash" not in msg, msg
+    meas.write_bytes(b"\x00\xff\xfe binary \x89PNG")
+    _refused(capsys, [str(meas), "not UTF-8 text"], "compare", str(model), str(meas), "--out", str(d / "out"),
+             prefix="liquefy compare: ")
+    _refused(capsys, [str(d / "data"), "is a folder"], "compare", str(model), str(d / "data"), "--out",
+             str(d / "out"), prefix="liquefy compare: ")
+    study = tmp_path / "study.toml"
+    study.write_bytes("[study]\ntitle = 'caf\u00e9'\n".encode("latin-1"))
+    _refused(capsys, [str(study), "not UTF-8 text"], "study", str(study), "--out", str(d / "so"))
+    _refused(capsys, [str(tmp_path), "is a folder, not a study file"], "study", str(tmp_path), "--out", str(d / "so"))

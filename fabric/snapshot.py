@@ -294,7 +294,11 @@ def load_snapshot(path) -> Snapshot:
         raise ValueError(f"{path} is a folder, not a snapshot file")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"snapshot file not found: {path}")
-    return _from_mapping(read_npz(path), source=path)
+    try:
+        return _from_mapping(read_npz(path), source=path)
+    except (ValueError, TypeError, OverflowError) as exc:   # an array of the wrong shape or type: the file is named
+        msg = str(exc)
+        raise ValueError(msg if path in msg else f"snapshot {path}: {msg}") from None
 
 
 def read_npz(path) -> dict:

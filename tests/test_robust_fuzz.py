@@ -18,6 +18,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -147,3 +148,189 @@ def test_random_and_malformed_configs_end_cleanly(case, cache, tmp_path_factory)
         assert err and err[-1].split("\r")[-1].strip().startswith("liquefy: error: "), f"{text}\n{p.stderr}"
     if invalid:
         assert p.returncode == 2, f"accepted an invalid config:\n{text}\n{p.stdout}"
+
+
+# ------------------------------------------------------------------ the loop's files, studies, snapshots
+# In-process (the readers, before any DEM run): every broken MEASUREMENTS.toml, MODEL.toml, study
+# file or snapshot is read to a result or refused by a ValueError of one line that names the file;
+# never another exception (a traceback at the command line) and never a hang (each example returns).
+IN_PROCESS = settings(max_examples=int(os.environ.get("LIQUEFY_FUZZ_EXAMPLES", 25)), deadline=None,
+                      derandomize=True, database=None,
+                      suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+CSV = "axial_strain,q_kPa,volumetric_strain\n0.0,0.0,0.0\n0.5,80.0,0.1\n1.0,120.0,-0.2\n2.0,150.0,-1.0\n"
+MEASUREMENTS = {"title": "fuzz", "material": {"density": 2660.0, "gsd": "kfs", "scale": 10.0},
+                "tests": [{"name": "s100", "kind": "drained_triaxial", "sigma3": 100e3, "e0": 0.7613,
+                           "curve": "c.csv", "role": "calibration",
+                           "columns": {"axial_strain": "axial_strain", "q": "q_kPa",
+                                       "volumetric_strain": "volumetric_strain"},
+                           "units": {"q": "kPa", "axial_strain": "%", "volumetric_strain": "%"}}]}
+MODEL = {"model": {"normal": "linear", "params": {"friction_deg": 30.0}}, "free": {"friction_deg": [10.0, 60.0]},
+         "sample": {"n": 30, "seeds": [1]}, "engine": {"damping": 0.2},
+         "loading": {"inertial_number": 1e-3, "max_strain": 0.1}, "diagnose": {"candidates": ["rolling"]}}
+STUDY = {"study": {"base": "base.toml", "design": "lhs", "points": 4, "seeds": [1]},
+         "parameters": {"friction_deg": {"low": 20.0, "high": 40.0}}}
+BREAK_VALUES = st.one_of(VALUES["string"], VALUES["bool"], VALUES["list"], VALUES["table"], VALUES["nan"],
+                         VALUES["inf"], VALUES["negative"], VALUES["zero"],
+                         st.sampled_from(["../../../../etc/passwd", "/", "__import__('os')", "x" * 5000, 10**12,
+                                          1e300, -0.0]))
+
+
+def _toml(doc: dict, prefix: str = "") -> str:
+    """TOML of a nested dict (tables, inline values, an array of tables for ``tests``)."""
+    def tables(k, v):
+        return k == "tests" and isinstance(v, list) and v and all(isinstance(t, dict) for t in v)
+    plain = {k: v for k, v in doc.items() if not isinstance(v, dict) and not tables(k, v)}
+    lines = [f"{json.dumps(k)} = {_toml_value(v)}" for k, v in plain.items()]
+    for k, v in doc.items():
+        if isinstance(v, dict):
+            lines += ["", f"[{prefix}{json.dumps(k)}]", _toml(v, f"{prefix}{json.dumps(k)}.")]
+        elif tables(k, v):
+            for t in v:
+                lines += ["", "[[tests]]"] + [f"{json.dumps(a)} = {_toml_value(b)}" for a, b in t.items()]
+    return "\n".join(lines)
+
+
+@st.composite
+def broken_doc(draw, good: dict):
+    """(how, file bytes) of ``good`` broken one way: a value replaced at any depth, a key added or
+    removed, the text cut short, random bytes, or a non-UTF-8 byte."""
+    import copy
+    doc = copy.deepcopy(good)
+    how = draw(st.sampled_from(["value"] * 5 + ["unknown_key", "drop", "truncate", "bytes", "latin1"]))
+    if how in ("value", "unknown_key", "drop"):
+        node = doc
+        while True:   # walk down to a table
+            keys = list(node)
+            k = draw(st.sampled_from(keys))
+            child = node[k]
+            if isinstance(child, list) and child and isinstance(child[0], dict):
+                child = child[0]
+            if isinstance(child, dict) and child and draw(st.booleans()):
+                node = child
+                continue
+            break
+        if how == "value":
+            node[k] = draw(BREAK_VALUES)
+        elif how == "unknown_key":
+            node[draw(st.sampled_from(["radius", "nn", "Young", "cmd"]))] = 1.0
+        else:
+            del node[k]
+    text = _toml(doc).encode()
+    if how == "truncate":
+        text = text[:draw(st.integers(0, len(text)))]
+    elif how == "bytes":
+        text = draw(st.binary(max_size=200))
+    elif how == "latin1":
+        text = text.replace(b"fuzz", "f\u00fcz".encode("latin-1")).replace(b"kfs", "kf\u00df".encode("latin-1"))
+    return how, text
+
+
+def _one_line_naming(exc, path) -> None:
+    msg = str(exc)
+    assert "\n" not in msg.strip() and str(path) in msg, msg
+    assert "Traceback" not in msg
+
+
+@IN_PROCESS
+@given(case=broken_doc(MEASUREMENTS))
+def test_broken_measurements_are_read_or_refused_in_one_line(case, tmp_path_factory):
+    from liquefy.calibrate import dem
+    from liquefy.calibrate.measurements import read_measurements
+    how, data = case
+    d = tmp_path_factory.mktemp("meas")
+    (d / "c.csv").write_text(CSV)
+    path = d / "MEASUREMENTS.toml"
+    path.write_bytes(data)
+    OUTCOMES[("measurements", how)] += 1
+    try:
+        read_measurements(path, kinds=dem.KIND_DIM)
+    except ValueError as exc:       # MeasurementError is one
+        _one_line_naming(exc, path)
+
+
+@IN_PROCESS
+@given(case=broken_doc(MODEL), add=st.one_of(st.none(), st.sampled_from(["rolling", "linear", "nosuch", "a/b"])))
+def test_broken_models_are_refused_before_any_run(case, add, tmp_path_factory):
+    from liquefy.calibrate import dem
+    from liquefy.calibrate.loop import check_before_runs
+    from liquefy.calibrate.measurements import read_measurements, read_model
+    how, data = case
+    d = tmp_path_factory.mktemp("model")
+    (d / "c.csv").write_text(CSV)
+    (d / "MEASUREMENTS.toml").write_text(_toml(MEASUREMENTS))
+    meas = read_measurements(d / "MEASUREMENTS.toml", kinds=dem.KIND_DIM)
+    path = d / "MODEL.toml"
+    path.write_bytes(data)
+    OUTCOMES[("model", how)] += 1
+    try:
+        check_before_runs(read_model(path), meas, add)
+    except ValueError as exc:
+        _one_line_naming(exc, path)
+
+
+@IN_PROCESS
+@given(case=broken_doc(STUDY))
+def test_broken_study_files_are_read_or_refused_in_one_line(case, cache, tmp_path_factory):
+    from liquefy.study.spec import read_study
+    how, data = case
+    d = tmp_path_factory.mktemp("study")
+    (d / "base.toml").write_text(to_toml(base("CACHE")).replace('"CACHE"', json.dumps(str(cache))))
+    path = d / "study.toml"
+    path.write_bytes(data)
+    OUTCOMES[("study", how)] += 1
+    try:
+        read_study(path)
+    except (ValueError, FileNotFoundError) as exc:
+        _one_line_naming(exc, path)
+
+
+@st.composite
+def broken_snapshot(draw, good: bytes, arrays: dict):
+    """(how, bytes) of a snapshot cut short, with bytes overwritten, or with one array replaced by
+    one of another shape, type or value."""
+    how = draw(st.sampled_from(["truncate", "overwrite", "array"]))
+    if how == "truncate":
+        return how, good[:draw(st.integers(0, len(good) - 1))]
+    if how == "overwrite":
+        at = draw(st.integers(0, len(good) - 8))
+        return how, good[:at] + draw(st.binary(min_size=1, max_size=8)) + good[at + 8:]
+    import io as _io
+    key = draw(st.sampled_from(sorted(arrays)))
+    new = dict(arrays)
+    new[key] = draw(st.sampled_from([np.zeros(0), np.full((3, 7), np.nan), np.array("text"), np.arange(5) - 9,
+                                     np.array(1e308) * 10]))
+    buf = _io.BytesIO()
+    np.savez(buf, **new)
+    return f"array {key}", buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def snapshot_bytes(cache, tmp_path_factory):
+    from liquefy import io as lio
+    path = tmp_path_factory.mktemp("snap") / "snap_000000001.npz"
+    lio.write_snapshot(lio.load_state(cache), path, run_id="fuzz")
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    return path.read_bytes(), arrays
+
+
+def test_broken_snapshots_are_read_or_refused_in_one_line(snapshot_bytes, tmp_path_factory):
+    good, arrays = snapshot_bytes
+
+    @IN_PROCESS
+    @given(case=broken_snapshot(good, arrays))
+    def check(case):
+        from fabric import load_snapshot
+        from liquefy.vtk_export import check_snapshots
+        how, data = case
+        d = tmp_path_factory.mktemp("snaps")
+        (d / "snapshots").mkdir()
+        path = d / "snapshots" / "snap_000000001.npz"
+        path.write_bytes(data)
+        OUTCOMES[("snapshot", how.split()[0])] += 1
+        for read in (load_snapshot, lambda p: check_snapshots(d, [p])):
+            try:
+                read(path)
+            except ValueError as exc:
+                _one_line_naming(exc, path)
+    check()

@@ -315,7 +315,7 @@ def _unit_factor(file, test, canon, unit) -> float:
         table = {None: 1.0, "Pa": 1.0, "kPa": 1e3}
     else:
         table = {None: 1.0, "-": 1.0}
-    if unit not in table:
+    if not (unit is None or isinstance(unit, str)) or unit not in table:
         _fail(file, test, f"units.{canon}", f"unit {unit!r} not allowed for {canon!r} "
                                            f"(allowed: {', '.join(u for u in table if u)})")
     return table[unit]
@@ -394,7 +394,7 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
         _fail(path, name, "name", "duplicate test name")
     _unknown(path, name, d, _TEST_KEYS, "test")
     kind = d.get("kind", _kfs_kind(d["kfs"]) if "kfs" in d else None)
-    if kind not in kinds:
+    if not isinstance(kind, str) or kind not in kinds:
         _fail(path, name, "kind", f"unknown kind {kind!r} (known: {', '.join(sorted(kinds))})")
     role = d.get("role", "calibration")
     if role not in ("calibration", "validation"):
@@ -444,6 +444,8 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
         for k in units:
             if k not in cols:
                 _fail(path, name, f"units.{k}", "unit given for a column not in columns")
+        if not isinstance(d["curve"], str) or not d["curve"]:
+            _fail(path, name, "curve", f"= {str(d['curve'])[:40]!r}: must be the path of a CSV file (a string)")
         csv_path = (path.parent / d["curve"]).resolve()
         curve = read_curve(csv_path, cols, units, file=path, test=name)
         source = str(csv_path)
@@ -513,6 +515,22 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     return TestSpec(name, kind, _frozen(cond), _frozen(curve), role, _frozen(noise), source)
 
 
+def _named_errors(reader):
+    """A reader whose type errors on malformed values (a list where a name belongs, a table where a
+    number does) are a :class:`MeasurementError` of one line naming the file, not a traceback."""
+    import functools
+
+    @functools.wraps(reader)
+    def read(path, *args, **kwargs):
+        try:
+            return reader(path, *args, **kwargs)
+        except (TypeError, AttributeError, KeyError, IndexError, OverflowError) as exc:
+            raise MeasurementError(f"{path}: a value has the wrong type or form ({type(exc).__name__}: "
+                                   f"{str(exc)[:80]})") from None
+    return read
+
+
+@_named_errors
 def read_measurements(path, *, kinds: Iterable[str] | None = None,
                       kfs_reader: Callable[[str], tuple[Mapping, Mapping]] | None = None) -> Measurements:
     """Read and check MEASUREMENTS.toml (curve paths are relative to it).
@@ -558,6 +576,7 @@ def _free(path, name, v) -> FreeParam:
     return FreeParam(name, lo, hi, scale)
 
 
+@_named_errors
 def read_model(path, *, check_model: bool = True) -> ModelSpec:
     """Read and check MODEL.toml: [model] (+ [model.params]), [free], [sample], [engine],
     [loading], [diagnose]. ``check_model`` builds `liquefy.laws.ContactModel.from_dict` to reject
@@ -575,6 +594,8 @@ def read_model(path, *, check_model: bool = True) -> ModelSpec:
             ContactModel.from_dict(model)
         except (ValueError, TypeError, KeyError) as exc:
             _fail(path, None, "model", str(exc))
+    if not isinstance(d.get("free", {}), dict):
+        _fail(path, None, "free", "must be a table of parameter = [low, high] or { bounds = [low, high], scale = ... }")
     free = tuple(_free(path, k, v) for k, v in d.get("free", {}).items())
     sections = {}
     for sec, allowed in (("sample", _SAMPLE_KEYS), ("engine", _ENGINE_KEYS), ("loading", _LOADING_KEYS),

@@ -310,7 +310,8 @@ def read_npz(path) -> dict:
     try:
         with np.load(os.fspath(path), allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
-    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, zlib.error, AttributeError, OSError) as exc:
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, zlib.error, AttributeError, OSError, RuntimeError,
+            NotImplementedError) as exc:   # the last two: damaged zip headers (encrypted, unknown compression)
         if isinstance(exc, FileNotFoundError):
             raise
         raise ValueError(f"{os.fspath(path)} is not a readable snapshot (truncated, damaged or not written by "

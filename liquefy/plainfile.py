@@ -161,7 +161,7 @@ def load(path):
             raise ValueError("is not a liquefy plain-data file (no liquefy format entry)")
         return _decode(doc["value"], arrays)
     except (zipfile.BadZipFile, EOFError, KeyError, TypeError, ValueError, AttributeError, RecursionError,
-            zlib.error) as exc:
+            zlib.error, RuntimeError, NotImplementedError) as exc:   # damaged zip headers raise the last two
         own = isinstance(exc, ValueError) and str(exc).startswith(("is ", "holds", "lacks", "names", "gives"))
         why = str(exc) if own else f"is truncated or malformed ({type(exc).__name__}: {str(exc)[:120]})"
         raise CorruptFile(f"{path} {why}") from None

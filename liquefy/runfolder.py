@@ -70,8 +70,10 @@ def claim(outdir, *, overwrite: bool = False,
 
 
 #: names liquefy itself gives to what it writes into a run folder (besides meta.json's ``files``)
+#: (the figures of the protocols too: a Python caller's ``plot=True`` draws them after meta.json is final)
 OWN_NAMES = (*RESULTS, "config.json", "config.json.tmp", "final_state.npz", "sample.npz", "sample_*.npz",
-             "limits.json", "vtk", "fabric")
+             "limits.json", "vtk", "fabric", "cyclic.png", "triaxial.png", "undrained.png", "compression.png",
+             "limits.png")
 
 
 def written_by_liquefy(outdir) -> set[str]:

@@ -277,7 +277,7 @@ def _cached_sample(cache: Path, inputs: dict, own: bool, say):
     try:
         made = io.state_made_of(cache)
         sim = io.load_state(cache)
-    except (zipfile.BadZipFile, EOFError, KeyError, ValueError, OSError) as exc:
+    except (zipfile.BadZipFile, EOFError, KeyError, ValueError, OSError, RuntimeError, NotImplementedError) as exc:
         if own:
             say(f"the sample cache {cache} is not a readable liquefy state ({type(exc).__name__}): preparing anew")
             cache.unlink()
@@ -290,7 +290,7 @@ def _cached_sample(cache: Path, inputs: dict, own: bool, say):
         diffs = input_differences(made["inputs"], inputs)
         if not diffs:
             return sim
-        why = f"was made with other inputs than the config asks for: {', '.join(diffs)}"
+        why = f"was made with other inputs than asked for: {', '.join(diffs)}"
     if own:
         say(f"the sample in {cache} {why}: preparing anew")
         cache.unlink()

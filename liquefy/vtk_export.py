@@ -99,7 +99,8 @@ def read_snapshot(f: Path) -> dict:
             if missing:
                 raise ValueError(f"lacks {missing}")
             return {k: z[k] for k in (*_NEEDED, "velocities", "run_id") if k in z.files}
-    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError, zlib.error, AttributeError) as exc:
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError, zlib.error, AttributeError, RuntimeError,
+            NotImplementedError) as exc:   # the last two: damaged zip headers (encrypted, unknown compression)
         if isinstance(exc, FileNotFoundError):
             raise
         raise ValueError(f"{f} is not a readable snapshot (truncated, damaged or not written by liquefy: "

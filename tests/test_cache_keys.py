@@ -86,18 +86,22 @@ def test_the_loop_reads_the_rule_from_model_toml(tmp_path):
 
 
 def test_a_sample_cache_is_served_only_under_the_rule_it_was_prepared_under(tmp_path):
-    """prepare_sample's own cache (a .npz the caller names) and its limits cache record their rule
-    (the state's timestep_rule; VoidRatioLimits.extra): under another rule they are made anew."""
+    """prepare_sample's cache (a .npz the caller names) and its limits cache record their rule
+    (the sample's inputs; VoidRatioLimits.extra): under another rule the limits are made anew, a
+    named sample is refused naming the rule, liquefy's own (own_cache) is made anew."""
     kw = dict(seed=1, cache=tmp_path / "s.npz", limits_cache=tmp_path / "lim.json", ID0=0.5, friction_start_deg=60.0, settle=False)
     model = ContactModel(params={"friction_deg": 30.0})
     with using_timestep_rule("bound"):
         _, info = prepare_sample(2, 60, 1e5, model, **kw)
     assert not info.loaded_from_cache and io.load_state(kw["cache"]).timestep_rule == "bound"
     msgs = []
-    _, info = prepare_sample(2, 60, 1e5, model, log=msgs.append, **kw)   # the default rule, per_axis
+    with pytest.raises(ValueError, match=r"timestep_rule \('bound' -> 'per_axis'\)"):   # the default rule
+        prepare_sample(2, 60, 1e5, model, log=msgs.append, **kw)
+    _, info = prepare_sample(2, 60, 1e5, model, log=msgs.append, own_cache=True, **kw)
     assert not info.loaded_from_cache and io.load_state(kw["cache"]).timestep_rule == "per_axis"
     assert any("'bound' time-step rule" in m for m in msgs if m.startswith("limits")), msgs
-    assert any("'bound' time-step rule" in m for m in msgs if m.startswith("the sample")), msgs
+    assert any("timestep_rule ('bound' -> 'per_axis')" in m and "preparing anew" in m
+               for m in msgs if m.startswith("the sample")), msgs
     _, info = prepare_sample(2, 60, 1e5, model, **kw)
     assert info.loaded_from_cache
 

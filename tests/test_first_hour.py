@@ -170,12 +170,12 @@ def test_the_api_refuses_a_used_folder_too(tmp_path):
     cache = tmp_path / "s.npz"
     make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=cache)
     out = tmp_path / "cyc"
-    res = cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache), max_cycles=0.5, outdir=out, progress=False,
+    res = cyclic_biaxial(make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=cache), max_cycles=0.5, outdir=out, progress=False,
                          plot=True)
     assert (out / "cyclic.png").stat().st_size > 10_000 and res.plot(tmp_path / "again.png").exists()
     with pytest.raises(ValueError, match=re.escape(f"the output folder {out} holds the results of another run")):
-        cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache), max_cycles=0.5, outdir=out, progress=False)
-    cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache), max_cycles=0.5, outdir=out, progress=False, overwrite=True)
+        cyclic_biaxial(make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=cache), max_cycles=0.5, outdir=out, progress=False)
+    cyclic_biaxial(make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=cache), max_cycles=0.5, outdir=out, progress=False, overwrite=True)
     assert not (out / "cyclic.png").exists()  # cleared, and this run drew nothing
 
 
@@ -272,7 +272,8 @@ def test_make_sample_reports_e0_porosity_and_id(tmp_path):
     assert np.isnan(info.ID) and info.ID_text == ID_UNKNOWN and not info.loaded_from_cache
     lim = VoidRatioLimits(info.e0 - 0.02, info.e0 + 0.06, 30e3, 40)
     said = []
-    again = make_sample(2, 40, 30e3, model=model, cache=tmp_path / "s.npz", limits=lim, log=said.append).prepared
+    again = make_sample(2, 40, 30e3, seed=3, model=model, cache=tmp_path / "s.npz", limits=lim,
+                        log=said.append).prepared
     assert again.loaded_from_cache and again.e0 == info.e0
     assert again.ID == pytest.approx(0.75) and again.ID_text.startswith("ID = 0.750 (e_min ")
     assert said == [f"sample loaded from cache ({tmp_path / 's.npz'}): e0 = {info.e0:.4f}, porosity = "

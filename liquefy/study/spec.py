@@ -172,9 +172,13 @@ def read_study(path) -> Study:
         raise _err(path, "give the base config either as [study] base = \"FILE.toml\" or as a [base] table (one of them)")
     if "base" in st:
         if not isinstance(st["base"], str):
-            raise _err(path, f"[study] base = {st['base']!r} must be the path of a config file")
-        bpath = (path.parent / st["base"]).resolve()
-        if not bpath.is_file():
+            raise _err(path, f"[study] base = {str(st['base'])[:40]!r} must be the path of a config file")
+        try:
+            bpath = (path.parent / check_text("[study] base", st["base"])).resolve()
+            found = bpath.is_file()
+        except (ValueError, OSError) as exc:
+            raise _err(path, f"[study] base: {exc}") from None
+        if not found:
             raise _err(path, f"[study] base = {st['base']!r}: no such file {bpath}")
         try:
             base = config.load(bpath)

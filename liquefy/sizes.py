@@ -4,16 +4,15 @@ A run that cannot fit in memory should be refused in one line before it starts, 
 minutes with a numpy ``ArrayMemoryError``. The estimates here are upper-bound-minded round
 figures, not exact accounts:
 
-* a particle costs :data:`BYTES_PER_PARTICLE` bytes: its own arrays (position, velocity, angular
-  velocity, force, torque, radius, flags: about 150 B), its share of the contact arrays of a dense
-  packing with the Verlet skin (about 10 candidate pairs, each two indices, up to 7 history
-  columns, force and flags: about 1 kB in 3D) and of the cell list, plus the working copies of
-  the generation of the cloud. tracemalloc of a 4000-particle cloud after 10 steps measured a peak
-  of 6.4 kB per disc (the 2D cell grid of the loose cloud dominates) and 0.33 kB per sphere before
-  compaction; the figures below leave room for the contacts of the packed state;
-* a history row costs 8 B per column;
-* a study design point costs :data:`BYTES_PER_DESIGN_POINT` (its run's config, a nested dict of
-  a few hundred entries, and its row of the design matrix).
+* a particle costs :data:`BYTES_PER_PARTICLE` bytes, in 2D and 3D alike.
+  ``python benchmarks/memory_estimates.py`` measured (after numba's one-time allocations):
+  tracemalloc's peak while a cloud of 4000 is made and run 10 steps, 319 B a disc and 327 B a
+  sphere; the arrays of a compacted sample of 400 (friction 0, the most contacts), 293 B a disc
+  and 383 B a sphere. The estimate is the largest of these with a margin of 2.7: 1 kB;
+* a study run costs :data:`BYTES_PER_DESIGN_POINT`: its design point and config (measured by the
+  same script: 1.5 kB a run of a 2000-point Latin hypercube) and its result, whose thinned curves
+  (:data:`liquefy.study.runs.MAX_CURVE_POINTS`, 600 points of 4 columns, as Python lists of floats
+  at about 32 B an entry) take about 77 kB: 80 kB in all.
 
 A check refuses when the estimate is larger than the machine's memory (:func:`machine_memory`:
 ``MemAvailable`` of /proc/meminfo where it exists, else the physical memory).
@@ -22,10 +21,10 @@ from __future__ import annotations
 
 import os
 
-#: estimated bytes per particle of a running simulation, by dimension (see the module doc)
-BYTES_PER_PARTICLE = {2: 8192, 3: 2048}
-#: estimated bytes per design point of a study (config dict and design-matrix row)
-BYTES_PER_DESIGN_POINT = 16384
+#: estimated bytes per particle of a running simulation (see the module doc)
+BYTES_PER_PARTICLE = 1024
+#: estimated bytes per run of a study (design point, config and result; see the module doc)
+BYTES_PER_DESIGN_POINT = 80 * 1024
 #: longest title, path or other string option accepted, in characters
 MAX_TEXT = 1000
 
@@ -51,10 +50,9 @@ def gib(nbytes: float) -> str:
     return f"{nbytes / 2**30:.3g} GiB" if nbytes >= 2**30 else f"{nbytes / 2**20:.3g} MiB"
 
 
-def simulation_bytes(n: int, dim: int, history_rows: int = 0, history_columns: int = 16) -> int:
-    """Estimated memory of a simulation of ``n`` particles in ``dim`` D recording ``history_rows``
-    rows of ``history_columns`` columns [bytes]."""
-    return int(n) * BYTES_PER_PARTICLE[3 if dim == 3 else 2] + 8 * int(history_rows) * int(history_columns)
+def simulation_bytes(n: int) -> int:
+    """Estimated memory of a simulation of ``n`` particles [bytes]."""
+    return int(n) * BYTES_PER_PARTICLE
 
 
 def check_fits(key: str, value, estimate: int, what: str = "") -> None:
@@ -66,10 +64,11 @@ def check_fits(key: str, value, estimate: int, what: str = "") -> None:
                          f"more than the {gib(free)} this machine has available: make it smaller")
 
 
-def check_particles(key: str, n: int, dim: int, history_rows: int = 0) -> None:
-    """:func:`check_fits` of :func:`simulation_bytes` for ``key`` = ``n`` particles."""
-    check_fits(key, n, simulation_bytes(n, dim, history_rows),
-               f"estimated at {BYTES_PER_PARTICLE[3 if dim == 3 else 2]} B a {'sphere' if dim == 3 else 'disc'}")
+def check_particles(key: str, n: int, dim: int) -> None:
+    """:func:`check_fits` of :func:`simulation_bytes` for ``key`` = ``n`` particles (``dim`` names
+    them discs or spheres)."""
+    check_fits(key, n, simulation_bytes(n),
+               f"estimated at {BYTES_PER_PARTICLE} B a {'sphere' if dim == 3 else 'disc'}")
 
 
 def check_text(key: str, value: str, limit: int = MAX_TEXT) -> str:

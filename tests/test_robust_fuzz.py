@@ -298,7 +298,7 @@ def broken_snapshot(draw, good: bytes, arrays: dict):
     key = draw(st.sampled_from(sorted(arrays)))
     new = dict(arrays)
     new[key] = draw(st.sampled_from([np.zeros(0), np.full((3, 7), np.nan), np.array("text"), np.arange(5) - 9,
-                                     np.array(1e308) * 10]))
+                                     np.array(np.inf)]))
     buf = _io.BytesIO()
     np.savez(buf, **new)
     return f"array {key}", buf.getvalue()

@@ -190,11 +190,51 @@ def test_the_loop_refuses_bad_effects_and_settings_before_any_run(loop_files, ca
     assert not (out / "cache").exists()   # no sample was prepared, no DEM run made
 
 
-def test_a_calibration_worse_than_its_start_is_not_the_calibrated_model():
-    from liquefy.calibrate.loop import worse_than_start
-    assert worse_than_start([{"error_total": 179.0}, {"error_total": 313.0}])
-    assert not worse_than_start([{"error_total": 179.0}, {"error_total": 120.0}])
-    assert not worse_than_start([{"error_total": 179.0}])
+def test_a_calibration_worse_than_its_start_is_not_the_calibrated_model(loop_files, monkeypatch):
+    """``calibrate --add rolling`` whose re-fit ends worse than the fitted start (error_total 179 ->
+    313, the case of the issue): model.toml stays the fitted start and the report says so. The DEM
+    and the statistics are stood in for; the files, the loop and the writing are the real ones."""
+    from dataclasses import dataclass, field
+
+    from liquefy.calibrate import loop as L
+    from liquefy.calibrate import report
+    d, meas = loop_files
+    model = _model(d)
+    written = {}
+
+    @dataclass
+    class Fit:                     # the fields of a FitResult the calibration reads
+        error_total: float
+        history: list
+        residual: np.ndarray = field(default_factory=lambda: np.zeros(3))
+        features: dict = field(default_factory=dict)
+
+    def fit_version(loop, version, start=None, max_iter=20):
+        err = 313.0 if version.added else 179.0
+        return version, Fit(err, [err]), 4
+
+    monkeypatch.setattr(L.Loop, "prepare_samples", lambda self: None)
+    monkeypatch.setattr(L.Loop, "rows", lambda self, features, keys: [])
+    monkeypatch.setattr(L.Loop, "evaluate_one", lambda self, *a, **k: None)
+    monkeypatch.setattr(L, "_start", lambda loop: loop.start_version())
+    monkeypatch.setattr(L, "_fit_version", fit_version)
+    monkeypatch.setattr(L, "_validation", lambda loop, version, label: (None, []))
+    monkeypatch.setattr(L, "_own_noise_adequacy", lambda loop, version, label: {})
+    monkeypatch.setattr(L, "_diagnose", lambda *a, **k: {"ranking": []})
+    monkeypatch.setattr(L, "_design_start", lambda loop, version, start: start)
+    monkeypatch.setattr(L, "_overlays", lambda *a: [])
+    monkeypatch.setattr(L, "parameter_intervals", lambda res, noise_dof=None: {})
+    monkeypatch.setattr(L, "adequacy", lambda residual, k, noise_dof=None: {"adequate": False})
+    monkeypatch.setattr(report, "plot_error_history", lambda *a, **k: None)
+    monkeypatch.setattr(report, "write_report", lambda out, **kw: written.update(kw))
+    summary = L.calibrate(model, meas, d / "out", add="rolling", progress=False, log=lambda msg: None)
+    assert [v["error_total"] for v in summary["versions"]] == [179.0, 313.0]
+    assert summary["calibrated"] == "fitted start"
+    calibrated = (d / "out" / "model.toml").read_text()
+    assert 'rolling = "none"' in calibrated and "rolling_stiffness" not in calibrated
+    assert any("larger error_total (313) than the fitted start (179)" in n and "not the worse model" in n
+               for n in written["notes"]), written["notes"]
+    assert L.worse_than_start([{"error_total": 179.0}, {"error_total": 120.0}]) is False
 
 
 # ---------------------------------------------------------------------------------- 6. outputs

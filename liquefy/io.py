@@ -162,13 +162,19 @@ def read_yade_spheres(path, dim: int = 3) -> dict:
         raise ValueError(f"dim = {dim} must be 2 or 3")
     cell = None
     rows, ncols = [], None
-    for k, line in enumerate(path.read_text().splitlines(), start=1):
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder, not a YADE sphere file")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text (byte {exc.start} cannot be decoded)") from None
+    for k, line in enumerate(text.splitlines(), start=1):
         tok = line.split()
         if not tok:
             continue
         if tok[0] == "##PERIODIC::":
             if len(tok) != 4:
-                raise ValueError(f"{path}:{k}: malformed ##PERIODIC:: line (needs three cell sizes): {line!r}")
+                raise ValueError(f"{path}:{k}: malformed ##PERIODIC:: line (needs three cell sizes, has {len(tok) - 1})")
             cell = np.array([float(t) for t in tok[1:]])
             continue
         if tok[0].startswith("#"):
@@ -184,7 +190,7 @@ def read_yade_spheres(path, dim: int = 3) -> dict:
         try:
             rows.append([float(t) for t in tok])
         except ValueError:
-            raise ValueError(f"{path}:{k}: not a number in {line!r}") from None
+            raise ValueError(f"{path}:{k}: not a number in the {len(tok)} columns of this line") from None
     if not rows:
         raise ValueError(f"{path}: no particles found")
     a = np.array(rows)

@@ -321,3 +321,17 @@ def test_readers_name_the_file_and_never_echo_its_contents(loop_files, tmp_path,
     study.write_bytes("[study]\ntitle = 'caf\u00e9'\n".encode("latin-1"))
     _refused(capsys, [str(study), "not UTF-8 text"], "study", str(study), "--out", str(d / "so"))
     _refused(capsys, [str(tmp_path), "is a folder, not a study file"], "study", str(tmp_path), "--out", str(d / "so"))
+
+
+def test_the_yade_reader_names_the_file_and_not_its_contents(tmp_path):
+    from liquefy.io import read_yade_spheres
+    f = tmp_path / "spheres.txt"
+    f.write_bytes("# x y z r\n0 0 0 1e-3\n0 0 s3cr3t 1e-3\n".encode())
+    with pytest.raises(ValueError, match=r"spheres.txt:3: not a number in the 4 columns of this line") as exc:
+        read_yade_spheres(f)
+    assert "s3cr3t" not in str(exc.value)
+    f.write_bytes("# caf\u00e9\n0 0 0 1e-3\n".encode("latin-1"))
+    with pytest.raises(ValueError, match=r"spheres.txt: not UTF-8 text \(byte 5"):
+        read_yade_spheres(f)
+    with pytest.raises(ValueError, match="is a folder, not a YADE sphere file"):
+        read_yade_spheres(tmp_path)

@@ -28,7 +28,7 @@ def main(argv=None):
     # the test's contact law: linear + Coulomb, E_c = 500 MPa, ks/kn = 0.1, 30 deg (the report's)
     model = ContactModel(params={"young": "500 MPa", "stiffness_ratio": 0.1, "friction_deg": 30.0})
     sim = make_sample(2, a.n, "30 kPa", seed=1, model=model, compaction_friction_deg=10.0,
-                      cache=out / "sample.npz", log=print)
+                      cache=out / "sample.npz", own_cache=True, log=print)
     print(f"sample: {sim.prepared}")
     res = cyclic_biaxial(sim, mode="stress", q_amp="10 kPa", max_cycles=a.cycles, post_cycles=2.0,
                          outdir=out / "run", overwrite=True, plot=True)

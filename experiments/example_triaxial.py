@@ -30,7 +30,7 @@ def main(argv=None):
     model = ContactModel(rolling="rolling", params={"young": "500 MPa", "stiffness_ratio": 0.1, "friction_deg": 30.0,
                                                     "rolling_stiffness": 0.15, "rolling_coefficient": 0.5})
     sim, info = prepare_sample(3, a.n, "100 kPa", model, seed=1, ID0=0.7, limits_cache=out / "limits.json",
-                               cache=out / "sample.npz", log=print)
+                               cache=out / "sample.npz", own_cache=True, log=print)
     print(f"sample: {info}")
     res = drained_triaxial(sim, "100 kPa", max_strain=a.strain, outdir=out / "run", overwrite=True, plot=True)
     k = res.q.argmax()

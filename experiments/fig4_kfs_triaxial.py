@@ -142,7 +142,7 @@ def run_test(job: dict) -> dict:
         sim, info = prepare_sample(
             3, n, s3, model, log=lambda msg: print(f"{t}: {msg}", flush=True), seed=f["seed"], scale=f["scale"],
             by=f["by"], density=f["density"], damping=job["damping"], method=f["method"], ID0=job["ID0"], limits=lim,
-            friction_start_deg=f["friction_start_deg"], cache=Path(job["cache"]))
+            friction_start_deg=f["friction_start_deg"], cache=Path(job["cache"]), own_cache=True)
         prep_cpu = time.process_time() - c
         res = drained_triaxial(sim, s3, max_strain=f["max_strain"], inertial_number=f["inertial_number"],
                                rate_mode=f["rate_mode"], record_every=f["record_every"],

@@ -320,11 +320,15 @@ def _check_arguments(dim, n, p0, seed, scale, density, damping, method, by) -> N
 def make_sample(dim: int, n: int, p0: float, seed: int = 1, model: ContactModel | None = None,
                 compaction_friction_deg: float = 0.0, method: str = "servo", scale: float = DEFAULT_SCALE,
                 by: str = "mass", density: float = 2660.0, damping: float = 0.2, aspect=None,
-                cache=None, progress=None, limits: VoidRatioLimits | None = None, log=None) -> Simulation:
+                cache=None, progress=None, limits: VoidRatioLimits | None = None, log=None,
+                own_cache: bool = False) -> Simulation:
     """The simple form of :func:`prepare_sample`: compression at ``compaction_friction_deg`` with the
     test law ``model`` (rolling included), which is then set without re-settling. Returns the
     Simulation; ``sim.prepared`` is its :class:`SampleInfo` (e0, porosity, ID: give ``limits``,
-    the e_min / e_max of this cloud, for ID). log: callable for one-line messages (e.g. print)."""
+    the e_min / e_max of this cloud, for ID). log: callable for one-line messages (e.g. print).
+    own_cache: the cache file is the caller's own (prepared anew when made of other inputs; see
+    :func:`prepare_sample`)."""
     return prepare_sample(dim, n, p0, model, seed=seed, scale=scale, by=by, density=density, damping=damping,
                           method=method, compaction_friction_deg=compaction_friction_deg, compaction_rolling=True,
-                          settle=False, aspect=aspect, cache=cache, progress=progress, limits=limits, log=log)[0]
+                          settle=False, aspect=aspect, cache=cache, progress=progress, limits=limits, log=log,
+                          own_cache=own_cache)[0]

@@ -1,8 +1,9 @@
 """The figures behind liquefy.sizes: memory per particle and per study run.
 
 For each dimension: tracemalloc's peak while a random cloud of N particles is made and run for 10
-steps (after a warm-up, so that numba's one-time allocations are not counted), and the bytes of every array of a compacted sample of M particles (at 100 kPa, friction 0:
-the densest packing, the most contacts) after a neighbour rebuild; both per particle. Then the
+steps (after a warm-up, so that numba's one-time allocations are not counted), and the bytes of
+every array of a compacted sample of M particles (at 100 kPa, friction 0: the densest packing, the
+most contacts) after a neighbour rebuild; both per particle. Then the
 memory of the design points, runs and run configs of a Latin-hypercube study of P points (two
 parameters), per run. ``python benchmarks/memory_estimates.py [--n 4000] [--m 400] [--p 2000]``
 prints one line each.

@@ -21,12 +21,12 @@ from pathlib import Path
 
 from . import io, measure
 from .errors import check_range
-from .sizes import check_particles
 from .gsd import DEFAULT_SCALE, KFS, SieveCurve, sample_radii
 from .laws import ContactModel
 from .prepare import (VoidRatioLimits, cloud_simulation, compaction_model, compress_to_porosity,
                       isotropic_compression, limit_void_ratio_curve, limits_inputs, preparation_inputs)
 from .simulation import Simulation, resolved_timestep_rule
+from .sizes import check_particles
 from .units import SOIL_STRESS, to_unit
 
 #: why ID is unknown, and how to get it (the sample's e_min / e_max)
@@ -146,14 +146,13 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                            compaction_friction_deg=compaction_friction_deg, friction_start_deg=friction_start_deg,
                            compaction_rolling=compaction_rolling, settle=settle, aspect=aspect, gsd=gsd,
                            refd_schedule=schedule if refd else None)
-    sim = _cached_sample(cache, inputs, own_cache, say) if cache is not None and cache.exists() else None
+    sim, made = _cached_sample(cache, inputs, own_cache, say) if cache is not None and cache.exists() else (None, None)
     if sim is not None:
-        made = io.state_made_of(cache)
         sim.model = model
         e = measure.void_ratio(sim)
         info = SampleInfo(e0=e, porosity=measure.porosity(sim),
                           ID=limits.relative_density(e) if limits is not None else math.nan,
-                          compaction_friction_deg=made["compaction_friction_deg"],
+                          compaction_friction_deg=made.get("compaction_friction_deg"),
                           limits=limits.to_dict() if limits is not None else None, loaded_from_cache=True,
                           cache=str(cache), inputs=inputs)
         if refd:
@@ -270,9 +269,10 @@ def input_differences(made: dict, asked: dict, prefix: str = "") -> list[str]:
 
 
 def _cached_sample(cache: Path, inputs: dict, own: bool, say):
-    """The sample in ``cache`` if it was made of ``inputs``; else, for liquefy's own cache (``own``),
-    None after removing it (it is prepared anew), and for a cache the user named a ValueError that
-    names the keys that differ. A file that is not a readable liquefy state is a ValueError naming it."""
+    """(sim, what made it: ``{"inputs", "compaction_friction_deg"}``) of the sample in ``cache`` if it
+    was made of ``inputs``; else, for liquefy's own cache (``own``), (None, None) after removing it
+    (it is prepared anew), and for a cache the user named a ValueError that names the keys that
+    differ. A file that is not a readable liquefy state is a ValueError naming it (own: prepared anew)."""
     import zipfile
     try:
         made = io.state_made_of(cache)
@@ -281,7 +281,7 @@ def _cached_sample(cache: Path, inputs: dict, own: bool, say):
         if own:
             say(f"the sample cache {cache} is not a readable liquefy state ({type(exc).__name__}): preparing anew")
             cache.unlink()
-            return None
+            return None, None
         raise ValueError(f"the sample cache {cache} is not a readable liquefy state ({type(exc).__name__}); "
                          "delete it or point [sample] cache elsewhere") from None
     if made is None or not isinstance(made.get("inputs"), dict):
@@ -289,12 +289,12 @@ def _cached_sample(cache: Path, inputs: dict, own: bool, say):
     else:
         diffs = input_differences(made["inputs"], inputs)
         if not diffs:
-            return sim
+            return sim, made
         why = f"was made with other inputs than asked for: {', '.join(diffs)}"
     if own:
         say(f"the sample in {cache} {why}: preparing anew")
         cache.unlink()
-        return None
+        return None, None
     raise ValueError(f"the sample cache {cache} {why}; delete it or point [sample] cache elsewhere")
 
 

@@ -5,7 +5,6 @@ allocate or run are refused before the first DEM run; in-process on 40 cached di
 """
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -334,3 +334,11 @@ def test_the_yade_reader_names_the_file_and_not_its_contents(tmp_path):
         read_yade_spheres(f)
     with pytest.raises(ValueError, match="is a folder, not a YADE sphere file"):
         read_yade_spheres(tmp_path)
+
+
+def test_a_huge_measurements_title_is_refused(loop_files, capsys):
+    d, meas = loop_files
+    meas.write_text(MEASUREMENTS.format(curve="data/c.csv").replace('"dense, drained"', '"' + "t" * 100_000 + '"'))
+    msg = _refused(capsys, [str(meas), "title", "at most 1000 characters, got 100000"], "compare", str(_model(d)),
+                   str(meas), "--out", str(d / "out"), prefix="liquefy compare: ")
+    assert "tttt" not in msg

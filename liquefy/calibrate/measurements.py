@@ -26,6 +26,8 @@ from typing import Callable, Iterable, Mapping
 
 import numpy as np
 
+from liquefy.sizes import MAX_TEXT
+
 __all__ = [
     "MeasurementError", "ReadOnlyDict", "DEFAULT_KINDS", "KINDS_HOOK", "REQUIRED_COLUMNS", "allowed_kinds",
     "Material", "TestSpec", "Measurements", "FreeParam", "ModelSpec",
@@ -552,7 +554,11 @@ def read_measurements(path, *, kinds: Iterable[str] | None = None,
         spec = _test(path, i, t, kinds, names, kfs_reader)
         names.add(spec.name)
         out.append(spec)
-    return Measurements(str(d.get("title", path.stem)), material, tuple(out), path)
+    title = d.get("title", path.stem)
+    if not isinstance(title, str) or len(title) > MAX_TEXT:
+        _fail(path, None, "title", f"must be a string of at most {MAX_TEXT} characters"
+              + (f", got {len(title)}" if isinstance(title, str) else f", got a {type(title).__name__}"))
+    return Measurements(title, material, tuple(out), path)
 
 
 # --- MODEL.toml ----------------------------------------------------------------------------------

@@ -9,19 +9,21 @@ from liquefy.laws import ContactModel
 from liquefy.sample import make_sample
 
 P0 = 30e3
+LAW = ContactModel(params={"friction_deg": 30.0})
+#: what made the two cached samples (a cache is reused only for the inputs that made it)
+LOOSE = {"seed": 1, "compaction_friction_deg": 30.0, "model": LAW}
 
 
 @pytest.fixture(scope="module")
 def loose_sample(tmp_path_factory):
     """The report's 100 discs, compacted with 30 deg friction (loose)."""
     path = tmp_path_factory.mktemp("sample") / "sample.npz"
-    make_sample(2, 100, P0, seed=1, model=ContactModel(params={"friction_deg": 30.0}),
-                compaction_friction_deg=30.0, cache=path)
+    make_sample(2, 100, P0, cache=path, **LOOSE)
     return path
 
 
 def test_stress_cycles_liquefy_with_constant_area(loose_sample, tmp_path):
-    sim = make_sample(2, 100, P0, cache=loose_sample, model=ContactModel(params={"friction_deg": 30.0}))
+    sim = make_sample(2, 100, P0, cache=loose_sample, **LOOSE)
     q_amp = 10e3
     res = cyclic_biaxial(sim, mode="stress", q_amp=q_amp, max_cycles=10, post_cycles=0, outdir=tmp_path,
                          inertial_number=1e-4, progress=False)
@@ -45,12 +47,12 @@ def test_stress_cycles_liquefy_with_constant_area(loose_sample, tmp_path):
 def dense_sample(tmp_path_factory):
     """The fabric of experiments/cyclic_stress.toml: seed 3 compacted with 1 deg friction (ID ~ 0.7)."""
     path = tmp_path_factory.mktemp("sample") / "dense.npz"
-    make_sample(2, 100, P0, seed=3, model=ContactModel(params={"friction_deg": 30.0}),
-                compaction_friction_deg=DENSE_FRICTION, cache=path)
+    make_sample(2, 100, P0, cache=path, **DENSE)
     return path
 
 
 DENSE_FRICTION = 1.0  # experiments/cyclic_stress.toml, chosen by experiments/choose_cyclic_fabric.py
+DENSE = {"seed": 3, "compaction_friction_deg": DENSE_FRICTION, "model": LAW}
 
 
 def test_dense_sample_shakes_down_under_stress_cycles(dense_sample, tmp_path):
@@ -61,7 +63,7 @@ def test_dense_sample_shakes_down_under_stress_cycles(dense_sample, tmp_path):
     model = ContactModel(params={"friction_deg": 30.0})
     e = {f: make_sample(2, 100, P0, seed=3, model=model, compaction_friction_deg=f).prepared.e0
          for f in (0.0, 60.0)}
-    sim = make_sample(2, 100, P0, cache=dense_sample, model=model)
+    sim = make_sample(2, 100, P0, cache=dense_sample, **DENSE)
     assert sim.prepared.e0 == measure.void_ratio(sim) and sim.prepared.loaded_from_cache
     density = (e[60.0] - sim.prepared.e0) / (e[60.0] - e[0.0])
     assert 0.6 <= density <= 1.0, f"ID = {density:.2f}, e = {e}"
@@ -76,7 +78,7 @@ def test_dense_sample_shakes_down_under_stress_cycles(dense_sample, tmp_path):
 
 def test_strain_cycles_reverse_at_gamma_amp(dense_sample, tmp_path):
     # the dense sample: the loose one liquefies within the first quarter cycle, before any reversal
-    sim = make_sample(2, 100, P0, cache=dense_sample, model=ContactModel(params={"friction_deg": 30.0}))
+    sim = make_sample(2, 100, P0, cache=dense_sample, **DENSE)
     g = 5e-4
     res = cyclic_biaxial(sim, mode="strain", gamma_amp=g, max_cycles=2, post_cycles=0, outdir=tmp_path,
                          inertial_number=1e-4, progress=False)
@@ -93,7 +95,7 @@ def test_strain_cycles_reverse_at_gamma_amp(dense_sample, tmp_path):
 
 def test_progress_bar_is_shown(loose_sample, tmp_path, capsys):
     """progress=True shows the tqdm bar (a local variable once shadowed the argument and hid it)."""
-    sim = make_sample(2, 100, P0, cache=loose_sample, model=ContactModel(params={"friction_deg": 30.0}))
+    sim = make_sample(2, 100, P0, cache=loose_sample, **LOOSE)
     cyclic_biaxial(sim, mode="stress", max_cycles=0.3, post_cycles=0, outdir=tmp_path, progress=True)
     err = capsys.readouterr().err
     assert "/0.3 cycles" in err and "p=" in err, err
@@ -102,7 +104,7 @@ def test_progress_bar_is_shown(loose_sample, tmp_path, capsys):
 
 
 def test_bad_input_is_named(loose_sample, tmp_path):
-    sim = make_sample(2, 100, P0, cache=loose_sample)
+    sim = make_sample(2, 100, P0, cache=loose_sample, **LOOSE)
     with pytest.raises(ValueError, match="q_amp"):
         cyclic_biaxial(sim, q_amp=-1.0, outdir=tmp_path, progress=False)
     with pytest.raises(ValueError, match="mode"):

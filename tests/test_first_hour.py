@@ -168,14 +168,16 @@ def test_the_api_refuses_a_used_folder_too(tmp_path):
     from liquefy.cyclic import cyclic_biaxial
 
     cache = tmp_path / "s.npz"
-    make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=cache)
+    made = {"seed": 3, "model": ContactModel(params={"friction_deg": 30.0})}   # a cache serves what made it
+    make_sample(2, 40, 30e3, cache=cache, **made)
     out = tmp_path / "cyc"
-    res = cyclic_biaxial(make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=cache), max_cycles=0.5, outdir=out, progress=False,
+    res = cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache, **made), max_cycles=0.5, outdir=out, progress=False,
                          plot=True)
     assert (out / "cyclic.png").stat().st_size > 10_000 and res.plot(tmp_path / "again.png").exists()
     with pytest.raises(ValueError, match=re.escape(f"the output folder {out} holds the results of another run")):
-        cyclic_biaxial(make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=cache), max_cycles=0.5, outdir=out, progress=False)
-    cyclic_biaxial(make_sample(2, 40, 30e3, seed=3, model=ContactModel(params={"friction_deg": 30.0}), cache=cache), max_cycles=0.5, outdir=out, progress=False, overwrite=True)
+        cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache, **made), max_cycles=0.5, outdir=out, progress=False)
+    cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache, **made), max_cycles=0.5, outdir=out, progress=False,
+                   overwrite=True)
     assert not (out / "cyclic.png").exists()  # cleared, and this run drew nothing
 
 

@@ -160,6 +160,7 @@ def main(args) -> int:
         parsed = spec.parse(cfg)  # every section checked before any work is done
     except ValueError as exc:
         raise _in_file(path, exc) from None
+    _check_sizes(path, spec, parsed)
     outdir = Path(args.out) if args.out is not None else Path(parsed["test"].out or Path("out") / path.stem)
     every = parsed["engine"].checkpoint_every_s if "engine" in parsed else 60.0
     threads = parsed["engine"].threads if "engine" in parsed else None
@@ -174,6 +175,7 @@ def main(args) -> int:
         raise ValueError("--resume continues the run in the output folder and --overwrite clears it: give one")
     saved = outdir / "config.json"
     run_id = None
+    before = {p.name for p in outdir.iterdir()} if outdir.is_dir() else set()
     if resume and saved.exists():
         diffs = config_differences(json.loads(saved.read_text()), cfg)
         if diffs:
@@ -188,6 +190,7 @@ def main(args) -> int:
         if held:
             print(f"cleared {outdir} (--overwrite): {', '.join(held)} of the run before", flush=True)
         outdir.mkdir(parents=True, exist_ok=True)
+        before = {p.name for p in outdir.iterdir()}
         run_id = runfolder.new_run_id()
         tmp = saved.with_name("config.json.tmp")
         tmp.write_text(json.dumps(cfg, indent=1, default=str))
@@ -197,12 +200,28 @@ def main(args) -> int:
     for line in keys.echo(cfg, parsed, notes):
         print(f"  {line}", flush=True)
     compiling.watch()
-    with driver.session(checkpoint_every_s=every, resume=resume, run_id=run_id,
-                        meta={"inputs": keys.inputs(spec, parsed)}):
-        spec.run(cfg, outdir, parsed)
+    try:
+        with driver.session(checkpoint_every_s=every, resume=resume, run_id=run_id,
+                            meta={"inputs": keys.inputs(spec, parsed)}):
+            spec.run(cfg, outdir, parsed)
+    finally:   # meta.json lists what this run wrote: what a later --overwrite may remove
+        runfolder.record_written(outdir, before)
     for line in summary(outdir, time.perf_counter() - t_start, compiling.seconds()):
         print(line, flush=True)
     return 0
+
+
+def _check_sizes(path, spec, parsed: dict) -> None:
+    """Refuse a ``[sample] n`` whose simulation cannot fit in this machine's memory (one line naming
+    the key, the estimate and the memory; :mod:`liquefy.sizes`), before anything is allocated."""
+    from .sizes import check_particles
+
+    n = getattr(parsed.get("sample"), "n", None)
+    if isinstance(n, int):
+        try:
+            check_particles("[sample] n", n, max(spec.dims))
+        except ValueError as exc:
+            raise _in_file(path, exc) from None
 
 
 def summary(outdir, total_s: float, compile_s: float = 0.0) -> list[str]:

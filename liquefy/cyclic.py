@@ -379,7 +379,7 @@ def sample_of_config(sec: dict, outdir: Path):
                           cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print,
                           find_limits=s.find_limits, limits_cache=cache.with_name(f"limits_{lkey}.json"),
                           preparation=s.preparation, tamping_pressure=s.tamping_pressure,
-                          tamping_cohesion=s.tamping_cohesion)
+                          tamping_cohesion=s.tamping_cohesion, own_cache=s.cache is None)
 
 
 def run_cyclic_config(cfg: dict, outdir, sec: dict) -> CyclicResult:

@@ -11,19 +11,21 @@ from liquefy.laws import ContactModel
 from liquefy.sample import make_sample
 
 P0 = 30e3
+LAW = ContactModel(params={"friction_deg": 30.0})
+#: what made the two cached samples (a cache is reused only for the inputs that made it)
+LOOSE = {"seed": 1, "compaction_friction_deg": 30.0, "model": LAW}
 
 
 @pytest.fixture(scope="module")
 def loose_sample(tmp_path_factory):
     """The report's 100 discs, compacted with 30 deg friction (loose)."""
     path = tmp_path_factory.mktemp("sample") / "sample.npz"
-    make_sample(2, 100, P0, seed=1, model=ContactModel(params={"friction_deg": 30.0}),
-                compaction_friction_deg=30.0, cache=path)
+    make_sample(2, 100, P0, cache=path, **LOOSE)
     return path
 
 
 def test_stress_cycles_liquefy_with_constant_area(loose_sample, tmp_path):
-    sim = make_sample(2, 100, P0, cache=loose_sample, model=ContactModel(params={"friction_deg": 30.0}))
+    sim = make_sample(2, 100, P0, cache=loose_sample, **LOOSE)
     q_amp = 10e3
     res = cyclic_biaxial(sim, mode="stress", q_amp=q_amp, max_cycles=10, post_cycles=0, outdir=tmp_path,
                          inertial_number=1e-4, progress=False)
@@ -47,9 +49,12 @@ def test_stress_cycles_liquefy_with_constant_area(loose_sample, tmp_path):
 def dense_sample(tmp_path_factory):
     """Seed 3 compacted without friction: the state that defines e_min of its cloud."""
     path = tmp_path_factory.mktemp("sample") / "dense.npz"
-    make_sample(2, 100, P0, seed=3, model=ContactModel(params={"friction_deg": 30.0}),
-                compaction_friction_deg=0.0, cache=path)
+    make_sample(2, 100, P0, cache=path, **DENSE)
     return path
+
+
+#: the densest state of seed 3's cloud; a cached sample is asked for with the inputs that made it
+DENSE = {"seed": 3, "compaction_friction_deg": 0.0, "model": LAW}
 
 
 def test_densest_sample_shakes_down_under_stress_cycles(dense_sample, tmp_path):
@@ -60,7 +65,7 @@ def test_densest_sample_shakes_down_under_stress_cycles(dense_sample, tmp_path):
     only that it is at the dense end of the cloud's range (far denser than at 60 deg)."""
     model = ContactModel(params={"friction_deg": 30.0})
     e_loose = make_sample(2, 100, P0, seed=3, model=model, compaction_friction_deg=60.0).prepared.e0
-    sim = make_sample(2, 100, P0, cache=dense_sample, model=model)
+    sim = make_sample(2, 100, P0, cache=dense_sample, **DENSE)
     assert sim.prepared.e0 == measure.void_ratio(sim) and sim.prepared.loaded_from_cache
     assert sim.prepared.e0 < e_loose - 0.01, (sim.prepared.e0, e_loose)
     res = cyclic_biaxial(sim, mode="stress", q_amp=10e3, max_cycles=8, post_cycles=0, outdir=tmp_path,
@@ -126,7 +131,7 @@ def test_figure_tick_labels_do_not_overlap(tmp_path):
 
 def test_strain_cycles_reverse_at_gamma_amp(dense_sample, tmp_path):
     # the dense sample: the loose one liquefies within the first quarter cycle, before any reversal
-    sim = make_sample(2, 100, P0, cache=dense_sample, model=ContactModel(params={"friction_deg": 30.0}))
+    sim = make_sample(2, 100, P0, cache=dense_sample, **DENSE)
     g = 5e-4
     res = cyclic_biaxial(sim, mode="strain", gamma_amp=g, max_cycles=2, post_cycles=0, outdir=tmp_path,
                          inertial_number=1e-4, progress=False)
@@ -143,7 +148,7 @@ def test_strain_cycles_reverse_at_gamma_amp(dense_sample, tmp_path):
 
 def test_progress_bar_is_shown(loose_sample, tmp_path, capsys):
     """progress=True shows the tqdm bar (a local variable once shadowed the argument and hid it)."""
-    sim = make_sample(2, 100, P0, cache=loose_sample, model=ContactModel(params={"friction_deg": 30.0}))
+    sim = make_sample(2, 100, P0, cache=loose_sample, **LOOSE)
     cyclic_biaxial(sim, mode="stress", max_cycles=0.3, post_cycles=0, outdir=tmp_path, progress=True)
     err = capsys.readouterr().err
     assert "/0.3 cycles" in err and "p=" in err, err
@@ -152,7 +157,7 @@ def test_progress_bar_is_shown(loose_sample, tmp_path, capsys):
 
 
 def test_bad_input_is_named(loose_sample, tmp_path):
-    sim = make_sample(2, 100, P0, cache=loose_sample)
+    sim = make_sample(2, 100, P0, cache=loose_sample, **LOOSE)
     with pytest.raises(ValueError, match="q_amp"):
         cyclic_biaxial(sim, q_amp=-1.0, outdir=tmp_path, progress=False)
     with pytest.raises(ValueError, match="mode"):

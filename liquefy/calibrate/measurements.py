@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,7 @@ import numpy as np
 from liquefy.errors import did_you_mean
 
 from . import plausible
+from liquefy.sizes import MAX_TEXT
 
 __all__ = [
     "MeasurementError", "ReadOnlyDict", "allowed_kinds",
@@ -210,12 +212,40 @@ def _fail(path, test, key, msg):
 
 def _load_toml(path: Path) -> dict:
     path = Path(path)
-    if not path.is_file():
-        raise MeasurementError(f"{path}: file not found")
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(read_text_file(path))
     except tomllib.TOMLDecodeError as exc:
         raise MeasurementError(f"{path}: not valid TOML: {exc}") from None
+    except ValueError as exc:
+        raise MeasurementError(str(exc)) from None
+
+
+def read_text_file(path: Path, what: str = "file") -> str:
+    """The UTF-8 text of ``path``; ValueError naming the file (never its contents) when it is
+    missing, a folder, not UTF-8 text (the byte offset is named) or unreadable."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder, not a {what}")
+    if not path.exists():
+        raise ValueError(f"{path}: {what} not found")
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text (byte {exc.start} cannot be decoded: {exc.reason}); save the "
+                         f"{what} as UTF-8") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror or type(exc).__name__})") from None
+
+
+#: what a CSV header name may look like to be shown in an error (else only their number is: an
+#: error must not echo the contents of a file that is not the CSV it was meant to be)
+_HEADER_NAME = re.compile(r"[A-Za-z0-9_ .%()\[\]/-]{1,40}")
+
+
+def _header_text(header: list[str]) -> str:
+    if len(header) <= 40 and all(_HEADER_NAME.fullmatch(h) for h in header):
+        return f"header: {header}"
+    return f"its first line has {len(header)} field(s) that are not column names"
 
 
 def _unknown(path, test, d: Mapping, allowed: set, what: str):
@@ -254,10 +284,11 @@ def read_curve(csv_path: Path, columns: Mapping[str, str], units: Mapping[str, s
     Returns canonical name -> float array (N,) in SI. Errors name ``file`` (the TOML) and ``test``.
     """
     file = file or csv_path
-    if not csv_path.is_file():
-        _fail(file, test, "curve", f"file {str(csv_path)!r} not found")
-    lines = [ln for ln in csv_path.read_text(encoding="utf-8").splitlines()
-             if ln.strip() and not ln.lstrip().startswith("#")]
+    try:
+        text = read_text_file(csv_path, "curve file")
+    except ValueError as exc:
+        _fail(file, test, "curve", str(exc))
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if len(lines) < 2:
         _fail(file, test, "curve", f"{csv_path} has no data lines after the header")
     rows = list(csv.reader(io.StringIO("\n".join(lines))))
@@ -265,12 +296,15 @@ def read_curve(csv_path: Path, columns: Mapping[str, str], units: Mapping[str, s
     out = {}
     for canon, col in columns.items():
         if col not in header:
-            _fail(file, test, f"columns.{canon}", f"column {col!r} is not in {csv_path.name} (header: {header})")
+            _fail(file, test, f"columns.{canon}", f"column {col!r} is not in {csv_path.name} ({_header_text(header)})")
         j = header.index(col)
-        try:
-            a = np.array([float(r[j]) if j < len(r) and r[j].strip() else math.nan for r in rows[1:]])
-        except ValueError as exc:
-            _fail(file, test, f"columns.{canon}", f"column {col!r} of {csv_path.name} is not numeric ({exc})")
+        a = np.full(len(rows) - 1, math.nan)
+        for k, r in enumerate(rows[1:]):
+            try:
+                a[k] = float(r[j]) if j < len(r) and r[j].strip() else math.nan
+            except ValueError:   # the row number, not the cell: an error does not echo file contents
+                _fail(file, test, f"columns.{canon}", f"column {col!r} of {csv_path.name} is not numeric "
+                                                      f"(data row {k + 1})")
         if not np.all(np.isfinite(a)):
             k = int(np.flatnonzero(~np.isfinite(a))[0])
             _fail(file, test, f"columns.{canon}",
@@ -290,7 +324,7 @@ def unit_table(canon: str) -> dict:
 
 def _unit_factor(file, test, canon, unit) -> float:
     table = unit_table(canon)
-    if unit not in table:
+    if not (unit is None or isinstance(unit, str)) or unit not in table:
         _fail(file, test, f"units.{canon}", f"unit {unit!r} not allowed for {canon!r} "
                                            f"(allowed: {', '.join(u for u in table if u)})")
     return table[unit]
@@ -374,7 +408,7 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
     if name in names:
         _fail(path, name, "name", "duplicate test name")
     kind = d.get("kind", _kfs_kind(d["kfs"], kinds) if "kfs" in d else None)
-    if kind not in kinds:
+    if not isinstance(kind, str) or kind not in kinds:
         _fail(path, name, "kind", f"unknown kind {kind!r};{did_you_mean(str(kind), kinds)} known: "
                                   f"{', '.join(sorted(kinds))}")
     ad = _adapter(kind)
@@ -429,6 +463,8 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
         for k in units:
             if k not in cols:
                 _fail(path, name, f"units.{k}", "unit given for a column not in columns")
+        if not isinstance(d["curve"], str) or not d["curve"]:
+            _fail(path, name, "curve", f"= {str(d['curve'])[:40]!r}: must be the path of a CSV file (a string)")
         csv_path = (path.parent / d["curve"]).resolve()
         curve = read_curve(csv_path, cols, units, file=path, test=name)
         source = str(csv_path)
@@ -505,6 +541,22 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
                     _frozen(file_units(curve, shown)))
 
 
+def _named_errors(reader):
+    """A reader whose type errors on malformed values (a list where a name belongs, a table where a
+    number does) are a :class:`MeasurementError` of one line naming the file, not a traceback."""
+    import functools
+
+    @functools.wraps(reader)
+    def read(path, *args, **kwargs):
+        try:
+            return reader(path, *args, **kwargs)
+        except (TypeError, AttributeError, KeyError, IndexError, OverflowError) as exc:
+            raise MeasurementError(f"{path}: a value has the wrong type or form ({type(exc).__name__}: "
+                                   f"{str(exc)[:80]})") from None
+    return read
+
+
+@_named_errors
 def read_measurements(path, *, kinds: Iterable[str] | None = None,
                       kfs_reader: Callable[[str], tuple[Mapping, Mapping]] | None = None) -> Measurements:
     """Read and check MEASUREMENTS.toml (curve paths are relative to it).
@@ -527,7 +579,11 @@ def read_measurements(path, *, kinds: Iterable[str] | None = None,
         spec = _test(path, i, t, kinds, names, kfs_reader)
         names.add(spec.name)
         out.append(spec)
-    return Measurements(str(d.get("title", path.stem)), material, tuple(out), path)
+    title = d.get("title", path.stem)
+    if not isinstance(title, str) or len(title) > MAX_TEXT:
+        _fail(path, None, "title", f"must be a string of at most {MAX_TEXT} characters"
+              + (f", got {len(title)}" if isinstance(title, str) else f", got a {type(title).__name__}"))
+    return Measurements(title, material, tuple(out), path)
 
 
 # --- MODEL.toml ----------------------------------------------------------------------------------
@@ -551,6 +607,7 @@ def _free(path, name, v) -> FreeParam:
     return FreeParam(name, lo, hi, scale)
 
 
+@_named_errors
 def read_model(path, *, check_model: bool = True) -> ModelSpec:
     """Read and check MODEL.toml: [model] (+ [model.params]), [free], [sample], [engine],
     [loading], [diagnose]. ``check_model`` builds `liquefy.laws.ContactModel.from_dict` to reject
@@ -568,6 +625,8 @@ def read_model(path, *, check_model: bool = True) -> ModelSpec:
             ContactModel.from_dict(model)
         except (ValueError, TypeError, KeyError) as exc:
             _fail(path, None, "model", str(exc))
+    if not isinstance(d.get("free", {}), dict):
+        _fail(path, None, "free", "must be a table of parameter = [low, high] or { bounds = [low, high], scale = ... }")
     free = tuple(_free(path, k, v) for k, v in d.get("free", {}).items())
     if check_model:
         params = sorted(ContactModel.from_dict(model).params)

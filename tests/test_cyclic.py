@@ -80,7 +80,7 @@ def test_densest_sample_shakes_down_under_stress_cycles(dense_sample, tmp_path):
 def test_find_limits_reports_the_id_of_the_same_cloud(tmp_path):
     """[sample] find_limits: e_min / e_max of the sample's own cloud (0 / 60 deg) are found, cached beside
     the sample and used for its ID; e_min / e_max given as well is refused."""
-    from liquefy.cyclic import run_cyclic_config
+    from liquefy.config import run as run_cyclic_config   # the whole config, parsed once
     cfg = {"test": {"kind": "cyclic_biaxial"},
            "sample": {"n": 40, "seed": 2, "p0": P0, "compaction_friction_deg": 20.0, "find_limits": True},
            "model": {"params": {"friction_deg": 30.0}}, "loading": {"max_cycles": 0.25, "post_cycles": 0.0}}

@@ -73,7 +73,8 @@ def loose(tmp_path_factory):
 
 
 def test_a_larger_csr_liquefies_in_fewer_cycles_each_test_on_its_own_copy(loose):
-    sim = make_sample(2, 100, "30 kPa", cache=loose, model=ContactModel(params={"friction_deg": 30.0}))
+    sim = make_sample(2, 100, "30 kPa", seed=3, compaction_friction_deg=10.0, cache=loose,
+                      model=ContactModel(params={"friction_deg": 30.0}))
     x0 = sim.particles.pos.copy()
     res = resistance_curve(sim, CyclicResistance(csr=[0.12, 0.3], max_cycles=12.0, post_cycles=0.0))
     h = res.history

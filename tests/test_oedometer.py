@@ -50,7 +50,7 @@ def small_sample(tmp_path_factory):
 
 
 def test_lateral_walls_hold_the_sample_while_the_axial_stress_rises(small_sample, tmp_path):
-    sim = make_sample(3, 150, "10 kPa", cache=small_sample, model=ContactModel(params={"friction_deg": 30.0}))
+    sim = make_sample(3, 150, "10 kPa", seed=4, cache=small_sample, model=ContactModel(params={"friction_deg": 30.0}))
     res = oedometer(sim, sigma0=10e3, max_stress=200e3, inertial_number=3e-3, outdir=None, progress=False)
     h = res.history
     assert res.stopped_because == "max_stress"

@@ -43,7 +43,9 @@ columns = {{ axial_strain = "axial_strain", q = "q_kPa", volumetric_strain = "vo
 units = {{ q = "kPa", axial_strain = "%", volumetric_strain = "%" }}
 role = "calibration"
 """
-CSV = "axial_strain,q_kPa,volumetric_strain\n0.0,0.0,0.0\n0.5,80.0,0.1\n1.0,120.0,-0.2\n2.0,150.0,-1.0\n"
+# a full record (the reader refuses fewer than 9 rows): q rising to 150 kPa, then dilation
+CSV = ("axial_strain,q_kPa,volumetric_strain\n0.0,0.0,0.0\n0.25,50.0,0.05\n0.5,80.0,0.1\n0.75,105.0,0.0\n"
+       "1.0,120.0,-0.2\n1.25,130.0,-0.4\n1.5,140.0,-0.6\n1.75,146.0,-0.8\n2.0,150.0,-1.0\n")
 MODEL = """[model]
 normal = "linear"
 [model.params]
@@ -172,7 +174,7 @@ def test_the_loop_refuses_bad_effects_and_settings_before_any_run(loop_files, ca
                           ("__import__('os').system('true')", "is not an effect name"),
                           ("../../etc/passwd", "--add '../../etc/passwd' is not an effect name")]:
         _refused(capsys, [str(model), expected], "calibrate", str(model), str(meas), "--out", str(out), "--add", add,
-                 "--no-progress", prefix="liquefy calibrate: ")
+                 "--no-progress", prefix="liquefy: error: ")
     for extra, expected in [('[diagnose]\ncandidates = ["rolling", "os.system"]',
                              "[diagnose] candidates: the entry 'os.system' is not an effect name"),
                             ('[diagnose]\ncandidates = ["nosuch"]', "'nosuch' is not a registered effect"),
@@ -182,10 +184,10 @@ def test_the_loop_refuses_bad_effects_and_settings_before_any_run(loop_files, ca
                             ("[engine]\ndamping = 2.0", "[engine] damping = 2.0 is outside the allowed range")]:
         model = _model(d, extra=extra)
         _refused(capsys, [str(model), expected], "diagnose", str(model), str(meas), "--out", str(out),
-                 "--no-progress", prefix="liquefy diagnose: ")
+                 "--no-progress", prefix="liquefy: error: ")
     model = _model(d, n=10**9)
     _refused(capsys, "[sample] n = 1000000000 needs about", "compare", str(model), str(meas), "--out", str(out),
-             "--no-progress", prefix="liquefy compare: ")
+             "--no-progress", prefix="liquefy: error: ")
     assert not (out / "cache").exists()   # no sample was prepared, no DEM run made
 
 
@@ -302,20 +304,20 @@ def test_readers_name_the_file_and_never_echo_its_contents(loop_files, tmp_path,
         (MEASUREMENTS.format(curve=str(secret)), ["is not in secret.txt", "are not column names"]),
         (MEASUREMENTS.format(curve="data"), [str(d / "data"), "is a folder, not a curve file"]),
         (MEASUREMENTS.format(curve="data/latin1.csv"), [str(d / "data" / "latin1.csv"), "not UTF-8 text (byte"]),
-        (MEASUREMENTS.format(curve="data/text.csv"), ["column 'q_kPa' of text.csv is not numeric (data row 2)"]),
+        (MEASUREMENTS.format(curve="data/text.csv"), ["column 'q_kPa' of text.csv is not numeric (data row 3)"]),
     ]
     (d / "data" / "latin1.csv").write_bytes(CSV.replace("q_kPa", "q_kPa_\u00e9").encode("latin-1"))
     (d / "data" / "text.csv").write_text(CSV.replace("80.0", "s3cr3t:x:0:0"))
     for text, expected in cases:
         meas.write_text(text)
         msg = _refused(capsys, expected, "compare", str(model), str(meas), "--out", str(d / "out"),
-                       prefix="liquefy compare: ")
+                       prefix="liquefy: error: ")
         assert "s3cr3t" not in msg and "bin/bash" not in msg, msg
     meas.write_bytes(b"\x00\xff\xfe binary \x89PNG")
     _refused(capsys, [str(meas), "not UTF-8 text"], "compare", str(model), str(meas), "--out", str(d / "out"),
-             prefix="liquefy compare: ")
+             prefix="liquefy: error: ")
     _refused(capsys, [str(d / "data"), "is a folder"], "compare", str(model), str(d / "data"), "--out",
-             str(d / "out"), prefix="liquefy compare: ")
+             str(d / "out"), prefix="liquefy: error: ")
     study = tmp_path / "study.toml"
     study.write_bytes("[study]\ntitle = 'caf\u00e9'\n".encode("latin-1"))
     _refused(capsys, [str(study), "not UTF-8 text"], "study", str(study), "--out", str(d / "so"))
@@ -340,5 +342,5 @@ def test_a_huge_measurements_title_is_refused(loop_files, capsys):
     d, meas = loop_files
     meas.write_text(MEASUREMENTS.format(curve="data/c.csv").replace('"dense, drained"', '"' + "t" * 100_000 + '"'))
     msg = _refused(capsys, [str(meas), "title", "at most 1000 characters, got 100000"], "compare", str(_model(d)),
-                   str(meas), "--out", str(d / "out"), prefix="liquefy compare: ")
+                   str(meas), "--out", str(d / "out"), prefix="liquefy: error: ")
     assert "tttt" not in msg

@@ -7,7 +7,8 @@ loop: ``compare``, ``diagnose``, ``calibrate`` (``MODEL.toml MEASUREMENTS.toml -
 Errors of the user (a bad config, option or file, physical misuse of a sample) are printed as one
 line ``liquefy: error: ...`` on stderr, without a traceback, and the exit status is 2; a run that
 fails on its way (a blow-up, a preparation that does not converge) prints one such line too and
-exits with 1; Ctrl-C outside a test exits with 130. ``--debug`` (anywhere on the command line)
+exits with 1; Ctrl-C outside a test, and SIGTERM or SIGHUP to a command that runs a batch, exits
+with 130. ``--debug`` (anywhere on the command line)
 shows the traceback instead. Anything else is a bug and keeps its traceback.
 """
 from __future__ import annotations
@@ -75,8 +76,9 @@ def main(argv=None) -> int:
         if debug:
             raise
         return _fail(exc, RUN_FAILED)
-    except KeyboardInterrupt:
-        print("liquefy: interrupted", file=sys.stderr, flush=True)
+    except KeyboardInterrupt as exc:
+        sig = str(exc.args[0]) if exc.args and str(exc.args[0]).startswith("SIG") else ""
+        print(f"liquefy: interrupted{f' ({sig})' if sig else ''}", file=sys.stderr, flush=True)
         return INTERRUPTED
 
 

@@ -4,14 +4,16 @@ compare   where does the model fail? (errors per test and feature, overlays, "wh
 diagnose  which effect is missing? (fit, then every candidate effect ranked)
 calibrate --add EFFECT | --auto: add it (or let the diagnosis choose), re-fit, watch the error fall
 Each writes DIR/summary.json, DIR/report.md and PNG figures, shows a progress bar over the DEM runs
-and prints a short table. User errors (a bad file, key or value) are one line on stderr, exit 2.
+and prints a short table. User errors (a bad file, key or value, a --scheduler nobody answers at)
+are one line on stderr, exit 2. SIGTERM, SIGHUP and Ctrl-C stop the command and every worker
+process it started (:func:`liquefy.calibrate.executor.stop_on_signals`); finished runs stay cached.
 """
 from __future__ import annotations
 
 import argparse
 import sys
 
-from .executor import add_batch_arguments, positive_int
+from .executor import add_batch_arguments, positive_int, stop_on_signals
 
 
 def _parser(cmd: str) -> argparse.ArgumentParser:
@@ -36,13 +38,14 @@ def main(cmd: str, argv) -> int:
     kw = {"workers": args.workers, "scheduler": args.scheduler, "cache": args.cache,
           "progress": not args.no_progress}
     try:
-        if cmd == "compare":
-            loop.compare(args.model, args.measurements, args.out, **kw)
-        elif cmd == "diagnose":
-            loop.diagnose(args.model, args.measurements, args.out, **kw)
-        else:
-            loop.calibrate(args.model, args.measurements, args.out, add=args.add, auto=args.auto,
-                           max_versions=args.max_effects, **kw)
+        with stop_on_signals():
+            if cmd == "compare":
+                loop.compare(args.model, args.measurements, args.out, **kw)
+            elif cmd == "diagnose":
+                loop.diagnose(args.model, args.measurements, args.out, **kw)
+            else:
+                loop.calibrate(args.model, args.measurements, args.out, add=args.add, auto=args.auto,
+                               max_versions=args.max_effects, **kw)
     except (MeasurementError, ValueError, FileNotFoundError) as exc:
         print(f"liquefy {cmd}: {exc}", file=sys.stderr)
         return 2

@@ -15,6 +15,17 @@ with ``scheduler`` (an address such as "tcp://10.0.0.5:8786", or a ``dask.distri
 the jobs go to that Dask cluster. Results come back in the order of the jobs whichever finishes
 first; tqdm shows the progress over the batch (cache hits included).
 
+Stopping (docs/cluster.md). The pool's workers are started with "spawn" (children of this
+process) and watch it: on Linux the kernel kills them when it dies (``PR_SET_PDEATHSIG``), and
+everywhere a watchdog thread ends a worker whose parent is gone within a second (or at the end of
+the numba kernel call it is in: a kernel holds the GIL). An exception or KeyboardInterrupt inside
+a batch kills the workers at once; :func:`stop_on_signals` turns SIGTERM and SIGHUP into that
+KeyboardInterrupt (as Ctrl-C is) and ends the pool of every open executor, so a ``timeout`` or a
+closed terminal leaves no process behind. A job that was running is lost; what finished is in the
+cache. On a Dask cluster the client connects at construction (an unreachable scheduler is a
+:class:`SchedulerError` within ``connect_timeout`` seconds), a job whose worker dies is run again
+on another worker by the scheduler (its ``allowed-failures``), and an interrupt cancels the batch.
+
 Failed runs. A job whose inputs make it fail (a DEM run whose start overlaps are too large, a
 consolidation that does not converge) returns a :class:`Failed` record instead of raising; the
 caller treats that point as infeasible. A failure is cached too, so a resumed calibration does not
@@ -28,13 +39,18 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import contextlib
 import functools
 import hashlib
 import json
 import multiprocessing
 import os
 import pickle
+import signal
+import sys
 import tempfile
+import threading
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -42,7 +58,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
-__all__ = ["canonical_json", "job_key", "Job", "Failed", "source_version", "Executor"]
+__all__ = ["canonical_json", "job_key", "Job", "Failed", "source_version", "Executor", "SchedulerError",
+           "stop_on_signals"]
 
 
 def positive_int(s: str) -> int:
@@ -162,13 +179,119 @@ def _call(fn, args, kwargs):
     return fn(*args, **kwargs)
 
 
+class SchedulerError(ValueError):
+    """The Dask scheduler given by ``--scheduler`` cannot be reached (or its address is malformed)."""
+
+
+def connect(address: str, timeout: float = 5.0):
+    """A ``dask.distributed.Client`` of the scheduler at ``address`` ("tcp://host:8786"); a
+    :class:`SchedulerError` (one line, naming the address) if it is malformed or no scheduler
+    answers within ``timeout`` seconds. A cluster without workers yet is fine: jobs wait for them."""
+    from dask.distributed import Client
+
+    try:
+        return Client(address, timeout=f"{timeout}s", set_as_default=False)
+    except (OSError, ValueError, TypeError) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        raise SchedulerError(f"--scheduler {address!r}: cannot reach a Dask scheduler there ({why}); "
+                             "start one with `dask scheduler` and give the address it prints") from None
+
+
+#: seconds between two looks of a pool worker's watchdog at its parent
+WATCH_INTERVAL_S = 0.5
+_PR_SET_PDEATHSIG = 1   # linux/prctl.h
+
+
+def _watch_parent(parent_pid: int, deathsig: bool) -> None:
+    """Initializer of a pool worker: end this process when ``parent_pid`` (the process that owns
+    the pool) is gone, so a SIGKILLed main process leaves nothing computing.
+
+    deathsig: also ask Linux to SIGKILL this process when the thread that started it ends
+    (``prctl(PR_SET_PDEATHSIG)``; the pool starts its workers from the caller's thread, so this
+    is asked only when that is the main thread). It acts at once, even inside a numba kernel that
+    holds the GIL; the watchdog thread is the portable fallback (macOS): it looks every
+    WATCH_INTERVAL_S whether the parent died (this process was re-parented, or the parent is a
+    zombie), and then SIGKILLs this process (nothing of a worker is worth keeping: results are
+    stored by the parent)."""
+    import psutil
+
+    if deathsig and sys.platform.startswith("linux"):
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    try:
+        parent = psutil.Process(parent_pid)
+    except psutil.NoSuchProcess:
+        os.kill(os.getpid(), signal.SIGKILL)
+        return
+    ppid0 = os.getppid()
+    if ppid0 != parent_pid:   # the parent died before this line: we were re-parented already
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    def gone() -> bool:
+        if os.getppid() != ppid0:
+            return True
+        try:
+            return not parent.is_running() or parent.status() == psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            return True
+
+    def watch():
+        while not gone():
+            threading.Event().wait(WATCH_INTERVAL_S)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="liquefy-parent-watchdog", daemon=True).start()
+
+
+#: every Executor not yet closed, so that stop_on_signals can end their workers
+_OPEN: "weakref.WeakSet[Executor]" = weakref.WeakSet()
+
+
+@contextlib.contextmanager
+def stop_on_signals(signals=("SIGTERM", "SIGHUP")):
+    """Within the block, SIGTERM and SIGHUP raise KeyboardInterrupt (naming the signal) in the main
+    thread, as SIGINT does; when the block ends with any exception, every open :class:`Executor`
+    is ended (:meth:`Executor.terminate`: pool workers killed, Dask futures cancelled). For the
+    commands that run batches (``liquefy study``, ``compare``, ``diagnose``, ``calibrate``).
+    Outside the main thread only the clean-up applies. A signal that arrives during the clean-up
+    is ignored: the first one already stops everything."""
+    old = {}
+    stopping = []
+
+    def handler(signum, frame):
+        if stopping:
+            return
+        stopping.append(signum)
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    if threading.current_thread() is threading.main_thread():
+        for name in signals:
+            sig = getattr(signal, name, None)
+            if sig is not None:
+                old[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    except BaseException:
+        stopping.append(None)
+        for ex in list(_OPEN):
+            ex.terminate()
+        raise
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
 class Executor:
     """Run lists of `Job` (see the module doc). Use as a context manager or call `close`.
 
     workers : processes of the local pool (default os.cpu_count(); 1: in this process).
-    scheduler : Dask scheduler address or Client (then ``workers`` is ignored).
-    start_method : of the pool's processes; "forkserver" by default because forking a process
-        whose numba threading layer is running is unsafe (the "workqueue" layer is not fork-safe);
+    scheduler : Dask scheduler address or Client (then ``workers`` is ignored). An address is
+        connected to at once: :class:`SchedulerError` if no scheduler answers within
+        ``connect_timeout`` seconds.
+    start_method : of the pool's processes; "spawn" by default because forking a process whose
+        numba threading layer is running is unsafe (the "workqueue" layer is not fork-safe), and
+        spawned workers are children of this process, which they watch (module doc: Stopping);
         job functions must then be importable by module name.
     cache_dir : folder of the result cache (None: no cache). progress : show tqdm.
     code_version : the version a cached `Failed` belongs to (default: `source_version` of each
@@ -178,7 +301,8 @@ class Executor:
     """
 
     def __init__(self, workers: int | None = None, scheduler=None, cache_dir=None, progress: bool = True,
-                 desc: str = "runs", start_method: str | None = "forkserver", code_version: str | None = None):
+                 desc: str = "runs", start_method: str | None = "spawn", code_version: str | None = None,
+                 connect_timeout: float = 5.0):
         self.workers = int(workers or os.cpu_count() or 1)
         if self.workers < 1:
             raise ValueError(f"workers = {workers!r} must be >= 1")
@@ -192,6 +316,10 @@ class Executor:
         self.code_version = code_version
         self.hits = self.computed = self.failed = 0
         self._on_result = None
+        self.connect_timeout = float(connect_timeout)
+        _OPEN.add(self)
+        if scheduler is not None:
+            self._dask()   # before any work: an unreachable scheduler is refused now
 
     # --- cache ---------------------------------------------------------------------------------
     def _path(self, key: str) -> Path:
@@ -245,14 +373,32 @@ class Executor:
             if isinstance(self._scheduler, Client):
                 self._client = self._scheduler
             else:
-                self._client, self._own_client = Client(self._scheduler), True
+                self._client, self._own_client = connect(self._scheduler, self.connect_timeout), True
         return self._client
 
     def _local(self):
         if self._pool is None:
             ctx = multiprocessing.get_context(self.start_method) if self.start_method else None
-            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+            main = threading.current_thread() is threading.main_thread()
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_watch_parent,
+                                                initargs=(os.getpid(), main))
         return self._pool
+
+    def _kill_pool(self) -> None:
+        """Kill the pool's workers now (SIGKILL: a worker holds nothing that must be saved, the
+        results are stored here) and drop the pool; a later batch starts a new one."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        # the pool's process table: ProcessPoolExecutor has no public way to kill before Python 3.14
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                p.kill()
+        for p in procs:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                p.join(timeout=5.0)
 
     def run(self, jobs: Sequence[Job], on_result: Callable[[int, Any], None] | None = None) -> list:
         """Results of the jobs, in their order. Identical jobs (same key) run once.
@@ -323,8 +469,7 @@ class Executor:
                     continue
                 self._done(todo[k], k, f.result(), results, bar)
         except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = None
+            self._kill_pool()
             raise
         if error is not None:
             raise error
@@ -353,11 +498,26 @@ class Executor:
             raise error
 
     def close(self) -> None:
+        """Wait for the pool's workers to exit; close the Dask client this executor opened."""
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+        self._close_client()
+        _OPEN.discard(self)
+
+    def terminate(self) -> None:
+        """Stop at once: kill the pool's workers, cancel this client's Dask futures, close the client."""
+        self._kill_pool()
         if self._client is not None and self._own_client:
-            self._client.close()
+            with contextlib.suppress(Exception):
+                self._client.cancel(list(self._client.futures.values()), force=True)
+        self._close_client()
+        _OPEN.discard(self)
+
+    def _close_client(self) -> None:
+        if self._client is not None and self._own_client:
+            with contextlib.suppress(Exception):
+                self._client.close(timeout=self.connect_timeout)
         self._client = None
 
     def __enter__(self):

@@ -118,7 +118,8 @@ class Loop:
         spec = read_model(model_toml)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        cache = Path(cache) if cache is not None else out / "cache"
+        # absolute: the samples' folder is handed to workers, whose working folder may be another
+        cache = (Path(cache) if cache is not None else out / "cache").absolute()
         ex = Executor(workers=workers, scheduler=scheduler, cache_dir=cache / "runs", progress=progress,
                       desc="DEM runs", code_version=dem.code_version())
         loop = cls(meas, spec, out, ex, cache / "samples", log)

@@ -1,14 +1,16 @@
 """``liquefy study STUDY.toml --out DIR [--workers N] [--scheduler ADDRESS] [--cache DIR] [--no-progress]``.
 
 Runs every point of the study on every seed (:func:`liquefy.study.runner.run_study`); a second invocation
-with the same cache computes only the runs that are missing. A bad study file raises ValueError
-(``liquefy: error: ...``, exit status 2, printed by :mod:`liquefy.cli`).
+with the same cache computes only the runs that are missing. A bad study file or a --scheduler nobody
+answers at raises ValueError (``liquefy: error: ...``, exit status 2, printed by :mod:`liquefy.cli`).
+SIGTERM, SIGHUP and Ctrl-C stop the study and every worker process it started
+(:func:`liquefy.calibrate.executor.stop_on_signals`); finished runs stay cached.
 """
 from __future__ import annotations
 
 import argparse
 
-from liquefy.calibrate.executor import add_batch_arguments
+from liquefy.calibrate.executor import add_batch_arguments, stop_on_signals
 
 
 def parser() -> argparse.ArgumentParser:
@@ -22,6 +24,7 @@ def main(argv) -> int:
     from .runner import run_study
 
     args = parser().parse_args(argv)
-    run_study(args.study, args.out, workers=args.workers, scheduler=args.scheduler, cache=args.cache,
-              progress=not args.no_progress)
+    with stop_on_signals():
+        run_study(args.study, args.out, workers=args.workers, scheduler=args.scheduler, cache=args.cache,
+                  progress=not args.no_progress)
     return 0

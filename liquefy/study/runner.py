@@ -131,7 +131,8 @@ def run_study(path, out, *, workers: int | None = None, scheduler=None, cache=No
     meas, meas_note = _measurement(st)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cache = Path(cache) if cache is not None else out / "cache"
+    # absolute: the samples' folder is handed to workers, whose working folder may be another
+    cache = (Path(cache) if cache is not None else out / "cache").absolute()
     sample_dir = cache / "samples"
     names = st.names()
     cfgs = [design.run_config(st, r) for r in rs]

@@ -45,7 +45,7 @@ def test_pool_dask_and_inprocess_give_identical_results(tmp_path):
     seeds = [3, 1, 2, 5]
     with Executor(workers=1, progress=False) as ex:
         ref = ex.run(jobs(tmp_path, seeds))
-    with Executor(workers=2, progress=False) as ex:   # the default start method, forkserver
+    with Executor(workers=2, progress=False) as ex:   # the default start method, spawn
         pool = ex.run(jobs(tmp_path, seeds))
     with LocalCluster(n_workers=1, processes=False, threads_per_worker=2, dashboard_address=None) as cl, \
             Client(cl) as client, Executor(scheduler=client, progress=False) as ex:

@@ -190,7 +190,7 @@ def connect(address: str, timeout: float = 5.0):
     from dask.distributed import Client
 
     try:
-        return Client(address, timeout=f"{timeout}s", set_as_default=False)
+        return Client(address, timeout=f"{timeout}s")
     except (OSError, ValueError, TypeError) as exc:
         why = " ".join(str(exc).split()) or type(exc).__name__
         raise SchedulerError(f"--scheduler {address!r}: cannot reach a Dask scheduler there ({why}); "

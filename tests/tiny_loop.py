@@ -1,0 +1,106 @@
+"""The smallest loop problem that runs real DEM jobs, and the process bookkeeping of the tests that
+start `liquefy` commands and Dask processes (tests/test_workers_stop.py, tests/test_dask_cluster.py).
+
+One drained biaxial test (2D, 100 discs, 2 % axial strain) made by liquefy itself at a friction
+the model does not have, on a packing (seed 101) the model never uses; the model's seeds are 1
+and 2, so `compare` is 2 sample preparations and 2 runs, and `diagnose` many more.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+
+from liquefy.calibrate.synthetic import write_measurements
+
+ROOT = Path(__file__).resolve().parents[1]
+LOADING = {"inertial_number": 3e-3, "max_strain": 0.02}
+MODEL_TOML = """
+[model]
+normal = "linear"
+[model.params]
+young = 5e8
+stiffness_ratio = 0.1
+friction_deg = 30.0
+[free]
+friction_deg = [10.0, 60.0]
+[sample]
+n = 100
+seeds = [1, 2]
+[engine]
+damping = 0.2
+threads = 1
+[loading]
+inertial_number = 3e-3
+max_strain = 0.02
+[diagnose]
+candidates = ["rolling", "viscous"]
+"""
+
+
+def write_problem(folder: Path) -> tuple[Path, Path]:
+    """MODEL.toml and MEASUREMENTS.toml of the tiny problem in ``folder`` (one DEM run here)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    meas = write_measurements(folder / "data", {"normal": "linear", "params": {"friction_deg": 25.0}},
+                              [{"name": "s100", "kind": "drained_biaxial", "sigma3": 100e3,
+                                "compaction_friction_deg": 10.0}],
+                              n=100, seed=101, engine={"threads": 1}, loading=LOADING)
+    model = folder / "MODEL.toml"
+    model.write_text(MODEL_TOML)
+    return model, meas
+
+
+def env(*extra_paths) -> dict:
+    """The environment of a child process that imports this checkout (and ``extra_paths``)."""
+    paths = [str(ROOT), *map(str, extra_paths)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
+
+
+def start(argv, log: Path, extra_paths=()) -> subprocess.Popen:
+    """Start ``argv`` in a session of its own (its processes are found by session id), output to ``log``
+    (a file, not a pipe: a process left behind must not block the test on a read)."""
+    with open(log, "wb") as f:
+        return subprocess.Popen(argv, cwd=ROOT, env=env(*extra_paths), stdin=subprocess.DEVNULL, stdout=f,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def live_in_session(sid: int) -> list[psutil.Process]:
+    """The processes of session ``sid`` that are not zombies (a zombie computes nothing)."""
+    out = []
+    for p in psutil.process_iter(["status"]):
+        try:
+            if os.getsid(p.pid) == sid and p.info["status"] != psutil.STATUS_ZOMBIE:
+                out.append(p)
+        except (ProcessLookupError, PermissionError, psutil.Error):
+            pass
+    return out
+
+
+def wait_until(cond, timeout: float, what: str, poll: float = 0.25):
+    """cond()'s first true value within ``timeout`` seconds, else AssertionError naming ``what``."""
+    end = time.monotonic() + timeout
+    while True:
+        v = cond()
+        if v:
+            return v
+        if time.monotonic() > end:
+            raise AssertionError(f"{what}: not within {timeout:g} s")
+        time.sleep(poll)
+
+
+def end_session(sid: int) -> None:
+    """SIGKILL what is left of session ``sid`` (the processes a test started), one by one by id."""
+    for p in live_in_session(sid):
+        try:
+            p.send_signal(signal.SIGKILL)
+        except psutil.Error:
+            pass
+
+
+def liquefy(*args) -> list[str]:
+    return [sys.executable, "-m", "liquefy.cli", *map(str, args)]

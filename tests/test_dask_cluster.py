@@ -76,10 +76,12 @@ def _free_port() -> int:
 def test_compare_on_the_cluster_writes_the_local_pools_summary_byte_for_byte(cluster, problem, tmp_path):
     model, meas = problem
     for name, where in (("pool", ["--workers", "2"]), ("dask", ["--scheduler", cluster])):
-        r = subprocess.run(liquefy("compare", model, meas, "--out", tmp_path / name, *where, "--no-progress"),
-                           cwd=ROOT, capture_output=True, text=True, timeout=1800,
+        # --out relative to this command's folder, which is not the workers' (they run in ROOT)
+        r = subprocess.run(liquefy("compare", model, meas, "--out", name, *where, "--no-progress"),
+                           cwd=tmp_path, capture_output=True, text=True, timeout=1800,
                            env={**os.environ, "PYTHONPATH": str(ROOT)})
         assert r.returncode == 0, r.stderr[-2000:]
+        assert len(list((tmp_path / name / "cache" / "samples").rglob("*.npz"))) == 2   # the samples are here
     pool, dask = ((tmp_path / n / "summary.json").read_bytes() for n in ("pool", "dask"))
     assert json.loads(pool)["dem_runs"] == 2   # 2 seeds x 1 test, each computed (own caches)
     assert pool == dask

@@ -50,6 +50,7 @@ import signal
 import sys
 import tempfile
 import threading
+import time
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -210,9 +211,9 @@ def _watch_parent(parent_pid: int, deathsig: bool) -> None:
     (``prctl(PR_SET_PDEATHSIG)``; the pool starts its workers from the caller's thread, so this
     is asked only when that is the main thread). It acts at once, even inside a numba kernel that
     holds the GIL; the watchdog thread is the portable fallback (macOS): it looks every
-    WATCH_INTERVAL_S whether the parent died (this process was re-parented, or the parent is a
-    zombie), and then SIGKILLs this process (nothing of a worker is worth keeping: results are
-    stored by the parent)."""
+    WATCH_INTERVAL_S whether the parent died (this process was re-parented, or the parent is gone
+    or a zombie: psutil, which tells a reused pid by its start time), and then SIGKILLs this
+    process (nothing of a worker is worth keeping: results are stored by the parent)."""
     import psutil
 
     if deathsig and sys.platform.startswith("linux"):
@@ -224,12 +225,12 @@ def _watch_parent(parent_pid: int, deathsig: bool) -> None:
     except psutil.NoSuchProcess:
         os.kill(os.getpid(), signal.SIGKILL)
         return
-    ppid0 = os.getppid()
-    if ppid0 != parent_pid:   # the parent died before this line: we were re-parented already
-        os.kill(os.getpid(), signal.SIGKILL)
+    # a spawned or forked worker is the pool owner's child (re-parented when it dies); under
+    # "forkserver" its parent is the server, and only the owner's own state tells
+    child = os.getppid() == parent_pid
 
     def gone() -> bool:
-        if os.getppid() != ppid0:
+        if child and os.getppid() != parent_pid:
             return True
         try:
             return not parent.is_running() or parent.status() == psutil.STATUS_ZOMBIE
@@ -238,7 +239,7 @@ def _watch_parent(parent_pid: int, deathsig: bool) -> None:
 
     def watch():
         while not gone():
-            threading.Event().wait(WATCH_INTERVAL_S)
+            time.sleep(WATCH_INTERVAL_S)
         os.kill(os.getpid(), signal.SIGKILL)
 
     threading.Thread(target=watch, name="liquefy-parent-watchdog", daemon=True).start()
@@ -476,6 +477,7 @@ class Executor:
 
     def _run_dask(self, todo, results, bar):
         from dask.distributed import as_completed
+        from distributed.scheduler import KilledWorker
 
         client = self._dask()
         futs = {client.submit(_call, j.fn, j.args, dict(j.kwargs), pure=False): k for k, j in todo.items()}
@@ -486,6 +488,11 @@ class Executor:
                 if f.status == "error":
                     if error is None:
                         error = f.exception()
+                        if isinstance(error, KilledWorker):   # the scheduler's retries are used up
+                            error = RuntimeError(
+                                f"a run was lost with every Dask worker that tried it ({error}); the finished "
+                                "runs are cached: run the command again (more retries: "
+                                "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES)")
                         client.cancel([g for g in futs if g.status == "pending"])
                     continue
                 if f.status == "cancelled":

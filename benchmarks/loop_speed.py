@@ -3,6 +3,14 @@ tests with 1000-sphere samples, two seeds, two free parameters and four candidat
 ``calibrate --add``; prints the minutes and the DEM runs of each.
 
     python benchmarks/loop_speed.py [--n 1000] [--out out/loop_speed] [--workers 2] [--rule per_axis]
+                                    [--dask K] [--diagnose-only]
+
+``--dask K`` runs the same commands on a Dask cluster of real processes on this machine (a ``dask
+scheduler`` and ``dask worker --nworkers K --nthreads 1``, the commands next to this Python), reached
+by address as ``--scheduler`` would, and ends them afterwards: the price of the Dask path against
+``--workers K``. ``--diagnose-only`` skips the ``calibrate --add`` step. The 1 vs 2 local workers and
+Dask figures: ``nice -n 10 python benchmarks/loop_speed.py --n 100 --diagnose-only --workers 1``, then
+``--workers 2``, then ``--dask 2`` (each prints its own line; nothing is compared across machines).
 
 The data are liquefy's own (rolling resistance on, seed 101: a packing the model never uses), so
 the diagnosis has a right answer to find; the cache folder is emptied first, so every run counts.
@@ -13,10 +21,14 @@ the same work takes on an idle machine, which is what to quote when the machine 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import pickle
 import shutil
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -62,6 +74,42 @@ def _cpu_seconds(cache: Path, skip: set) -> tuple[float, set]:
     return cpu, files
 
 
+@contextlib.contextmanager
+def local_dask(folder: Path, workers: int):
+    """The address of a `dask scheduler` with `workers` single-thread worker processes started here
+    (as on a cluster node: separate processes, reached over TCP); every process ended afterwards."""
+    from dask.distributed import Client
+
+    dask = Path(sys.executable).parent / "dask"
+    if not dask.exists():
+        raise SystemExit(f"--dask: no `dask` command next to {sys.executable}")
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
+    info = folder / "scheduler.json"
+    procs = []
+    try:
+        with open(folder / "dask.log", "wb") as log:
+            procs.append(subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                           "--scheduler-file", str(info)], env=env, stdout=log, stderr=log,
+                                          start_new_session=True))
+            while not (info.exists() and info.stat().st_size):
+                time.sleep(0.2)
+            address = json.loads(info.read_text())["address"]
+            procs.append(subprocess.Popen([str(dask), "worker", address, "--nworkers", str(workers), "--nthreads", "1",
+                                           "--no-dashboard", "--memory-limit", "0"], env=env, stdout=log, stderr=log,
+                                          start_new_session=True))
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(workers, timeout=300)
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000)
@@ -69,6 +117,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--rule", choices=("bound", "per_axis"), default=None,
                     help="[engine] timestep_rule of the model's runs (default: the code's default rule)")
+    ap.add_argument("--dask", type=int, default=None, metavar="K",
+                    help="run on a local Dask cluster of K worker processes (real `dask` processes) instead of the pool")
+    ap.add_argument("--diagnose-only", action="store_true", help="skip the calibrate --add step")
     a = ap.parse_args()
     out = Path(a.out)
     shutil.rmtree(out, ignore_errors=True)
@@ -81,28 +132,39 @@ def main() -> None:
     meas = write_measurements(out / "data", HIDDEN, tests, n=a.n, seed=101, engine={"threads": 1},
                               loading={"inertial_number": 1e-3, "max_strain": 0.15})
     t_data = time.perf_counter() - t
-    kw = {"workers": a.workers, "cache": out / "cache", "progress": False}
+    with contextlib.ExitStack() as stack:
+        if a.dask:
+            kw = {"scheduler": stack.enter_context(local_dask(out, a.dask))}
+        else:
+            kw = {"workers": a.workers}
+        _steps(a, out, meas, t_data, {**kw, "cache": out / "cache", "progress": False})
+
+
+def _steps(a, out: Path, meas, t_data: float, kw: dict) -> None:
     t = time.perf_counter()
-    workers = a.workers or os.cpu_count()
+    workers = a.dask or a.workers or os.cpu_count()
+    backend = f"dask ({a.dask} worker processes)" if a.dask else f"pool ({workers} workers)"
     _, seen = _cpu_seconds(out / "cache", set())
     d = loop.diagnose(out / "MODEL.toml", meas, out / "diagnose", **kw)
     t_diag = time.perf_counter() - t
     cpu_diag, seen_d = _cpu_seconds(out / "cache", seen)
-    print(json.dumps({"diagnose_min": t_diag / 60, "diagnose_dem_runs": d["dem_runs"], "missing": d["missing"],
-                      "diagnose_cpu_min": cpu_diag / 60, "diagnose_idle_min": cpu_diag / 60 / workers,
-                      "data_min": t_data / 60}), flush=True)
+    print(json.dumps({"backend": backend, "n": a.n, "diagnose_min": t_diag / 60, "diagnose_dem_runs": d["dem_runs"],
+                      "missing": d["missing"], "diagnose_cpu_min": cpu_diag / 60,
+                      "diagnose_idle_min": cpu_diag / 60 / workers, "data_min": t_data / 60}), flush=True)
+    if a.diagnose_only:
+        return
     t = time.perf_counter()
     c = loop.calibrate(out / "MODEL.toml", meas, out / "calibrate", add=d["missing"] if d["missing"] != "none"
                        else "rolling", **kw)
     t_cal = time.perf_counter() - t
     cpu_cal, _ = _cpu_seconds(out / "cache", seen_d)
-    res = {"n": a.n, "workers": workers, "rule": a.rule or "default", "data_min": t_data / 60, "diagnose_min": t_diag / 60,
+    res = {"backend": backend, "n": a.n, "workers": workers, "rule": a.rule or "default", "data_min": t_data / 60,
+           "diagnose_min": t_diag / 60,
            "diagnose_dem_runs": d["dem_runs"], "diagnose_idle_min": cpu_diag / 60 / workers,
            "missing": d["missing"], "calibrate_min": t_cal / 60, "calibrate_dem_runs": c["dem_runs"],
            "calibrate_idle_min": cpu_cal / 60 / workers,
            "errors": [v["error_total"] for v in c["versions"]]}
     print(json.dumps(res))
-
 
 if __name__ == "__main__":
     main()

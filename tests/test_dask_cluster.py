@@ -4,7 +4,8 @@ started with the `dask scheduler` and `dask worker` commands on localhost, reach
 `liquefy compare --scheduler ADDRESS` writes the same summary.json, byte for byte, as the local
 pool; `liquefy study --scheduler` the same features; a worker SIGKILLed in the middle of a batch
 loses no run (the scheduler runs it again elsewhere) and the results are unchanged; a scheduler
-that cannot be reached is a one-line error, exit status 2.
+that cannot be reached is a one-line error, exit status 2; SIGTERM stops a command that uses the
+cluster (exit 130) and leaves the cluster to the next one.
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tiny_loop import ROOT, end_session, liquefy, start, wait_until, write_problem
+from tiny_loop import ROOT, end_session, live_in_session, liquefy, start, wait_until, write_problem
 
 HERE = Path(__file__).resolve().parent
 DASK = Path(sys.executable).parent / "dask"   # the `dask` command of this interpreter's environment
@@ -139,6 +140,25 @@ def test_a_scheduler_nobody_answers_at_is_a_one_line_error(problem, tmp_path, cm
     assert f"--scheduler '{address}': cannot reach a Dask scheduler there" in lines[0]
     assert not (tmp_path / "o" / "cache" / "runs").exists()   # nothing was run
     print(f"refused after {time.monotonic() - t0:.1f} s")
+
+
+def test_sigterm_stops_a_command_on_the_cluster_and_the_cluster_stays(cluster, problem, tmp_path):
+    from dask.distributed import Client
+
+    model, meas = problem
+    runs = tmp_path / "o" / "cache" / "runs"
+    p = start(liquefy("diagnose", model, meas, "--out", tmp_path / "o", "--scheduler", cluster, "--no-progress"),
+              tmp_path / "log")
+    try:
+        wait_until(lambda: len(list(runs.rglob("*.json"))) >= 3, 900, "three cached jobs")   # 2 samples, 1 run
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=60) == 130
+        assert "liquefy: interrupted (SIGTERM)" in (tmp_path / "log").read_text()
+        wait_until(lambda: not live_in_session(p.pid), 10, "every process of the command ended")
+    finally:
+        end_session(p.pid)
+    with Client(cluster, timeout="30s") as c:      # the cluster is not the command's: it stays
+        assert len(c.scheduler_info()["workers"]) == 2
 
 
 def dying_job(seed: int, log_dir: str) -> dict:

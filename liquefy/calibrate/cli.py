@@ -4,15 +4,17 @@ compare   where does the model fail? (errors per test and feature, overlays, "wh
 diagnose  which effect is missing? (fit, then every candidate effect ranked)
 calibrate --add EFFECT | --auto: add it (or let the diagnosis choose), re-fit, watch the error fall
 Each writes DIR/summary.json, DIR/report.md and PNG figures, shows a progress bar over the DEM runs
-and prints a short table. User errors (a bad file, key or value) are one line ``liquefy: error: ...``
-on stderr, exit 2, as everywhere in liquefy.
+and prints a short table. User errors (a bad file, key or value, a --scheduler nobody answers at)
+are one line ``liquefy: error: ...`` on stderr, exit 2, as everywhere in liquefy. SIGTERM, SIGHUP
+and Ctrl-C stop the command and every worker process it started
+(:func:`liquefy.calibrate.executor.stop_on_signals`); finished runs stay cached.
 """
 from __future__ import annotations
 
 import argparse
 import sys
 
-from .executor import add_batch_arguments, positive_int
+from .executor import add_batch_arguments, positive_int, stop_on_signals
 
 
 #: what each command does, as --help says it (plain text: argparse shows it as written)
@@ -58,13 +60,14 @@ def main(cmd: str, argv) -> int:
     kw = {"workers": args.workers, "scheduler": args.scheduler, "cache": args.cache,
           "progress": not args.no_progress}
     try:
-        if cmd == "compare":
-            loop.compare(args.model, args.measurements, args.out, **kw)
-        elif cmd == "diagnose":
-            loop.diagnose(args.model, args.measurements, args.out, **kw)
-        else:
-            loop.calibrate(args.model, args.measurements, args.out, add=args.add, auto=args.auto,
-                           max_versions=args.max_effects, **kw)
+        with stop_on_signals():
+            if cmd == "compare":
+                loop.compare(args.model, args.measurements, args.out, **kw)
+            elif cmd == "diagnose":
+                loop.diagnose(args.model, args.measurements, args.out, **kw)
+            else:
+                loop.calibrate(args.model, args.measurements, args.out, add=args.add, auto=args.auto,
+                               max_versions=args.max_effects, **kw)
     except (MeasurementError, ValueError, FileNotFoundError) as exc:
         print(f"liquefy: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2

@@ -85,7 +85,8 @@ def main():
     for _ in range(a.steps):
         c0 = clock()
         kern._pairs(sim.pj, sim.pi, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, lt,
-                    sim.history, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, True, near, apart, count, ovc, kvc)
+                    sim.history, sim.dt, fbuf, tbuf, sim.touch, sim.slide, sim.fnk, sim.fck, True, near, apart, count,
+                    ovc, kvc)
         c1 = clock()
         f, k, _, d2max, _ = kern._particles(fbuf, tbuf, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia,
                                               p.fixed, sim.force, sim.torque, w.pos, dim, sim._lp, lt,
@@ -102,6 +103,7 @@ def main():
                 p.pos, p.radius, dim, sim.skin, sim.pi, sim.pj, sim.istart, sim.history, lt)
             m = sim.pi.size
             sim.touch, sim.slide, sim.fnk = np.zeros(m, np.int8), np.zeros(m, np.int8), np.zeros(m)
+            sim.fck = np.zeros((m, 4))
             near, apart = np.empty(m, np.int32), np.empty(m, np.int32)
             sim._pos_ref[:] = p.pos
             rebuilds += 1

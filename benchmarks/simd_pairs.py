@@ -222,7 +222,7 @@ def main():
 
     def engine_pass(h):
         kern._pairs(sim.pj, sim.pi, sim.istart, p.pos, p.vel, p.angvel, p.radius, p.mass, p.fixed, sim._lp, lt, h,
-                    sim.dt, fe, te, sim.touch, sim.slide, sim.fnk, False, near_e, apart_e, count_e, ovc, kvc)
+                    sim.dt, fe, te, sim.touch, sim.slide, sim.fnk, sim.fck, False, near_e, apart_e, count_e, ovc, kvc)
 
     near, apart, count = np.empty(m, np.int32), np.empty(m, np.int32), np.empty(n, np.int64)
     G, O, nn = np.empty((NG, m)), np.empty((12, m)), np.zeros(2, np.int64)

@@ -33,7 +33,7 @@ def kernels():
 
 
 def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque, touch,
-           slide, fnk, record, near, apart, count):
+           slide, fnk, fck, record, near, apart, count):
     """Contact forces and torques of the pairs of particle range c of nchunk, added into force,
     torque (N, 3) (zeroed first). Returns (largest overlap ratio delta/min(R1, R2), its pair or -1).
 
@@ -46,8 +46,10 @@ def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp,
     pairs, so the results are those of that loop bit for bit (a pair that gives no force adds zeros).
     near, apart: (M,) int32 scratch for the two groups (the range uses its own pairs' slots);
     count: (N,) int64 scratch, the touching pairs of each row.
-    touch, slide, fnk (M,) are written only when ``record`` (the last step of a call: no one reads
-    them in between).
+    touch, slide, fnk (M,) and fck (M, 4) are written only when ``record`` (the last step of a call:
+    no one reads them in between): touching, sliding, elastic normal force, and the contact force
+    as LAMMPS GranularModel records it (Fntot, the total normal force of every slot, compression > 0,
+    then the total tangential force on i), which every measurement reads.
     """
     n = radius.shape[0]
     force[:, :] = 0.0
@@ -81,12 +83,16 @@ def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp,
         for q in range(q0, q0 + count[i]):
             k = np.uint64(near[q])
             j = np.uint64(pj[k])
-            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv = pair_force(
+            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, ov, t, s, fnv, fnt, ftx, fty, ftz = pair_force(
                 k, i, j, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt)
             if record:
                 touch[k] = t
                 slide[k] = s
                 fnk[k] = fnv
+                fck[k, 0] = fnt
+                fck[k, 1] = ftx
+                fck[k, 2] = fty
+                fck[k, 3] = ftz
             # a pair that gives no force returns zeros: adding them needs no test
             fxi += fx
             fyi += fy
@@ -120,6 +126,7 @@ def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp,
             touch[k] = 0
             slide[k] = 0
             fnk[k] = 0.0
+            fck[k, :] = 0.0
     return om, km
 
 
@@ -162,8 +169,8 @@ def _move(i, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, wpos
 
 
 def _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, li, hist, dt, touch,
-          slide, fnk, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit, wf, wk, wn, out,
-          iout):
+          slide, fnk, fck, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit, wf, wk, wn,
+          out, iout):
     """A whole step on one thread: the pair forces (:func:`_chunk` over all particles) and the
     update of every particle (:func:`_move`), in one parallel region (each region costs a launch).
 
@@ -177,7 +184,7 @@ def _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force,
     n = radius.shape[0]
     for c in numba.prange(1):
         om, km = _chunk(0, 1, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque,
-                        touch, slide, fnk, record, near, apart, count)
+                        touch, slide, fnk, fck, record, near, apart, count)
         wf[:] = 0.0
         wk[:] = 0.0
         wn[:] = 0
@@ -198,7 +205,7 @@ def _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force,
 
 
 def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf, tbuf, touch, slide, fnk,
-           record, near, apart, count, ovc, kvc):
+           fck, record, near, apart, count, ovc, kvc):
     """Contact forces and torques of every pair on C = fbuf.shape[0] > 1 threads, summed per
     particle into fbuf, tbuf (C, N, 3).
 
@@ -211,7 +218,7 @@ def _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, 
     nchunk = fbuf.shape[0]
     for c in numba.prange(nchunk):
         om, km = _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, fbuf[c],
-                        tbuf[c], touch, slide, fnk, record, near, apart, count)
+                        tbuf[c], touch, slide, fnk, fck, record, near, apart, count)
         ovc[c] = om
         kvc[c] = km
     c = np.argmax(ovc)
@@ -270,15 +277,15 @@ def rebuild(pos, radius, dim, skin, pi, pj, istart, hist, li):
 
 
 def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, pos_ref,
-            pi, pj, istart, hist, touch, slide, fnk,
+            pi, pj, istart, hist, touch, slide, fnk, fck,
             wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, wncont, wall_damping,
             dim, lp, li, gravity, damping, dt, skin, must_rebuild, overlap_limit, nthreads):
     """Run up to ``nsteps`` steps. Array arguments are updated in place, except the neighbour
     list and history, which are returned because a rebuild replaces them.
 
     Returns (steps done, status, offending particle or pair, max overlap ratio, rebuild count,
-    pi, pj, istart, hist, touch, slide, fnk, must_rebuild); touch, slide, fnk are those of the last step
-    (of none, i.e. zero, after a rebuild if the run stops early at a blow-up); must_rebuild: the
+    pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild); touch, slide, fnk, fck are those of
+    the last step (of none, i.e. zero, after a rebuild if the run stops early at a blow-up); must_rebuild: the
     last step moved a particle more than half the skin, so the next call must rebuild first (a
     flag dropped here would let particles pass through each other in a loop of run(1) calls).
     status: OK, BLOWUP_OVERLAP (pair index returned), BLOWUP_NONFINITE (particle index returned).
@@ -311,6 +318,7 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
             touch = np.zeros(pi.shape[0], dtype=np.int8)
             slide = np.zeros(pi.shape[0], dtype=np.int8)
             fnk = np.zeros(pi.shape[0])
+            fck = np.zeros((pi.shape[0], 4))
             near = np.empty(pi.shape[0], dtype=np.int32)
             apart = np.empty(pi.shape[0], dtype=np.int32)
             pos_ref[:, :] = pos
@@ -319,21 +327,21 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
         record = step == nsteps - 1
         if nthreads == 1:
             _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, lt, hist, dt,
-                  touch, slide, fnk, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit,
+                  touch, slide, fnk, fck, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit,
                   f, k, c, out, iout)
             omax, kmax, d2max, bad = out[0], iout[0], out[1], iout[1]
         else:
             omax, kmax = _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
-                                touch, slide, fnk, record, near, apart, count, ovc, kvc)
+                                touch, slide, fnk, fck, record, near, apart, count, ovc, kvc)
         if omax > worst:
             worst = omax
         if omax > overlap_limit:
-            return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hist, touch, slide, fnk, must_rebuild
+            return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild
         if nthreads > 1:
             f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
                                              wpos, dim, lp, lt, gravity, damping, dt, pos_ref, nchunk)
         if bad >= 0:
-            return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, must_rebuild
+            return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild
         wforce[:] = f
         wstiff[:] = k
         wncont[:] = c
@@ -342,4 +350,4 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
             wpos[w] += wvel[w] * dt
         if d2max > half_skin2:
             must_rebuild = True
-    return nsteps, OK, -1, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, must_rebuild
+    return nsteps, OK, -1, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild

@@ -26,7 +26,7 @@ from .walls import Walls
 
 _PARTICLE = ("pos", "vel", "angvel", "radius", "fixed")
 _WALL = ("pos", "vel", "mode", "target", "max_vel", "shift", "feed", "force", "stiffness", "contacts")
-_SIM = ("force", "torque", "_pos_ref", "pi", "pj", "istart", "history", "touch", "slide", "fnk")
+_SIM = ("force", "torque", "_pos_ref", "pi", "pj", "istart", "history", "touch", "slide", "fnk", "fck")
 # states of format 1 kept the history in three arrays, one per slot: (array, slot, columns)
 _OLD_HISTORY = (("hs", "tangential", 3), ("hr", "rolling", 3), ("hb", "cohesion", 1))
 
@@ -81,6 +81,10 @@ def load_state(path) -> Simulation:
             elif k == "fnk":  # states saved before the per-pair normal force was stored
                 sim.fnk = np.zeros(sim.pi.shape[0])
                 meta["must_rebuild"] = True
+            elif k == "fck":
+                # states saved before the contact force was recorded: the elastic normal force and the
+                # shear spring, which is what measure read then
+                sim.fck = np.concatenate([sim.fnk[:, None], sim.hs], axis=1)
             else:
                 raise ValueError(f"{path} lacks the array sim_{k}; it is not a complete liquefy state")
         sim.time, sim.nstep, sim.rebuilds = meta["time"], meta["nstep"], meta["rebuilds"]

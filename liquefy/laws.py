@@ -9,8 +9,6 @@ sources live in :mod:`liquefy.effects` (one module each); :func:`describe_submod
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from . import effects
@@ -23,26 +21,60 @@ def describe_submodels() -> str:
     return effects.describe()
 
 
-@dataclass(frozen=True)
 class ContactModel:
     """A contact law: one sub-model per slot plus their parameters.
 
     Example: ``ContactModel(rolling="rolling", params={"young": 5e8, "friction_deg": 30})``.
-    Parameters not given take the sub-model's default; unknown names, unknown sub-models and
-    out-of-range values raise ValueError naming the offender.
+    The slots are the rows of the slot table (:data:`liquefy.effects.base.SLOT_TABLE`; one keyword
+    and one attribute each, ``model.rolling``); a slot not named takes its row's default sub-model
+    ("none" for an optional one). Parameters not given take the sub-model's default; unknown names,
+    unknown sub-models and out-of-range values raise ValueError naming the offender.
     ``stiffness_ratio`` is YADE's poisson for FrictMat (nu_c = ks/kn), a parameter of the
     ``linear`` normal law (``hertz`` takes the Mindlin stiffness from its ``poisson``).
+    Immutable: :meth:`with_effect` gives a changed copy.
     """
 
-    normal: str = "linear"
-    tangential: str = "coulomb"
-    rolling: str = "none"
-    damping: str = "none"
-    cohesion: str = "none"
-    twisting: str = "none"
-    params: dict = field(default_factory=dict)
+    __slots__ = ("_names", "params")
 
-    def __post_init__(self):
+    def __init__(self, params: dict | None = None, **slots):
+        unknown = [k for k in slots if k not in SLOTS]
+        if unknown:
+            raise ValueError(f"unknown contact-model slot(s) {unknown};{did_you_mean(unknown[0], list(SLOTS))} "
+                             f"slots are {list(SLOTS)}")
+        names = {slot: slots.get(slot, effects.slot_row(slot).default) for slot in SLOTS}
+        object.__setattr__(self, "_names", names)
+        object.__setattr__(self, "params", dict(params or {}))
+        self._check()
+
+    def __getattr__(self, name):
+        # slot names (model.rolling); the guard keeps unpickling and copying from recursing
+        if name.startswith("_"):
+            raise AttributeError(name)
+        names = self._names
+        if name in names:
+            return names[name]
+        if name in SLOTS:  # a slot added after this model was made: it takes the slot's default
+            return effects.slot_row(name).default
+        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"a ContactModel is immutable (use with_effect or from_dict); cannot set {name!r}")
+
+    def __eq__(self, other):
+        if not isinstance(other, ContactModel):
+            return NotImplemented
+        return self.names() == other.names() and self.params == other.params
+
+    __hash__ = None  # params is a dict
+
+    def __repr__(self):
+        slots = ", ".join(f"{k}={v!r}" for k, v in self.names().items())
+        return f"ContactModel({slots}, params={self.params!r})"
+
+    def __reduce__(self):
+        return (_model_from_dict, (self.to_dict(),))
+
+    def _check(self):
         allowed = {}
         for slot in SLOTS:
             e = effects.get(slot, getattr(self, slot))
@@ -66,6 +98,7 @@ class ContactModel:
         object.__setattr__(self, "params", full)
 
     def names(self) -> dict:
+        """{slot: sub-model name} over every slot of the table."""
         return {slot: getattr(self, slot) for slot in SLOTS}
 
     def sub_models(self) -> dict:
@@ -110,3 +143,7 @@ class ContactModel:
     def history_layout(self) -> dict:
         """{slot: (first column, columns)} of this model's per-contact history."""
         return effects.history_layout(self.names())
+
+
+def _model_from_dict(d: dict) -> ContactModel:
+    return ContactModel.from_dict(d)

@@ -17,9 +17,12 @@ def contact_table(sim) -> dict:
     """Particle-particle contacts after the last step, as plain arrays (keys of the snapshot format).
 
     ids (C, 2) int64 (i < j); normal (C, dim) unit i -> j; branch (C, dim) x_j - x_i [m];
-    force (C, dim) force by i on j [N]; fn (C,) = force . normal [N] (compression > 0);
-    ft (C, dim) tangential force [N]; sliding (C,) bool; rolling_moment (C, 3) moment on j [N m];
+    force (C, dim) force by i on j [N]; fn (C,) total normal force Fntot [N] (compression > 0);
+    ft (C, dim) tangential force on j [N]; sliding (C,) bool; rolling_moment (C, 3) moment on j [N m];
     twisting_moment (C,) moment on j along the normal [N m]; overlap (C,) [m]; bonded (C,) bool.
+    The forces are those the kernel applied at the last step (``Simulation.fck``: every slot that
+    adds to the normal or the tangential force, as LAMMPS GranularModel's Fntot and forces), so an
+    added effect is in the stress and the snapshots without a change here.
     """
     p = sim.particles
     mask = sim.touching()
@@ -29,9 +32,8 @@ def contact_table(sim) -> dict:
     dist = np.linalg.norm(d, axis=1)
     n = d / dist[:, None]
     delta = p.radius[i] + p.radius[j] - dist
-    # normal force as the last step computed it (consistent with the stored tangential force)
-    fn = sim.fnk[mask].copy()
-    ft_on_j = -sim.hs[mask]
+    fn = sim.fck[mask, 0].copy()
+    ft_on_j = -sim.fck[mask, 1:4]
     force = fn[:, None] * n + ft_on_j
     dim = sim.dim
     return {

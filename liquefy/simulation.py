@@ -98,6 +98,9 @@ class Simulation:
         self.touch = np.zeros(0, dtype=np.int8)
         self.slide = np.zeros(0, dtype=np.int8)
         self.fnk = np.zeros(0)  # elastic normal force of each pair at the last step [N]
+        # contact force of each pair at the last step, as the kernel applied it: Fntot (the normal
+        # force of every slot, compression > 0) [N], then the tangential force on i (3) [N]
+        self.fck = np.zeros((0, 4))
         self._must_rebuild = True
         self.time = 0.0
         self.nstep = 0
@@ -194,13 +197,13 @@ class Simulation:
         return engine.kernels().advance(
             nsteps, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia, p.fixed, self.force, self.torque,
             self._pos_ref, self.pi, self.pj, self.istart, self.history,
-            self.touch, self.slide, self.fnk, w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.feed, w.force,
-            w.stiffness, w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity, self.damping, self.dt,
+            self.touch, self.slide, self.fnk, self.fck, w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.feed,
+            w.force, w.stiffness, w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity, self.damping, self.dt,
             self.skin, self._must_rebuild, self.overlap_limit, numba.get_num_threads())
 
     def _finish(self, res):
         done, status, who, worst, rebuilds = res[:5]
-        (self.pi, self.pj, self.istart, self.history, self.touch, self.slide, self.fnk, rebuild) = res[5:]
+        (self.pi, self.pj, self.istart, self.history, self.touch, self.slide, self.fnk, self.fck, rebuild) = res[5:]
         self._must_rebuild = bool(rebuild)  # the last step's verdict carries over to the next call
         self.rebuilds += rebuilds
         self.nstep += done

@@ -17,6 +17,7 @@ Public API (the calibration loop uses it)::
                                        #   calibration, scale, off), .meaning, .source
     effects.candidates(model)          # effects of other sub-models than the model has, per slot
     effects.register(module)           # add a user's effect (a module following the contract)
+    effects.add_slot(Slot(...))        # add a slot (a row of base.SLOT_TABLE) before any effect of it
 
 A user's effect can also come from an installed package through the entry-point group
 ``liquefy.effects`` (``[project.entry-points."liquefy.effects"] mine = "mypkg.myeffect"`` in its
@@ -31,10 +32,10 @@ from types import ModuleType
 
 import numpy as np
 
-from .base import REQUIRED_SLOTS, SLOTS, Effect, Param, effect_from_module, none_effect
+from .base import REQUIRED_SLOTS, SLOT_TABLE, SLOTS, Effect, Param, Slot, effect_from_module, none_effect, slot_row
 
-__all__ = ["SLOTS", "Effect", "Param", "registry", "get", "candidates", "register", "compile_model",
-           "describe", "kernels", "history_layout", "ENTRY_POINT_GROUP"]
+__all__ = ["SLOTS", "SLOT_TABLE", "Slot", "Effect", "Param", "registry", "get", "candidates", "register",
+           "add_slot", "slot_row", "compile_model", "describe", "kernels", "history_layout", "ENTRY_POINT_GROUP"]
 
 ENTRY_POINT_GROUP = "liquefy.effects"
 _NOT_EFFECTS = {"base", "geometry", "generate"}
@@ -110,6 +111,32 @@ def register(module: ModuleType) -> Effect:
     return effect
 
 
+def add_slot(row: Slot) -> Slot:
+    """Add a slot (a row: name, call, how its result combines; see :class:`~liquefy.effects.base.Slot`).
+
+    The slot is appended to :data:`SLOT_TABLE` with the sub-model "none" (its effects are then
+    registered with :func:`register`); models that name no sub-model for it take "none", so they
+    stay as they were. Adding the same row twice is a no-op; another row under a taken name is a
+    ValueError. The kernels of the extended registry are generated and compiled at their next use.
+    """
+    global _version
+    if not isinstance(row, Slot):
+        raise TypeError(f"add_slot takes a Slot row, got {type(row).__name__}")
+    _init()
+    for old in SLOT_TABLE:
+        if old.name == row.name:
+            if old == row:
+                return old
+            raise ValueError(f"slot {row.name!r} exists already: {old}")
+    if row.required:
+        raise ValueError(f"slot {row.name!r}: an added slot cannot be required (models written before it "
+                         f"name no sub-model for it)")
+    SLOT_TABLE.append(row)
+    _registry[row.name] = {"none": none_effect(row.name)}
+    _version += 1
+    return row
+
+
 def registry() -> dict[str, dict[str, Effect]]:
     """{slot: {name: Effect}} in kernel order (a copy: changing it changes nothing)."""
     _init()
@@ -167,12 +194,24 @@ def n_coefficients() -> int:
     return 1 + sum(len(e.coefficient_names) for models in registry().values() for e in models.values())
 
 
-# Layout of the integer vector li: the sub-model id of each slot, then the first history column of
-# each slot, then the number of history columns H (all per model).
-LI_ID = 0
-LI_HIST = len(SLOTS)
-LI_NHIST = 2 * len(SLOTS)
-N_LI = 2 * len(SLOTS) + 1
+# Layout of the integer vector li: li[0] the number of history columns H of the model, then per
+# slot s (table order) its sub-model id at 1 + 2 s and its first history column at 2 + 2 s, so that
+# an added slot leaves every index of the others where it was.
+LI_NHIST = 0
+
+
+def li_id(s: int) -> int:
+    """Index in li of the sub-model id of slot number s."""
+    return 1 + 2 * s
+
+
+def li_hist(s: int) -> int:
+    """Index in li of the first history column of slot number s."""
+    return 2 + 2 * s
+
+
+def n_li() -> int:
+    return 1 + 2 * len(SLOTS)
 
 
 def history_layout(names: dict) -> dict[str, tuple[int, int]]:
@@ -186,12 +225,12 @@ def history_layout(names: dict) -> dict[str, tuple[int, int]]:
 
 
 def compile_model(names: dict, params: dict, dim: int) -> tuple[np.ndarray, np.ndarray]:
-    """Kernel vectors of a model: lp (float coefficients, lp[0] = dim) and li (N_LI,) int64.
+    """Kernel vectors of a model: lp (float coefficients, lp[0] = dim) and li (n_li(),) int64.
 
     names: {slot: sub-model}; params: the model's full parameter dict."""
     lp = np.zeros(n_coefficients())
     lp[0] = dim
-    li = np.zeros(N_LI, dtype=np.int64)
+    li = np.zeros(n_li(), dtype=np.int64)
     offsets, idmap = coefficient_offsets(), ids()
     layout = history_layout(names)
     for s, slot in enumerate(SLOTS):
@@ -203,8 +242,8 @@ def compile_model(names: dict, params: dict, dim: int) -> tuple[np.ndarray, np.n
         c = e.coefficients(params, dim, names)
         o = offsets[(slot, name)]
         lp[o:o + len(c)] = c
-        li[LI_ID + s] = idmap[slot][name]
-        li[LI_HIST + s] = layout[slot][0]
+        li[li_id(s)] = idmap[slot][name]
+        li[li_hist(s)] = layout[slot][0]
     li[LI_NHIST] = sum(n for _, n in layout.values())
     return lp, li
 

@@ -1,8 +1,10 @@
 """Writes the contact kernels from the effect registry as Python source, and imports them.
 
-For every slot the pair kernel holds an if/elif chain over the registered sub-models' integer ids,
-each branch calling that module's inline numba function with its parameter offset written in as a
-constant; "none" branches do nothing. Below the dispatch the generator copies the engine loops
+For every row of the slot table (:data:`liquefy.effects.base.SLOT_TABLE`) the pair kernel holds
+an if/elif chain over the registered sub-models' integer ids, each branch making the row's call of
+that module's inline numba function (its parameter offset written in as a constant) and adding its
+result where the row says: into the total normal force, the tangential force or a moment; "none"
+does nothing. No slot has a call site of its own here: a new row gives a new chain. Below the dispatch the generator copies the engine loops
 of :mod:`liquefy.engine`, so that one file holds everything the dispatch is compiled into.
 
 Why a generated file rather than closures or function tuples: numba's ``cache=True`` keys its
@@ -10,7 +12,9 @@ cache by the source file of a function, and it cannot cache closures over dispat
 is named by a hash of the registry and of the sources of every module compiled into it, so a new
 effect or an edited one gives a new file (and a fresh compilation) while an unchanged registry
 loads yesterday's machine code. Files go to ``$LIQUEFY_KERNEL_DIR``, else to ``__generated__``
-next to this module when that is writable, else to ``~/.cache/liquefy/kernels``.
+next to this module when that is writable, else to ``~/.cache/liquefy/kernels``. Before a file is
+imported its content is checked against the source it must hold (SHA-256); one that differs is
+written anew with a message, so an edited or planted file never runs.
 """
 from __future__ import annotations
 
@@ -22,8 +26,8 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-from . import LI_HIST, LI_ID, N_LI, coefficient_offsets, ids, registry
-from .base import SLOTS
+from . import coefficient_offsets, ids, li_hist, li_id, n_li, registry
+from .base import SLOT_TABLE, SLOTS, Slot
 
 _loaded: dict[str, ModuleType] = {}  # by hash
 _by_version: dict[int, ModuleType] = {}  # by registry version (saves hashing at every run)
@@ -46,58 +50,82 @@ class _Writer:
             self.lines.append(("    " * indent + line) if line else "")
 
 
-def _chain(w: _Writer, slot: str, indent: int, body) -> None:
-    """if/elif/else over the sub-models of a slot that cannot be empty (normal, tangential).
+def _h(slot: str) -> str:
+    """The expression of the slot's first history column (a constant of the id tuple)."""
+    return f"li[{li_hist(SLOTS.index(slot))}]"
 
-    body(effect, offset) -> source of its branch. The last sub-model is the else branch, so the
-    variables the branches assign are always defined (numba needs that); one sub-model: no test.
-    """
-    s = SLOTS.index(slot)
+
+def _call(row: Slot, e, template: str, o: int) -> str:
+    """A row's call template for sub-model e, with its module, coefficient offset and history column."""
+    return f"{_alias(row.name, e.name)}.{template.format(o=o, h=_h(row.name))}"
+
+
+def _dispatch(w: _Writer, row: Slot, indent: int, body) -> None:
+    """The sub-models of a slot, each behind its id test; body(effect, offset) -> source of its branch
+    (None: nothing to do). A required slot's last sub-model is the else branch, so the variables the
+    branches assign are always defined (numba needs that); one sub-model: no test. "none" does nothing."""
+    s = SLOTS.index(row.name)
     offsets = coefficient_offsets()
-    branches = list(enumerate(registry()[slot].values()))
-    for n, (i, e) in enumerate(branches):
-        code = body(e, offsets[(slot, e.name)])
-        if len(branches) == 1:
-            w(code, indent)
-            return
-        if n == len(branches) - 1:
+    branches = [(i, e, body(e, offsets[(row.name, e.name)])) for i, e in enumerate(registry()[row.name].values())
+                if not e.is_none]
+    branches = [(i, e, code) for i, e, code in branches if code is not None]
+    if row.required and len(branches) == 1:
+        w(branches[0][2], indent)
+        return
+    for n, (i, e, code) in enumerate(branches):
+        if row.required and n == len(branches) - 1:
             w("else:", indent)
         else:
-            w(f"{'if' if n == 0 else 'elif'} li[{LI_ID + s}] == {i}:", indent)
+            w(f"{'if' if n == 0 else 'elif'} li[{li_id(s)}] == {i}:", indent)
         w(code, indent + 1)
 
 
 def _clear_history(w: _Writer, indent: int) -> None:
     """Zero the history of every active effect of the pair k (the contact has opened)."""
-    for slot in SLOTS:
-        s = SLOTS.index(slot)
-
-        def body(e, o, s=s):
-            if e.history == 0:
-                return None
-            return "\n".join(f"hist[k, li[{LI_HIST + s}] + {c}] = 0.0" for c in range(e.history))
-
-        _chain_partial(w, slot, indent, body)
+    for row in SLOT_TABLE:
+        _dispatch(w, row, indent, lambda e, o, row=row: None if e.history == 0 else "\n".join(
+            f"hist[k, {_h(row.name)} + {c}] = 0.0" for c in range(e.history)))
 
 
-def _chain_partial(w: _Writer, slot: str, indent: int, body) -> None:
-    """Like _chain but only for the sub-models that emit code, each behind its own id test."""
-    s = SLOTS.index(slot)
-    offsets = coefficient_offsets()
-    first = True
-    for i, e in enumerate(registry()[slot].values()):
-        if e.is_none:
-            continue
-        code = body(e, offsets[(slot, e.name)])
-        if code is None:
-            continue
-        w(f"{'if' if first else 'elif'} li[{LI_ID + s}] == {i}:", indent)
-        w(code, indent + 1)
-        first = False
+def _kernel_order() -> list[Slot]:
+    """The rows in the order the pair kernel runs them: by stage, then table order."""
+    return sorted(SLOT_TABLE, key=lambda r: (r.stage, SLOT_TABLE.index(r)))
 
 
-def _h(slot: str) -> str:
-    return f"li[{LI_HIST + SLOTS.index(slot)}]"
+#: the pair kernel's variables each kind of row adds into: Fntot; the tangential force on i
+_TARGETS = {"normal": ("fntot",), "shear": ("ftx", "fty", "ftz")}
+_ZEROS = "0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0"
+
+
+def _pair_row(w: _Writer, row: Slot, assigned: set) -> None:
+    """The call of one row in the pair kernel, and how its result combines into the contact."""
+    w(f"# {row.name}: {row.meaning}", 1)
+    if not row.required:
+        w("\n".join(f"{r} = {d}" for r, d in zip(row.results, row.result_defaults())), 1)
+    targets = _TARGETS.get(row.combine, ())
+    if targets and targets[0] not in assigned and not row.required:
+        w("\n".join(f"{t} = 0.0" for t in targets), 1)
+        assigned.update(targets)
+    # the first (required) contributor assigns: the sum then rounds as it did before any addition
+    op = "+=" if targets and targets[0] in assigned else "="
+
+    def body(e, o):
+        code = f"{', '.join(row.results)} = {_call(row, e, row.call, o)}"
+        if targets:
+            code += "\n" + "\n".join(f"{t} {op} {r}" for t, r in zip(targets, row.results))
+        elif row.combine == "moment":
+            code += "\n" + "\n".join(f"ti{a} -= {r}\ntj{a} += {r}" for a, r in zip("xyz", row.results))
+        if row.guard:
+            code = f"if {row.guard}:\n" + "\n".join("    " + line for line in code.split("\n"))
+        return code
+
+    _dispatch(w, row, 1, body)
+    assigned.update(targets)
+    if row.holds:
+        # a pair held apart (a bond) whose holding state has just ended: the contact opens here
+        w(f"if holds and not {row.results[0]} and g.delta <= 0.0:", 1)
+        _clear_history(w, 2)
+        w(f"return {_ZEROS}", 2)
 
 
 def kernel_source() -> str:
@@ -125,22 +153,24 @@ def kernel_source() -> str:
     # ---------------------------------------------------------------- the id vector as a tuple
     w("@numba.njit(**KERNEL)")
     w("def id_tuple(li):")
-    w('"""li (N_LI,) as a tuple: the loops then test ids held in registers, not loaded from memory."""', 1)
-    w("return (" + ", ".join(f"li[{c}]" for c in range(N_LI)) + ")", 1)
+    w('"""li (n_li,) as a tuple: the loops then test ids held in registers, not loaded from memory."""', 1)
+    w("return (" + ", ".join(f"li[{c}]" for c in range(n_li())) + ",)", 1)
     w("\n")
     # ---------------------------------------------------------------- contact test
     w('@numba.njit(**KERNEL, inline="always")')
     w("def pair_held(k, hist, li):")
-    w('''"""True where a cohesion effect holds the pair k together, touching or not (a bond): the
-pair then stays in the neighbour list however far apart its grains are pulled."""
+    w('''"""True where a slot holds the pair k together, touching or not (a bond): the pair then
+stays in the neighbour list however far apart its grains are pulled."""
 holds = False''', 1)
-    _chain_partial(w, "cohesion", 1, lambda e, o: f"holds = {_alias('cohesion', e.name)}.holds(hist, k, {_h('cohesion')})")
+    for row in SLOT_TABLE:
+        if row.holds:
+            _dispatch(w, row, 1, lambda e, o, row=row: f"holds = holds or {_call(row, e, row.holds, o)}")
     w("return holds", 1)
     w("\n")
     w('@numba.njit(**KERNEL, inline="always")')
     w("def pair_candidate(k, i, j, pos, radius, lp, li, hist):")
     w('''"""True where pair_force of the pair k = (i, j) may give a force: the surfaces touch, or a
-cohesion effect holds them together; False where it only clears the pair's history."""
+slot holds them together; False where it only clears the pair's history."""
 dx, dy, dz, d2 = separation(pos, i, j)
 rs = radius[i] + radius[j]
 return (d2 < rs * rs) | pair_held(k, hist, li)''', 1)
@@ -151,8 +181,10 @@ return (d2 < rs * rs) | pair_held(k, hist, li)''', 1)
     w('''"""Force on particle i and torques on i and j from their contact; updates hist[k] (M, H).
 
 Returns (fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, overlap delta [m], touching 0/1, sliding 0/1,
-elastic normal force [N]). The caller divides delta by min(R1, R2) only for a new largest overlap ratio
-(one division per pair and step fewer).
+elastic normal force fn [N], total normal force Fntot [N] (compression > 0: the sum of every slot
+that adds to the normal force), total tangential force on i (3) [N]); the force on i is
+-Fntot n + Ft. The caller divides delta by min(R1, R2) only for a new largest overlap ratio (one
+division per pair and step fewer).
 """
 dim = lp[0]
 ri = radius[i]
@@ -162,69 +194,60 @@ rs = ri + rj
 holds = pair_held(k, hist, li)''', 1)
     w("if d2 >= rs * rs and not holds:", 1)
     _clear_history(w, 2)
-    w("return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0", 2)
+    w(f"return {_ZEROS}", 2)
     w("g = contact(i, j, dx, dy, dz, d2, ri, rj, vel, angvel, dim, dt)", 1)
-    w("# normal: elastic force, secant stiffness, tangential stiffness", 1)
-    _chain(w, "normal", 1, lambda e, o: f"fn, ksec, kt = {_alias('normal', e.name)}.force(lp, {o}, dim, g.delta, ri, rj)")
-    w("# cohesion: may break in tension (then an open contact ends here), gives shear strength", 1)
-    w("alive = False\nstrength = 0.0", 1)
-    _chain_partial(w, "cohesion", 1, lambda e, o: (
-        f"alive, strength = {_alias('cohesion', e.name)}.strength(lp, {o}, dim, hist, k, {_h('cohesion')}, fn, g.rmin)"))
-    w("if holds and not alive and g.delta <= 0.0:", 1)
-    _clear_history(w, 2)
-    w("return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0", 2)
-    w("# damping: normal dashpot while the grains overlap", 1)
-    w("fd = 0.0", 1)
-    _chain_partial(w, "damping", 1, lambda e, o: (
-        f"if g.delta > 0.0:\n    fd = {_alias('damping', e.name)}.force(lp, {o}, reduced_mass(mass, fixed, i, j), ksec, g.vn)"))
-    w("# tangential: force on i in the tangent plane", 1)
-    _chain(w, "tangential", 1, lambda e, o: (
-        f"sx, sy, sz, sliding = {_alias('tangential', e.name)}.force(lp, {o}, hist, k, {_h('tangential')}, g, fn, kt, "
-        f"strength, dt)"))
-    w("if sliding and alive:", 1)
-    before = len(w.lines)
-    _chain_partial(w, "cohesion", 2, lambda e, o: f"{_alias('cohesion', e.name)}.shear_failed(hist, k, {_h('cohesion')})")
-    if len(w.lines) == before:
-        w("pass", 2)
-    w('''# force on i: normal push away from j (-n), dashpot, tangential force
-fnet = -fn + fd
-fx = fnet * g.nx + sx
-fy = fnet * g.ny + sy
-fz = fnet * g.nz + sz
+    order = _kernel_order()
+    assigned: set = set()
+    for row in order:
+        if row.combine != "moment":
+            _pair_row(w, row, assigned)
+    for row in order:
+        if row.on_slide:
+            w(f"if sliding and {row.results[0]}:", 1)
+            before = len(w.lines)
+            _dispatch(w, row, 2, lambda e, o, row=row: _call(row, e, row.on_slide, o))
+            if len(w.lines) == before:
+                w("pass", 2)
+    w('''# force on i: the normal force pushes i away from j (-n), plus the tangential force
+fx = -fntot * g.nx + ftx
+fy = -fntot * g.ny + fty
+fz = -fntot * g.nz + ftz
 # torques from the tangential force at the contact point: tau_i = ai n x F, tau_j = aj n x F
-cx = g.ny * sz - g.nz * sy
-cy = g.nz * sx - g.nx * sz
-cz = g.nx * sy - g.ny * sx
+cx = g.ny * ftz - g.nz * fty
+cy = g.nz * ftx - g.nx * ftz
+cz = g.nx * fty - g.ny * ftx
 tix = g.ai * cx
 tiy = g.ai * cy
 tiz = g.ai * cz
 tjx = g.aj * cx
 tjy = g.aj * cy
 tjz = g.aj * cz
-# rolling and twisting: moment on j, -moment on i (added inside each branch, which keeps the
-# rounding of the products above whether a moment law is on or not)''', 1)
-    for slot in ("rolling", "twisting"):
-        _chain_partial(w, slot, 1, lambda e, o, slot=slot: (
-            f"mx, my, mz = {_alias(slot, e.name)}.force(lp, {o}, hist, k, {_h(slot)}, g, fn, kt, dt)\n"
-            "tix -= mx\ntiy -= my\ntiz -= mz\ntjx += mx\ntjy += my\ntjz += mz"))
-    w("return fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, g.delta, 1, sliding, fn\n", 1)
+# moments: on j, minus on i (added inside each branch, which keeps the rounding of the products
+# above whether a moment law is on or not)''', 1)
+    for row in order:
+        if row.combine == "moment":
+            _pair_row(w, row, assigned)
+    w("return fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, g.delta, 1, sliding, fn, fntot, ftx, fty, ftz\n", 1)
     # ---------------------------------------------------------------- wall law
+    walls = [r for r in order if r.wall]
+    base = walls[0]  # the elastic law: its wall call gives (force, secant stiffness)
     w('\n@numba.njit(**KERNEL, inline="always")')
     w("def wall_contact(x, r, m, v, wpos_k, sign, lp, li):")
     w('''"""Normal force on a particle from one wall (along +sign*axis) and the contact stiffness.
 
 x, v: particle coordinate and velocity along the wall axis; r radius; m mass; wpos_k: wall
-coordinate; sign = +1 lower wall, -1 upper wall. The wall is a flat rigid body of the grain law.
+coordinate; sign = +1 lower wall, -1 upper wall. The wall is a flat rigid body of the grain law:
+every slot whose row has a wall call adds its normal force (the separating velocity is sign * v).
 Returns (force on particle along the axis [N], secant stiffness [N/m], elastic force [N]).
 """
 delta = r - sign * (x - wpos_k)
 if delta <= 0.0:
     return 0.0, 0.0, 0.0
 dim = lp[0]''', 1)
-    _chain(w, "normal", 1, lambda e, o: f"fe, kw = {_alias('normal', e.name)}.wall_force(lp, {o}, dim, delta, r)")
+    _dispatch(w, base, 1, lambda e, o: f"fe, kw = {_call(base, e, base.wall, o)}")
     w("f = fe", 1)
-    # the separating velocity from the wall is sign*v; the dashpot opposes it
-    _chain_partial(w, "damping", 1, lambda e, o: f"f -= {_alias('damping', e.name)}.force(lp, {o}, m, kw, sign * v)")
+    for row in walls[1:]:
+        _dispatch(w, row, 1, lambda e, o, row=row: f"f += {_call(row, e, row.wall, o)}")
     w("return sign * f, kw, fe", 1)
     # ---------------------------------------------------------------- batch kernels for measure/simulation
     w('''
@@ -232,18 +255,20 @@ dim = lp[0]''', 1)
 @numba.njit(**KERNEL)
 def contact_stiffness(lp, li, ri, rj, delta):
     """Per contact (C,): normal tangent stiffness kn [N/m], tangential kt [N/m] and the rotational
-    stiffness of the rolling and twisting springs [N m/rad]; ri, rj, delta (C,) [m]."""
+    stiffness of the moment springs [N m/rad]; ri, rj, delta (C,) [m]."""
     dim = lp[0]
     n = ri.shape[0]
     kn = np.zeros(n)
     kt = np.zeros(n)
     kr = np.zeros(n)
     for c in range(n):''')
-    _chain(w, "normal", 2, lambda e, o: f"a, b = {_alias('normal', e.name)}.stiffness(lp, {o}, dim, ri[c], rj[c], delta[c])")
+    stiff = [r for r in order if r.stiffness]
+    _dispatch(w, base, 2, lambda e, o: f"a, b = {_call(base, e, base.stiffness, o)}")
     w("kn[c] = a", 2)
-    _chain(w, "tangential", 2, lambda e, o: f"kt[c] = {_alias('tangential', e.name)}.stiffness(lp, {o}, dim, ri[c], rj[c], b)")
-    for slot in ("rolling", "twisting"):
-        _chain_partial(w, slot, 2, lambda e, o, slot=slot: f"kr[c] += {_alias(slot, e.name)}.stiffness(lp, {o}, dim, ri[c], rj[c], b)")
+    into = {"normal": "kn", "shear": "kt", "moment": "kr"}
+    for row in stiff:
+        if row is not base:
+            _dispatch(w, row, 2, lambda e, o, row=row: f"{into[row.combine]}[c] += {_call(row, e, row.stiffness, o)}")
     w("return kn, kt, kr", 1)
     w('''
 
@@ -256,12 +281,12 @@ def contact_energy(lp, li, ri, rj, delta, fn, hist):
     n = ri.shape[0]
     out = np.zeros(n)
     for c in range(n):''')
-    _chain(w, "normal", 2, lambda e, o: (
-        f"a, kt = {_alias('normal', e.name)}.stiffness(lp, {o}, dim, ri[c], rj[c], delta[c])\n"
-        f"u = {_alias('normal', e.name)}.energy(lp, {o}, dim, ri[c], rj[c], delta[c], fn[c], kt, hist, c, {_h('normal')})"))
-    for slot in ("tangential", "rolling", "twisting"):
-        _chain_partial(w, slot, 2, lambda e, o, slot=slot: (
-            f"u += {_alias(slot, e.name)}.energy(lp, {o}, dim, ri[c], rj[c], delta[c], fn[c], kt, hist, c, {_h(slot)})"))
+    energy = "energy(lp, {o}, dim, ri[c], rj[c], delta[c], fn[c], kt, hist, c, {h})"
+    _dispatch(w, base, 2, lambda e, o: (f"a, kt = {_call(base, e, base.stiffness, o)}\n"
+                                        f"u = {_call(base, e, energy, o)}"))
+    for row in order:
+        if row.energy and row is not base:
+            _dispatch(w, row, 2, lambda e, o, row=row: f"u += {_call(row, e, energy, o)}")
     w("out[c] = u", 2)
     w("return out", 1)
     w('''
@@ -279,11 +304,15 @@ def wall_forces(lp, li, delta, r):
     kt = np.zeros(n)
     for c in range(n):
         h = 1e-4 * delta[c]''')
-    _chain(w, "normal", 2, lambda e, o: (
-        f"fe[c], kw = {_alias('normal', e.name)}.wall_force(lp, {o}, dim, delta[c], r[c])\n"
-        f"u[c] = {_alias('normal', e.name)}.wall_energy(lp, {o}, dim, delta[c], r[c])\n"
-        f"fa, ka = {_alias('normal', e.name)}.wall_force(lp, {o}, dim, delta[c] + h, r[c])\n"
-        f"fb, kb = {_alias('normal', e.name)}.wall_force(lp, {o}, dim, delta[c] - h, r[c])\n"
+
+    def at(template, d):
+        return template.replace("delta, r)", f"{d}, r[c])")
+
+    _dispatch(w, base, 2, lambda e, o: (
+        f"fe[c], kw = {_call(base, e, at(base.wall, 'delta[c]'), o)}\n"
+        f"u[c] = {_call(base, e, base.wall_energy, o)}\n"
+        f"fa, ka = {_call(base, e, at(base.wall, 'delta[c] + h'), o)}\n"
+        f"fb, kb = {_call(base, e, at(base.wall, 'delta[c] - h'), o)}\n"
         "kt[c] = (fa - fb) / (2.0 * h)"))
     w("return fe, u, kt", 1)
     # ---------------------------------------------------------------- engine loops
@@ -295,10 +324,11 @@ def wall_forces(lp, li, delta, r):
     return "\n".join(w.lines)
 
 
-def registry_hash() -> str:
-    """Hash of the registry and of the source of every module compiled into the kernels."""
+def registry_hash(source: str | None = None) -> str:
+    """Hash of the registry and of the source of every module compiled into the kernels
+    (``source``: the kernel source, when the caller has it already)."""
     h = hashlib.sha256()
-    h.update(kernel_source().encode())
+    h.update((kernel_source() if source is None else source).encode())
     mods = [sys.modules.get(m) or importlib.import_module(m) for m in _DEPENDENCIES]
     mods += [e.module for models in registry().values() for e in models.values() if not e.is_none]
     for m in mods:
@@ -320,31 +350,69 @@ def _kernel_dir() -> Path:
     return Path.home() / ".cache" / "liquefy" / "kernels"
 
 
+def _write(path: Path, source: str) -> None:
+    """Write the kernel file atomically (a reader never sees half of it)."""
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(source)
+        tmp.replace(path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise RuntimeError(f"cannot write the generated kernel file {path} ({e.strerror}); set "
+                           f"LIQUEFY_KERNEL_DIR to a writable folder") from None
+
+
+def _checked(path: Path, source: str) -> None:
+    """Make ``path`` hold exactly ``source`` before anything imports it.
+
+    The file is named by a hash of the registry, but a name proves nothing about the content: a
+    file edited, truncated or planted in ``__generated__``, ``$LIQUEFY_KERNEL_DIR`` or the user's
+    cache would otherwise run at import. Its SHA-256 is compared with that of the source the
+    generator gives for this registry; a mismatch is written anew with a message, never imported.
+    """
+    want = hashlib.sha256(source.encode()).hexdigest()
+    try:
+        have = hashlib.sha256(path.read_bytes()).hexdigest()
+    except FileNotFoundError:
+        have = None
+    except OSError as e:
+        have = f"unreadable ({e.strerror})"
+    if have == want:
+        return
+    if have is not None:
+        sys.stderr.write(f"liquefy: the generated kernel file {path} does not match the source it must hold "
+                         f"(sha256 {have[:12]}, expected {want[:12]}: edited or damaged); writing it anew\n")
+    # written only when missing or wrong, never rewritten otherwise: numba's cache checks its time stamp
+    _write(path, source)
+    if hashlib.sha256(path.read_bytes()).hexdigest() != want:
+        raise RuntimeError(f"the generated kernel file {path} changed while it was written; it was not imported")
+
+
 def kernels() -> ModuleType:
-    """Import (writing it first if needed) the kernel module of the current registry."""
+    """Import (writing it first if needed) the kernel module of the current registry, after checking
+    that the file holds exactly the source the generator gives (see :func:`_checked`)."""
     from . import registry_version
 
     version = registry_version()
     if version in _by_version:
         return _by_version[version]
-    key = registry_hash()
+    source = kernel_source()
+    key = registry_hash(source)
     if key in _loaded:
         _by_version[version] = _loaded[key]
         return _loaded[key]
     d = _kernel_dir()
     d.mkdir(parents=True, exist_ok=True)
     path = d / f"kernels_{key}.py"
-    if not path.exists():
-        # written once and never rewritten: numba's cache checks the file's time stamp
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
-        tmp.write_text(kernel_source())
-        tmp.replace(path)
+    _checked(path, source)
     modname = f"liquefy_kernels_{key}"
     spec = importlib.util.spec_from_file_location(modname, path)
     module = importlib.util.module_from_spec(spec)
     # numba rebuilds a cached function's environment by importing its module by name
     sys.modules[modname] = module
-    spec.loader.exec_module(module)
+    # the checked text itself is run, not the file read again (nor a .pyc beside it): what runs is
+    # what was checked; the file name stays the code's, which numba's cache keys by
+    exec(compile(source, str(path), "exec"), module.__dict__)
     _loaded[key] = _by_version[version] = module
     return module
 

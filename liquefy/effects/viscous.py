@@ -1,6 +1,6 @@
 """Viscous normal dashpot with an exact coefficient of restitution.
 
-Fd = c sqrt(m* k_sec) v_n, k_sec = Fn/delta the secant stiffness of the normal law,
+Fd = -c sqrt(m* k_sec) v_n (compression > 0, v_n > 0 separating), k_sec = Fn/delta the secant stiffness of the normal law,
 m* = m1 m2/(m1 + m2) (the free grain's mass against a fixed grain or a wall). For a linear spring
 (Fn ~ delta) this is the classic spring-dashpot with c = 2 beta, beta = -ln e/sqrt(pi^2 + ln^2 e)
 (exact restitution e). For Hertz (Fn ~ delta^1.5) the dashpot grows as delta^(1/4) (Tsuji et al.
@@ -15,7 +15,7 @@ import numba
 
 from ..errors import check_range
 from ..numba_options import KERNEL
-from .base import Param
+from .base import Case, Param
 
 SLOT = "damping"
 NAME = "viscous"
@@ -75,4 +75,32 @@ def _hertz_damping_coefficient(e: float) -> float:
 
 @numba.njit(**KERNEL, inline="always")
 def force(lp, o, mstar, ksec, vn):
-    return lp[o] * math.sqrt(mstar * ksec) * vn
+    # compression > 0 (the damping slot adds into the total normal force): a separating pair
+    # (vn > 0) is held back by a pull
+    return -lp[o] * math.sqrt(mstar * ksec) * vn
+
+
+R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
+
+
+def _kn(dim, young=5e8):
+    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
+    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
+
+
+def _case(vn, dim, e=0.5, delta=1e-7):
+    """Spring and dashpot by hand: the kernel's normal velocity is (R1 + R2)/distance times j's
+    velocity (YADE avoidGranularRatcheting); m* = m1 m2/(m1 + m2) of 2660 kg/m^3 grains."""
+    kn = _kn(dim)
+    vol = (4 / 3 * math.pi * R1**3, 4 / 3 * math.pi * R2**3) if dim == 3 else (math.pi * R1**2, math.pi * R2**2)
+    m1, m2 = 2660.0 * vol[0], 2660.0 * vol[1]
+    le = math.log(e)
+    c = 2 * -le / math.sqrt(math.pi**2 + le**2)
+    v = vn * (R1 + R2) / (R1 + R2 - delta)
+    fntot = kn * delta - c * math.sqrt(m1 * m2 / (m1 + m2) * kn) * v
+    return Case(f"{'separating' if vn > 0 else 'approaching'} at {abs(vn):g} m/s", dim, {"restitution": e},
+                delta=delta, v_rel=(vn, 0.0, 0.0), fn=kn * delta, fntot=fntot, force=(-fntot, 0.0, 0.0),
+                note="Fd = -2 beta sqrt(m* kn) vn, beta = -ln e / sqrt(pi^2 + ln^2 e)")
+
+
+REFERENCE_CASES = tuple(_case(vn, dim) for dim in (2, 3) for vn in (-0.1, 0.05))

@@ -1,0 +1,97 @@
+"""A generated kernel file is imported only when it holds exactly the source it is named for.
+
+The files live in folders others can write to (``__generated__``, ``$LIQUEFY_KERNEL_DIR``,
+``~/.cache/liquefy/kernels``); an edited, truncated or planted one is written anew with a message,
+and its code never runs. Importing the kernel module compiles nothing (numba compiles at the first
+call), so these tests are quick.
+"""
+import hashlib
+import sys
+
+import pytest
+
+from liquefy.effects import generate
+
+
+@pytest.fixture
+def kernel_dir(tmp_path, monkeypatch):
+    """A fresh kernel folder and empty in-process caches, so that kernels() goes to the file."""
+    monkeypatch.setenv("LIQUEFY_KERNEL_DIR", str(tmp_path))
+    monkeypatch.setattr(generate, "_loaded", {})
+    monkeypatch.setattr(generate, "_by_version", {})
+    before = set(sys.modules)
+    yield tmp_path
+    for name in set(sys.modules) - before:
+        if name.startswith("liquefy_kernels_"):
+            del sys.modules[name]
+
+
+def _fresh(monkeypatch):
+    monkeypatch.setattr(generate, "_loaded", {})
+    monkeypatch.setattr(generate, "_by_version", {})
+
+
+def test_a_missing_file_is_written_and_imported_quietly(kernel_dir, capfd):
+    module = generate.kernels()
+    (path,) = kernel_dir.glob("kernels_*.py")
+    assert path.read_text() == generate.kernel_source()
+    assert module.__file__ == str(path) and callable(module.pair_force)
+    assert capfd.readouterr().err == ""
+
+
+@pytest.mark.parametrize("damage", ["planted", "truncated", "edited"])
+def test_a_file_that_differs_from_its_source_is_rewritten_never_imported(kernel_dir, monkeypatch, capfd, damage):
+    generate.kernels()
+    (path,) = kernel_dir.glob("kernels_*.py")
+    good = path.read_text()
+    marker = kernel_dir / "ran.txt"
+    planted = f"open({str(marker)!r}, 'w').write('planted code ran')\n"
+    path.write_text({"planted": planted + good, "truncated": good[: len(good) // 2],
+                     "edited": good.replace("fntot = fn\n", "fntot = 2.0 * fn\n")}[damage])
+    assert path.read_text() != good
+    _fresh(monkeypatch)
+    module = generate.kernels()
+    err = capfd.readouterr().err
+    assert not marker.exists()  # the planted line never ran
+    assert path.read_text() == good and module.__file__ == str(path)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"liquefy: the generated kernel file {path} does not match")
+    assert hashlib.sha256(good.encode()).hexdigest()[:12] in lines[0] and "writing it anew" in lines[0]
+    # and the next session finds it whole: no message
+    _fresh(monkeypatch)
+    generate.kernels()
+    assert capfd.readouterr().err == ""
+
+
+def test_a_stale_bytecode_file_beside_it_is_not_run(kernel_dir, monkeypatch):
+    """The checked text is what runs: not a .pyc planted next to the file with its stamp."""
+    import importlib.util
+    import py_compile
+
+    generate.kernels()
+    (path,) = kernel_dir.glob("kernels_*.py")
+    marker = kernel_dir / "ran.txt"
+    # bytecode of a planted module where the import system looks, marked to be used unchecked
+    fake = kernel_dir / "fake.py"
+    fake.write_text(f"open({str(marker)!r}, 'w').write('bytecode ran')\n")
+    pyc = importlib.util.cache_from_source(str(path))
+    py_compile.compile(str(fake), cfile=pyc, invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
+    _fresh(monkeypatch)
+    generate.kernels()
+    assert not marker.exists()
+
+
+def test_a_damaged_file_that_cannot_be_rewritten_is_refused(kernel_dir, monkeypatch):
+    generate.kernels()
+    (path,) = kernel_dir.glob("kernels_*.py")
+    path.write_text("raise SystemExit('planted')\n")
+
+    def denied(self, target):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(generate.Path, "replace", denied)  # (root may write anywhere: fail the write itself)
+    _fresh(monkeypatch)
+    with pytest.raises(RuntimeError, match=f"cannot write the generated kernel file {path} "
+                                           r"\(Permission denied\); set LIQUEFY_KERNEL_DIR"):
+        generate.kernels()
+    assert not list(kernel_dir.glob("*.tmp"))

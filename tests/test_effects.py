@@ -1,295 +1,49 @@
-"""Every registered contact effect, HOOMD-style: tests generated from the registry.
+"""Every registered contact effect checks itself, HOOMD-style, and a user's effect or slot is one file.
 
-For each sub-model of ``liquefy.effects.registry()``: a two-particle table against its analytic
-force (ANALYTIC below: a new effect must add its cases there), force-energy consistency
-F = dU/dx by finite differences for the effects that store energy, frame invariance (the pair
-rotated) and Newton's third law (forces and moments of the pair balance). The kernel is the
-generated ``pair_force``, called on two particles directly.
+For each sub-model of ``liquefy.effects.registry()``: :func:`liquefy.testing.check_effect` runs its
+own ``REFERENCE_CASES`` (hand-computed two-particle forces, torques and energies kept in the
+effect's module) and the generic checks (energy, objectivity, Newton with the force computed both
+ways, i <-> j exchange of the history, wall law, stiffness against finite differences). Faulty
+effects written here show that each check fails when its property is broken; a user's effect, a
+user's slot (a constant adhesion pull) and those faulty ones are compiled in one subprocess, so
+this session's kernels stay the registry's.
 """
 import importlib.util
-import math
+import json
+import os
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
-import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from liquefy import effects
+from liquefy.effects.base import slot_row
 from liquefy.laws import ContactModel
-
-R, E, RHO, DT = 1e-3, 5e8, 2660.0, 1e-7
-RADII = (R, 0.8 * R)
+from liquefy.testing import check_effect
 
 EFFECTS = [(slot, name) for slot, models in effects.registry().items() for name, e in models.items()
            if not e.is_none]
 
 
-def model_with(slot, name, **params):
-    """The default model with sub-model ``name`` in ``slot`` (and what it requires)."""
-    base = ContactModel()
+@pytest.mark.parametrize("slot,name", EFFECTS)
+def test_every_registered_effect_passes_check_effect(slot, name):
     e = effects.get(slot, name)
-    for other, names in e.requires.items():
-        base = base.with_effect(other, names[0])
-    return base.with_effect(slot, name, **params)
-
-
-def dims_of(slot, name):
-    return effects.get(slot, name).dims
-
-
-#: every (slot, sub-model, dimension) the registry supports: each test runs on all of them
-CASES = [(s, n, d) for s, n in EFFECTS for d in dims_of(s, n)]
-
-
-class Pair:
-    """Two particles i (at the origin) and j at distance R_i + R_j - delta along the unit normal n."""
-
-    def __init__(self, model, dim, delta, n=None, v_rel=(0.0, 0.0, 0.0), w_i=(0.0, 0.0, 0.0),
-                 w_j=(0.0, 0.0, 0.0), radii=RADII):
-        self.model, self.dim = model, dim
-        self.lp, self.li = model.compile(dim)
-        n = np.array([1.0, 0.0, 0.0] if n is None else n, dtype=float)
-        self.n = n / np.linalg.norm(n)
-        self.radius = np.array(radii, dtype=float)
-        self.pos = np.zeros((2, 3))
-        self.pos[1] = self.n * (self.radius.sum() - delta)
-        # the overlap as the kernel sees it (R_i + R_j - |x_j - x_i| rounds in the last digits)
-        dist = float(np.sqrt(np.sum((self.pos[1] - self.pos[0]) ** 2)))
-        self.delta = self.radius.sum() - dist
-        # centre velocities count (R_i + R_j)/distance times (YADE avoidGranularRatcheting)
-        self.alpha = self.radius.sum() / dist
-        self.vel = np.zeros((2, 3))
-        self.vel[1] = v_rel
-        self.angvel = np.array([w_i, w_j], dtype=float)
-        vol = 4 / 3 * np.pi * self.radius**3 if dim == 3 else np.pi * self.radius**2
-        self.mass = RHO * vol
-        self.fixed = np.zeros(2, dtype=np.bool_)
-        self.hist = np.zeros((1, int(self.li[effects.LI_NHIST])))
-
-    def column(self, slot):
-        h, n = self.model.history_layout()[slot]
-        return self.hist[0, h:h + n]
-
-    def step(self, dt=DT):
-        out = effects.kernels().pair_force(0, 0, 1, self.pos, self.vel, self.angvel, self.radius, self.mass,
-                                           self.fixed, self.lp, self.li, self.hist, dt)
-        return {"f_i": np.array(out[0:3]), "t_i": np.array(out[3:6]), "t_j": np.array(out[6:9]),
-                "touch": out[10], "sliding": out[11], "fn": out[12]}
-
-    def energy(self):
-        k = effects.kernels()
-        d = self.radius.sum() - np.linalg.norm(self.pos[1] - self.pos[0])
-        fn = self.step_free()["fn"]
-        return float(k.contact_energy(self.lp, self.li, self.radius[:1], self.radius[1:], np.array([d]),
-                                      np.array([fn]), self.hist)[0])
-
-    def step_free(self):
-        """One evaluation that leaves the history as it was (dt = 0, so no increments)."""
-        saved = self.hist.copy()
-        out = self.step(dt=0.0)
-        self.hist[:] = saved
-        return out
-
-
-def kn_linear(dim, r1, r2):
-    return 2 * E * r1 * r2 / (r1 + r2) if dim == 3 else 2 * E * min(r1, r2) / (r1 + r2)
-
-
-# ---------------------------------------------------------------- analytic two-particle table
-def case_linear(dim):
-    for delta in (1e-8, 1e-7, 1e-6):
-        p = Pair(ContactModel(), dim, delta)
-        out = p.step()
-        kn = kn_linear(dim, *RADII)
-        assert out["fn"] == pytest.approx(kn * p.delta, rel=1e-12)
-        assert out["f_i"] == pytest.approx(-kn * p.delta * p.n, rel=1e-12)
-
-
-def case_hertz(dim):
-    nu = 0.25
-    for delta in (1e-8, 1e-7, 1e-6):
-        p = Pair(model_with("normal", "hertz", young=E, poisson=nu), dim, delta)
-        rstar = RADII[0] * RADII[1] / sum(RADII)
-        fn = 4 / 3 * E / (2 * (1 - nu**2)) * math.sqrt(rstar) * p.delta**1.5
-        assert p.step()["f_i"] == pytest.approx(-fn * p.n, rel=1e-12)
-
-
-def case_viscous(dim):
-    e = 0.5
-    for vn in (-0.1, 0.05):
-        p = Pair(model_with("damping", "viscous", restitution=e), dim, 1e-7, v_rel=(vn, 0.0, 0.0))
-        kn = kn_linear(dim, *RADII)
-        mstar = p.mass[0] * p.mass[1] / p.mass.sum()
-        c = 2 * -math.log(e) / math.sqrt(math.pi**2 + math.log(e) ** 2)
-        expected = (-kn * p.delta + c * math.sqrt(mstar * kn) * vn * p.alpha) * p.n
-        assert p.step()["f_i"] == pytest.approx(expected, rel=1e-12)
-
-
-def case_coulomb(dim):
-    delta = 1e-7
-    kn = kn_linear(dim, *RADII)
-    mu = math.tan(math.radians(30.0))
-    for v in (1e-3, 1e-2):  # elastic: the spring grows by kt v dt
-        p = Pair(ContactModel(), dim, delta, v_rel=(0.0, v, 0.0))
-        out = p.step()
-        assert out["f_i"][1] == pytest.approx(0.1 * kn * v * p.alpha * DT, rel=1e-9) and not out["sliding"]
-    p = Pair(ContactModel(), dim, delta, v_rel=(0.0, 100.0, 0.0))  # beyond the Coulomb limit
-    out = p.step()
-    assert out["sliding"] and out["f_i"][1] == pytest.approx(mu * kn * p.delta, rel=1e-12)
-
-
-def case_rolling(dim):
-    delta, alpha, eta = 1e-7, 0.15, 0.5
-    model = model_with("rolling", "rolling", rolling_stiffness=alpha, rolling_coefficient=eta)
-    kr = alpha * 0.1 * kn_linear(dim, *RADII) * RADII[0] * RADII[1]
-    for w in (1.0, 10.0):
-        p = Pair(model, dim, delta, w_j=(0.0, 0.0, w))
-        out = p.step()
-        assert p.column("rolling")[2] == pytest.approx(-kr * w * DT, rel=1e-9)
-        # the moment acts as +M on j and -M on i, besides the torque of the tangential force
-        lever = np.cross(p.n, out["f_i"] - np.dot(out["f_i"], p.n) * p.n)
-        ai, aj = RADII[0] - p.delta / 2, RADII[1] - p.delta / 2
-        assert out["t_j"][2] - aj * lever[2] == pytest.approx(-kr * w * DT, rel=1e-6)
-        assert out["t_i"][2] - ai * lever[2] == pytest.approx(kr * w * DT, rel=1e-6)
-    p = Pair(model, dim, delta, w_j=(0.0, 0.0, 1e7))
-    p.step()
-    assert p.column("rolling")[2] == pytest.approx(-eta * min(RADII) * kn_linear(dim, *RADII) * p.delta, rel=1e-12)
-
-
-def case_twisting(dim):
-    delta, alpha, eta = 1e-7, 2.0, 0.5
-    kn = kn_linear(dim, *RADII)
-    ktw = alpha * 0.1 * kn * RADII[0] * RADII[1]
-    if dim == 2:  # spins normal to the plane have no component along n: no twisting in 2D
-        p = Pair(model_with("twisting", "twisting"), dim, delta, w_j=(0.0, 0.0, 10.0))
-        p.step()
-        assert p.column("twisting")[0] == 0.0
-        return
-    for w in (1.0, 10.0):
-        p = Pair(model_with("twisting", "twisting", twisting_stiffness=alpha), dim, delta, w_j=(w, 0.0, 0.0))
-        out = p.step()
-        assert p.column("twisting")[0] == pytest.approx(-ktw * w * DT, rel=1e-9)
-        assert out["t_j"][0] == pytest.approx(-ktw * w * DT, rel=1e-9)
-    p = Pair(model_with("twisting", "twisting", twisting_coefficient=eta), dim, delta, w_j=(1e7, 0.0, 0.0))
-    p.step()
-    assert p.column("twisting")[0] == pytest.approx(-eta * min(RADII) * kn * p.delta, rel=1e-12)
-    p = Pair(model_with("twisting", "twisting"), dim, delta, w_j=(1e7, 0.0, 0.0))  # inf: unlimited
-    p.step()
-    assert p.column("twisting")[0] == pytest.approx(-ktw * 1e7 * DT, rel=1e-9)
-
-
-def case_bond(dim):
-    model = model_with("cohesion", "bond", normal_cohesion=1e5, shear_cohesion=1e5)
-    kn = kn_linear(dim, *RADII)
-    area = min(RADII) ** 2 if dim == 3 else 2 * min(RADII)
-    for gap in (1e-9, 1e-8):  # surfaces apart, bond in tension below its strength
-        p = Pair(model, dim, -gap)
-        p.column("cohesion")[0] = 1.0
-        out = p.step()
-        assert out["touch"] and out["fn"] == pytest.approx(kn * p.delta, rel=1e-9)
-        assert out["f_i"] == pytest.approx(-kn * p.delta * p.n, rel=1e-9)  # i is pulled towards j
-    gap = 2 * 1e5 * area / kn  # twice the tensile strength: the bond breaks for good
-    p = Pair(model, dim, -gap)
-    p.column("cohesion")[0] = 1.0
-    out = p.step()
-    assert not out["touch"] and p.column("cohesion")[0] == 0.0
-    assert out["f_i"] == pytest.approx(np.zeros(3))
-
-
-ANALYTIC = {("normal", "linear"): case_linear, ("normal", "hertz"): case_hertz,
-            ("damping", "viscous"): case_viscous, ("tangential", "coulomb"): case_coulomb,
-            ("rolling", "rolling"): case_rolling, ("twisting", "twisting"): case_twisting,
-            ("cohesion", "bond"): case_bond}
-
-
-@pytest.mark.parametrize("slot,name,dim", CASES)
-def test_two_particle_table(slot, name, dim):
-    assert (slot, name) in ANALYTIC, f"{slot} {name!r} has no analytic two-particle case: add one to ANALYTIC"
-    ANALYTIC[(slot, name)](dim)
-
-
-# ---------------------------------------------------------------- force-energy consistency
-def generalised(slot, name, dim, x):
-    """(U, F): stored energy and generalised force of the effect at the generalised displacement x."""
-    model = model_with(slot, name)
-    if slot == "normal":
-        p = Pair(model, dim, x)
-        return p.energy(), p.step_free()["fn"]
-    delta = 1e-6
-    if slot == "tangential":
-        p = Pair(model, dim, delta)
-        p.vel[1, 1] = x / (DT * p.alpha)  # a shear displacement x in one step
-        p.step()
-        e0 = Pair(model, dim, delta).energy()  # the normal spring's share
-        return p.energy() - e0, float(np.linalg.norm(p.column("tangential")))
-    # a relative rotation x in one step, with R_i w_i + R_j w_j = 0 so the contact point does not slip
-    axis = np.array([0.0, 0.0, 1.0] if slot == "rolling" else [1.0, 0.0, 0.0])
-    wj = x / DT / (1.0 + RADII[1] / RADII[0])
-    p = Pair(model, dim, delta, w_i=-RADII[1] / RADII[0] * wj * axis, w_j=wj * axis)
-    p.step()
-    e0 = Pair(model, dim, delta).energy()
-    return p.energy() - e0, float(np.linalg.norm(p.column(slot)))
-
-
-CONSERVATIVE = [(s, n) for s, n in EFFECTS if hasattr(effects.get(s, n).module, "energy")]
-
-
-@pytest.mark.parametrize("slot,name,dim", [c for c in CASES if c[:2] in CONSERVATIVE])
-def test_force_is_minus_energy_gradient(slot, name, dim):
-    scale = {"normal": 1e-7, "tangential": 1e-8}.get(slot, 1e-6)  # [m] or [rad], elastic range
-    for x in (0.5 * scale, scale):
-        h = 1e-3 * x
-        up, _ = generalised(slot, name, dim, x + h)
-        down, _ = generalised(slot, name, dim, x - h)
-        _, force = generalised(slot, name, dim, x)
-        assert force > 0
-        assert (up - down) / (2 * h) == pytest.approx(force, rel=1e-5)
-
-
-# ---------------------------------------------------------------- frame invariance, Newton
-def loaded_pair(slot, name, dim, rot=None):
-    """A pair with every kind of relative motion, stepped twice (so that history is carried)."""
-    rot = np.eye(3) if rot is None else rot
-    model = model_with(slot, name)
-    rng = np.random.default_rng(7)
-    n = np.array([0.6, 0.8, 0.0]) if dim == 2 else np.array([0.3, -0.5, 0.81])
-    v = rng.normal(0, 1e-3, 3)
-    wi, wj = rng.normal(0, 5.0, 3), rng.normal(0, 5.0, 3)
-    if dim == 2:
-        v[2] = 0.0
-        wi[:2] = 0.0
-        wj[:2] = 0.0
-    p = Pair(model, dim, 1e-6, n=rot @ n, v_rel=rot @ v, w_i=rot @ wi, w_j=rot @ wj)
-    if slot == "cohesion":
-        p.column("cohesion")[0] = 1.0
-    p.step()
-    p.pos += p.vel * DT
-    return p, p.step()
-
-
-@pytest.mark.parametrize("slot,name,dim", CASES)
-def test_frame_invariance(slot, name, dim):
-    rot = Rotation.from_euler("xyz", [0.4, -1.1, 2.3]).as_matrix() if dim == 3 else \
-        Rotation.from_euler("z", 1.3).as_matrix()
-    _, a = loaded_pair(slot, name, dim)
-    _, b = loaded_pair(slot, name, dim, rot)
-    for key in ("f_i", "t_i", "t_j"):
-        scale = np.abs(a[key]).max() + 1e-30
-        assert np.abs(b[key] - rot @ a[key]).max() <= 1e-9 * scale, key
-    assert a["fn"] == pytest.approx(b["fn"], rel=1e-12)
-
-
-@pytest.mark.parametrize("slot,name,dim", CASES)
-def test_newtons_third_law(slot, name, dim):
-    """The kernel gives the force on i; j gets -F. Angular momentum: t_i + t_j + (x_i - x_j) x F_i = 0."""
-    p, out = loaded_pair(slot, name, dim)
-    f = out["f_i"]
-    total = out["t_i"] + out["t_j"] + np.cross(p.pos[0] - p.pos[1], f)
-    scale = np.abs(out["t_i"]).max() + np.abs(out["t_j"]).max() + np.linalg.norm(f) * R
-    assert np.abs(total).max() <= 1e-12 * scale
+    report = check_effect(e.module)
+    assert report["reference"].startswith("passed (") and int(report["reference"].split("(")[1].split()[0]) >= 2
+    row = slot_row(slot)
+    stores = row.energy  # every built-in of an energy slot stores some: the check must run
+    for dim in e.dims:
+        for check in ("objectivity", "newton", "exchange"):
+            assert report[f"{check} {dim}D"].startswith("passed"), (check, report)
+        if stores:
+            assert report[f"energy {dim}D"] == "passed" and report[f"stiffness {dim}D"] == "passed", report
+        else:
+            assert report[f"energy {dim}D"].startswith("not applicable"), report
+        assert report[f"wall {dim}D"] == ("passed" if row.wall else "not applicable: the slot has no wall law")
+    assert set(report) == {"reference"} | {f"{c} {d}D" for d in e.dims for c in
+                                           ("objectivity", "newton", "exchange", "energy", "stiffness", "wall")}
 
 
 # ---------------------------------------------------------------- the registry as the loop sees it
@@ -323,6 +77,7 @@ USER_EFFECT = '''
 import numba
 
 from liquefy.effects import Param
+from liquefy.effects.base import Case
 from liquefy.numba_options import KERNEL
 
 SLOT = "rolling"
@@ -333,6 +88,7 @@ PARAMS = (Param("rolling_viscosity", 1e-9, 0.0, 1.0, "N m s", "c", (1e-12, 1e-6)
 HISTORY = 3
 HISTORY_KIND = "pseudovector"
 COEFFICIENTS = ("c",)
+R1, R2 = 1e-3, 0.8e-3
 
 
 def coefficients(params, dim, names):
@@ -359,38 +115,243 @@ def stiffness(lp, o, dim, ri, rj, kt):
 @numba.njit(**KERNEL, inline="always")
 def energy(lp, o, dim, ri, rj, delta, fn, kt, hist, k, h):
     return 0.0
+
+
+def _case(w, dim):
+    m = -1e-9 * (1 + R2 / R1) * w  # j at w, i at -R2/R1 w about z (no slip): M = -c (w_j - w_i)
+    return Case(f"spin {w:g} rad/s", dim, {"rolling_viscosity": 1e-9}, w_i=(0.0, 0.0, -R2 / R1 * w),
+                w_j=(0.0, 0.0, w), torque_j=(0.0, 0.0, m), torque_i=(0.0, 0.0, -m), history_after=(0.0, 0.0, m))
+
+
+REFERENCE_CASES = tuple(_case(w, dim) for dim in (2, 3) for w in (1.0, 30.0))
 '''
 
+USER_SLOT = '''
+"""A user's slot and its effect: a constant adhesion pull at every touching contact."""
+import numba
+
+from liquefy.effects import Param, Slot
+from liquefy.effects.base import Case
+from liquefy.numba_options import KERNEL
+
+ROW = Slot("adhesion", "a constant pull between touching grains (test slot)", "normal",
+           "force(lp, {{o}}, g.delta, ri, rj)", ("fa",))
+SLOT = "adhesion"
+NAME = "{name}"
+MEANING = "constant adhesion pull (test effect)"
+SOURCE = "tests/test_effects.py"
+PARAMS = (Param("pull_force", 1e-3, 0.0, 10.0, "N", "pull F_a", (1e-6, 1e-2), "log", off=0.0),)
+HISTORY = 0
+COEFFICIENTS = ("pull",)
+R1, R2 = 1e-3, 0.8e-3
+
+
+def coefficients(params, dim, names):
+    return (params["pull_force"],)
+
+
+@numba.njit(**KERNEL, inline="always")
+def force(lp, o, delta, ri, rj):
+    return -lp[o] * {factor}  # compression > 0: a pull
+
+
+def _kn(dim):
+    return 2 * 5e8 * R1 * R2 / (R1 + R2) if dim == 3 else 2 * 5e8 * min(R1, R2) / (R1 + R2)
+
+
+REFERENCE_CASES = tuple(
+    Case(f"pull at {{d:g}} m", dim, {{"pull_force": 0.01}}, delta=d, fn=_kn(dim) * d, fntot=_kn(dim) * d - 0.01,
+         force=(0.01 - _kn(dim) * d, 0.0, 0.0))
+    for dim in (2, 3) for d in (1e-7, 1e-6))
+'''
+
+#: an elastic rolling spring, and copies of it each broken in one way (placeholders below)
+SPRING = '''
+"""An elastic rolling spring (test effect): M <- rotate(M) - k w_bend dt, U = |M|^2 / (2 k)."""
+import numba
+
+from liquefy.effects import Param
+from liquefy.effects.base import Case
+from liquefy.effects.geometry import onto_plane
+from liquefy.numba_options import KERNEL
+
+SLOT = "rolling"
+NAME = "{name}"
+MEANING = "elastic rolling spring (test effect)"
+SOURCE = "tests/test_effects.py"
+PARAMS = (Param("spring_kr", 1e-4, 0.0, 1.0, "N m/rad", "k", (1e-6, 1e-2), "log"),)
+HISTORY = 3
+HISTORY_KIND = "{kind}"
+COEFFICIENTS = ("k",)
+R1, R2 = 1e-3, 0.8e-3
+
+
+def coefficients(params, dim, names):
+    return (params["spring_kr"],)
+
+
+@numba.njit(**KERNEL, inline="always")
+def force(lp, o, hist, k, h, g, fn, kt, dt):
+    mx, my, mz = onto_plane(hist[k, h], hist[k, h + 1], hist[k, h + 2], g)
+    on = g.ox * g.nx + g.oy * g.ny + g.oz * g.nz
+    kr = lp[o] * {asym}
+    mx -= kr * (g.ox - on * g.nx) * dt
+    my -= kr * (g.oy - on * g.ny) * dt
+    mz -= kr * (g.oz - on * g.nz) * dt
+    hist[k, h] = mx
+    hist[k, h + 1] = my
+    hist[k, h + 2] = mz
+    return mx, my, mz
+
+
+@numba.njit(**KERNEL, inline="always")
+def stiffness(lp, o, dim, ri, rj, kt):
+    return {stiff} * lp[o]
+
+
+@numba.njit(**KERNEL, inline="always")
+def energy(lp, o, dim, ri, rj, delta, fn, kt, hist, k, h):
+    return {energy} * 0.5 * (hist[k, h] ** 2 + hist[k, h + 1] ** 2 + hist[k, h + 2] ** 2) / lp[o]
+
+
+def _case(w, dim):
+    m = -1e-4 * {ref} * (1 + R2 / R1) * w * 1e-7  # one step of dt = 1e-7 s bending (no slip)
+    return Case(f"bend {{w:g}} rad/s", dim, {{"spring_kr": 1e-4}}, w_i=(0.0, 0.0, -R2 / R1 * w), w_j=(0.0, 0.0, w),
+                torque_j=(0.0, 0.0, m), torque_i=(0.0, 0.0, -m), history_after=(0.0, 0.0, m))
+
+
+REFERENCE_CASES = tuple(_case(w, dim) for dim in (2, 3) for w in (1.0, 10.0))
+'''
+
+GOOD = dict(kind="pseudovector", asym="1.0", stiff="1.0", energy="1.0", ref="1.0")
+#: name: (what is broken, the check that must catch it)
+FAULTS = {
+    "spring_bad_reference": (dict(ref="1.01"), "reference"),
+    "spring_bad_energy": (dict(energy="2.0"), "energy"),
+    "spring_bad_stiffness": (dict(stiff="2.0"), "stiffness"),
+    "spring_bad_kind": (dict(kind="pseudoscalar"), "exchange"),
+    "spring_one_sided": (dict(asym="(g.ri / g.rj)", ref="(R1 / R2)"), "exchange"),
+}
+
 USER_RUN = '''
+import json
 import sys
+
 import numpy as np
+
 sys.path.insert(0, sys.argv[1])
-import my_effect
-from liquefy import effects
+import importlib
+
+from fabric import load_snapshot
+from liquefy import effects, io, measure
 from liquefy.laws import ContactModel
 from liquefy.simulation import Simulation
 from liquefy.state import Particles
+from liquefy.testing import check_effect
+from liquefy.walls import Walls
 
-effects.register(my_effect)
+names = json.loads(sys.argv[2])
+modules = {name: importlib.import_module(name) for name in names}
+effects.add_slot(modules["pull"].ROW)
+for m in modules.values():
+    effects.register(m)
+out = {"checks": {}}
+# a third party's effects run liquefy's checks in their own suite; the broken ones must fail them
+for name, m in modules.items():
+    try:
+        out["checks"][name] = check_effect(m)
+    except AssertionError as e:
+        out["checks"][name] = {"failed": str(e)}
+
+# the rolling damper resists the spin of a free grain on a fixed one
 model = ContactModel(rolling="rolling_damper", params={"rolling_viscosity": 1e-9})
 x = np.array([[0.0, 0.0], [2e-3 - 1e-7, 0.0]])
 p = Particles.create(x, [1e-3, 1e-3], fixed=[True, False])
 p.angvel[1, 2] = 10.0
 sim = Simulation(p, model=model, damping=0.0, dt=1e-7)
 sim.run(10)
-print(sim.hr[0, 2], p.angvel[1, 2])
+out["damper"] = [float(sim.hr[0, 2]), float(p.angvel[1, 2])]
+
+# a 3 x 3 x 3 lattice of overlapping spheres pressed by the walls, every grain held (nothing moves):
+# the stress with the pull minus the stress without it is the pull's own sum
+r, gap = 1e-3, 1e-6
+g = np.arange(3) * (2 * r - gap)
+x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+p = Particles.create(x, np.full(27, r), fixed=np.ones(27, bool))
+walls = Walls.box(x.min(0) - r + gap, x.max(0) + r - gap)
+sim = Simulation(p, walls, ContactModel(), damping=0.0, dt=1e-7)
+sim.run(1)
+before = measure.stress_tensor(sim)
+fn_before = measure.contact_table(sim)["fn"]
+pull = 0.05
+sim.model = ContactModel(adhesion="pull", params={"pull_force": pull})
+sim.run(1)
+c = measure.contact_table(sim)
+after = measure.stress_tensor(sim)
+own = -pull * np.einsum("ka,kb->ab", c["normal"], c["branch"]) / measure.volume(sim)
+io.write_snapshot(sim, sys.argv[1] + "/snap.npz")
+snap = load_snapshot(sys.argv[1] + "/snap.npz")
+out["stress"] = {"before": before.tolist(), "after": after.tolist(), "own": (0.5 * (own + own.T)).tolist(),
+                 "fn_before": fn_before.tolist(), "fn_after": c["fn"].tolist(),
+                 "snapshot_fn": np.asarray(snap.contact_fn).tolist(), "contacts": int(c["fn"].size)}
+print(json.dumps(out))
 '''
 
 
-def test_user_effect_from_its_own_file(tmp_path):
-    """A user's effect in a file of its own is registered, compiled and run (a subprocess, so the
-    extra effect does not change this session's kernels)."""
-    (tmp_path / "my_effect.py").write_text(textwrap.dedent(USER_EFFECT))
-    (tmp_path / "run.py").write_text(USER_RUN)
+@pytest.fixture(scope="module")
+def user_extensions(tmp_path_factory):
+    """A user's effect in an existing slot, a user's slot with its effect, an elastic spring and
+    broken copies of it, each in a file of its own, registered, checked, compiled and run in one
+    subprocess (the extra effects do not change this session's kernels, and the extended registry
+    compiles once). Returns its JSON results."""
+    tmp = tmp_path_factory.mktemp("user_effects")
+    files = {"rolling_damper": USER_EFFECT, "pull": USER_SLOT.format(name="pull", factor="1.0"),
+             "pull_one_sided": USER_SLOT.format(name="pull_one_sided", factor="(ri / 1e-3)"),
+             "spring": SPRING.format(name="spring", **GOOD)}
+    for name, (fault, _) in FAULTS.items():
+        files[name] = SPRING.format(name=name, **{**GOOD, **fault})
+    for name, text in files.items():
+        (tmp / f"{name}.py").write_text(textwrap.dedent(text))
+    (tmp / "run.py").write_text(USER_RUN)
     root = Path(__file__).resolve().parents[1]
-    out = subprocess.run([sys.executable, str(tmp_path / "run.py"), str(tmp_path)], cwd=root, text=True,
-                         capture_output=True, timeout=600, env={**__import__("os").environ, "PYTHONPATH": str(root)})
+    out = subprocess.run([sys.executable, str(tmp / "run.py"), str(tmp), json.dumps(list(files))], cwd=root,
+                         text=True, capture_output=True, timeout=1800, env={**os.environ, "PYTHONPATH": str(root)})
     assert out.returncode == 0, out.stderr[-3000:]
-    moment, spin = map(float, out.stdout.split())
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_user_effect_from_its_own_file(user_extensions):
+    moment, spin = user_extensions["damper"]
     assert moment == pytest.approx(-1e-9 * spin, rel=1e-2)  # the damper resists the spin
     assert 0 < spin < 10.0
+
+
+def test_a_third_party_effect_runs_check_effect_in_its_own_suite(user_extensions):
+    checks = user_extensions["checks"]
+    for name in ("rolling_damper", "pull", "spring"):
+        report = checks[name]
+        assert "failed" not in report, report
+        assert report["reference"].startswith("passed") and report["newton 3D"] == "passed"
+    assert checks["spring"]["energy 3D"] == checks["spring"]["stiffness 2D"] == "passed"
+    # a viscous law and a constant pull store no energy: said so, not passed
+    assert checks["rolling_damper"]["energy 3D"].startswith("not applicable")
+    assert checks["pull"]["energy 2D"].startswith("not applicable: the slot stores no energy")
+
+
+@pytest.mark.parametrize("name, check", [(n, c) for n, (_, c) in FAULTS.items()] + [("pull_one_sided", "newton")])
+def test_each_check_fails_on_the_effect_that_breaks_it(user_extensions, name, check):
+    report = user_extensions["checks"][name]
+    assert "failed" in report, f"{name} passed every check: {report}"
+    assert f"({name}): {check} " in report["failed"], report["failed"]
+
+
+def test_a_new_slot_that_adds_a_normal_force_moves_the_stress_by_its_sum(user_extensions):
+    """The slot is one row (no edit of the generator); the kernel records the contact force whole,
+    so the stress, the contact table and the snapshot all carry the pull."""
+    r = {k: np.array(v) for k, v in user_extensions["stress"].items()}
+    assert r["contacts"] >= 50  # the lattice's 54 contacts touch
+    assert np.abs(r["own"]).max() > 0.01 * np.abs(r["before"]).max()  # the pull is no rounding error
+    change = r["after"] - r["before"]
+    assert change == pytest.approx(r["own"], rel=1e-9, abs=1e-12 * np.abs(r["before"]).max())
+    assert r["fn_after"] - r["fn_before"] == pytest.approx(np.full(r["fn_after"].size, -0.05), rel=1e-9)
+    assert r["snapshot_fn"] == pytest.approx(r["fn_after"], rel=1e-15)

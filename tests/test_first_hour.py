@@ -53,6 +53,88 @@ def _cli(capsys, *argv):
     return rc, out.out, out.err.strip().splitlines()
 
 
+# ------------------------------------------------------------------------------------ figures
+#: axis label -> (history column, factor from SI to the axis unit; "ratio": drawn as x / x_ref)
+AXIS_COLUMNS = {
+    "p = (s_v + s_h)/2 [kPa]": ("p", 1e-3), "q = s_v - s_h [kPa]": ("q", 1e-3), "q [kPa]": ("q", 1e-3),
+    "shear strain gamma = eps_v - eps_h [%]": ("gamma", 100.0), "cycles": ("cycle", 1.0),
+    "p / p0 = 1 - u/p0": ("p", "ratio"), "time step": ("step", 1.0), "p = mean wall stress [kPa]": ("p", 1e-3),
+    "p [kPa]": ("p", 1e-3), "void ratio e": ("e", 1.0), "confining pressure p [kPa]": ("pressure", 1e-3),
+    "axial strain eps_a [%]": ("eps_a", 100.0), "deviator stress q = s1 - s3 [kPa]": ("q", 1e-3),
+    "volumetric strain eps_v [%] (contraction > 0)": ("eps_v", 100.0),
+}
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """{png path: what the figure showed}: every figure written through liquefy.plots.save_figure
+    during the test, with its axes' labels, scales and the data of their lines."""
+    from liquefy import plots
+
+    real, seen = plots.save_figure, {}
+
+    def record(fig, path, title=None, dpi=120):
+        axes = []
+        for ax in fig.axes:
+            lines = [(np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float), ln.get_label())
+                     for ln in ax.get_lines()]
+            axes.append({"xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel(), "xscale": ax.get_xscale(),
+                         "lines": lines})
+        out = real(fig, path, title, dpi)
+        seen[Path(path)] = {"title": title or "", "axes": axes}
+        return out
+
+    monkeypatch.setattr(plots, "save_figure", record)
+    return seen
+
+
+def _drawn_as(columns: dict, label: str) -> np.ndarray:
+    name, factor = AXIS_COLUMNS[label]
+    v = np.asarray(columns[name], float)
+    return v / v[0] if factor == "ratio" else v * factor
+
+
+def assert_figure_shows(figure: dict, columns: dict, png: Path) -> None:
+    """Every axis of the figure is labelled with a quantity of the history, and its data lines
+    together draw exactly the history's points (those a log axis can show), no more, no fewer."""
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+    assert figure["axes"], png
+    for ax in figure["axes"]:
+        for label in (ax["xlabel"], ax["ylabel"]):
+            assert label in AXIS_COLUMNS, f"{png.name}: axis label {label!r} names no history column"
+        x, y = _drawn_as(columns, ax["xlabel"]), _drawn_as(columns, ax["ylabel"])
+        keep = np.isfinite(x) & np.isfinite(y) & ((x > 0) if ax["xscale"] == "log" else True)
+        want = np.stack([x[keep], y[keep]], axis=1)
+        # data lines (markers of an event, such as the liquefaction line, are in axes coordinates)
+        data = [np.stack([lx, ly], axis=1) for lx, ly, name in ax["lines"]
+                if not name.startswith("initial liquefaction")]
+        assert data, f"{png.name}: an axis ({ax['ylabel']} against {ax['xlabel']}) draws no data"
+        got = np.concatenate(data)
+        assert got.shape == want.shape, (png.name, ax["ylabel"], got.shape, want.shape)
+        # the same points (line after line, each line a part of the history, e.g. e_max and e_min)
+        og, ow = np.lexsort((got[:, 1], got[:, 0])), np.lexsort((want[:, 1], want[:, 0]))
+        scale = np.abs(want).max(axis=0)
+        assert np.allclose(got[og], want[ow], rtol=1e-9, atol=0) or \
+            np.allclose(got[og] / scale, want[ow] / scale, rtol=0, atol=1e-12), (png.name, ax["ylabel"])
+        # so the axis spans the history's range
+        assert (got.min(axis=0), got.max(axis=0)) == (pytest.approx(want.min(axis=0)), pytest.approx(want.max(axis=0)))
+
+
+def _read_history(folder: Path) -> dict:
+    import csv
+
+    with open(folder / "history.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows, folder
+    out = {}
+    for k in rows[0]:
+        try:
+            out[k] = np.array([float(r[k]) for r in rows])
+        except ValueError:
+            pass
+    return out
+
+
 # ------------------------------------------------------------------------------------ 1. units
 def test_a_bare_implausible_stress_stops_before_anything_runs(tmp_path):
     cfg = tmp_path / "s.toml"
@@ -164,7 +246,7 @@ def test_units_run_echo_and_a_used_folder_is_refused_then_overwritten(tmp_path, 
     assert rc == 2 and len(err) == 1
 
 
-def test_the_api_refuses_a_used_folder_too(tmp_path):
+def test_the_api_refuses_a_used_folder_too(tmp_path, drawn):
     from liquefy.cyclic import cyclic_biaxial
 
     cache = tmp_path / "s.npz"
@@ -172,7 +254,11 @@ def test_the_api_refuses_a_used_folder_too(tmp_path):
     out = tmp_path / "cyc"
     res = cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache), max_cycles=0.5, outdir=out, progress=False,
                          plot=True)
-    assert (out / "cyclic.png").stat().st_size > 10_000 and res.plot(tmp_path / "again.png").exists()
+    assert_figure_shows(drawn[out / "cyclic.png"], res.history, out / "cyclic.png")
+    again = res.plot(tmp_path / "again.png")
+    assert_figure_shows(drawn[again], res.history, again)
+    assert [a["xlabel"] for a in drawn[again]["axes"]] == ["p = (s_v + s_h)/2 [kPa]",
+                                                           "shear strain gamma = eps_v - eps_h [%]", "cycles"]
     with pytest.raises(ValueError, match=re.escape(f"the output folder {out} holds the results of another run")):
         cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache), max_cycles=0.5, outdir=out, progress=False)
     cyclic_biaxial(make_sample(2, 40, 30e3, cache=cache), max_cycles=0.5, outdir=out, progress=False, overwrite=True)
@@ -284,8 +370,10 @@ def test_make_sample_reports_e0_porosity_and_id(tmp_path):
     ("example_cyclic.py", ["--n", "60", "--cycles", "0.5"]),
     ("example_triaxial.py", ["--n", "100", "--strain", "1 %"]),
 ])
-def test_example_scripts_run_on_the_public_api(tmp_path, script, argv):
+def test_example_scripts_run_on_the_public_api(tmp_path, drawn, script, argv):
     main = runpy.run_path(str(ROOT / "experiments" / script))["main"]
     main(["--out", str(tmp_path / "ex"), *argv])
-    pngs = list((tmp_path / "ex").rglob("*.png"))
-    assert pngs and all(p.stat().st_size > 10_000 for p in pngs)
+    pngs = sorted((tmp_path / "ex").rglob("*.png"))
+    assert pngs and set(pngs) == set(drawn), (pngs, list(drawn))
+    for png in pngs:
+        assert_figure_shows(drawn[png], _read_history(png.parent), png)

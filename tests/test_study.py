@@ -151,7 +151,9 @@ def test_a_stiffer_law_than_the_samples_gets_its_own_time_step(tmp_path):
     rows = read_csv(tmp_path / "out" / "features.csv")
     assert s["failed"] == [] and {r["stopped_because"] for r in rows} == {"max_strain"}
     soft, stiff = sorted(rows, key=lambda r: float(r["young"]))
-    assert float(stiff["E50"]) > float(soft["E50"]) or not math.isfinite(float(soft["E50"]))
+    # both runs reach a peak within 1 % strain, so both secant moduli exist; the stiffer law's is larger
+    assert math.isfinite(float(soft["E50"])) and math.isfinite(float(stiff["E50"])), (soft, stiff)
+    assert float(stiff["E50"]) > float(soft["E50"])
 
 
 def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):

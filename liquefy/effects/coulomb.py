@@ -13,7 +13,7 @@ import math
 import numba
 
 from ..numba_options import KERNEL
-from .base import Param
+from .base import Case, Param
 from .geometry import onto_plane, turn_about_normal
 
 SLOT = "tangential"
@@ -83,3 +83,29 @@ def energy(lp, o, dim, ri, rj, delta, fn, kt, hist, k, h):
     if kt <= 0.0:
         return 0.0
     return 0.5 * (hist[k, h] ** 2 + hist[k, h + 1] ** 2 + hist[k, h + 2] ** 2) / kt
+
+
+R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
+
+
+def _kn(dim, young=5e8):
+    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
+    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
+
+
+def _case(v, dim, delta=1e-7, dt=1e-7, phi=30.0):
+    """One step of shear at velocity v of j along +y: the spring kt v' dt (v' = (R1 + R2)/distance
+    v, YADE avoidGranularRatcheting), capped at tan(phi) Fn; torques a n x Ft, a = R - delta/2."""
+    kn = _kn(dim)
+    ft = 0.1 * kn * v * (R1 + R2) / (R1 + R2 - delta) * dt
+    cap = math.tan(math.radians(phi)) * kn * delta
+    sliding = ft > cap
+    ft = min(ft, cap)
+    return Case(f"shear at {v:g} m/s", dim, {"friction_deg": phi}, delta=delta, v_rel=(0.0, v, 0.0), dt=dt,
+                force=(-kn * delta, ft, 0.0), torque_i=(0.0, 0.0, (R1 - delta / 2) * ft),
+                torque_j=(0.0, 0.0, (R2 - delta / 2) * ft), history_after=(0.0, ft, 0.0), sliding=sliding,
+                energy=0.5 * kn * delta**2 + 0.5 * ft**2 / (0.1 * kn),
+                note="elastic: kt = 0.1 kn (stiffness_ratio); sliding: Ft = tan(30 deg) kn delta")
+
+
+REFERENCE_CASES = tuple(_case(v, dim) for dim in (2, 3) for v in (1e-3, 1e-2, 100.0))

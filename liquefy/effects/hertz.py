@@ -11,7 +11,7 @@ import math
 import numba
 
 from ..numba_options import KERNEL
-from .base import INF, Param
+from .base import INF, Case, Param
 
 SLOT = "normal"
 NAME = "hertz"
@@ -62,3 +62,19 @@ def wall_force(lp, o, dim, delta, r):
 def wall_energy(lp, o, dim, delta, r):
     fe, ksec = wall_force(lp, o, dim, delta, r)
     return 0.4 * fe * delta
+
+
+R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
+
+
+def _fn(delta, young=5e8, nu=0.25):
+    """Hertz by hand: 4/3 E* sqrt(R*) delta^1.5, E* = E / (2 (1 - nu^2)), R* = R1 R2/(R1 + R2)."""
+    estar = young / (2 * (1 - nu**2))
+    return 4 / 3 * estar * math.sqrt(R1 * R2 / (R1 + R2)) * delta**1.5
+
+
+REFERENCE_CASES = tuple(
+    Case(f"overlap {d:g} m", 3, {"young": 5e8, "poisson": 0.25}, delta=d, fn=_fn(d), fntot=_fn(d),
+         force=(-_fn(d), 0.0, 0.0), energy=0.4 * _fn(d) * d, touching=True,
+         note="Johnson (1985) eq. 4.23; U = 2/5 Fn delta")
+    for d in (1e-8, 1e-7, 1e-6))

@@ -13,7 +13,7 @@ Energy 1/2 kn delta^2 = 1/2 Fn delta.
 import numba
 
 from ..numba_options import KERNEL
-from .base import INF, Param
+from .base import INF, Case, Param
 
 SLOT = "normal"
 NAME = "linear"
@@ -67,3 +67,19 @@ def wall_force(lp, o, dim, delta, r):
 def wall_energy(lp, o, dim, delta, r):
     fe, kn = wall_force(lp, o, dim, delta, r)
     return 0.5 * fe * delta
+
+
+R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
+
+
+def _kn(dim, young=5e8):
+    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
+    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
+
+
+#: overlaps of 1e-8 to 1e-6 m in 2D and 3D: Fn = kn delta along -n on i, U = kn delta^2/2
+REFERENCE_CASES = tuple(
+    Case(f"overlap {d:g} m", dim, {"young": 5e8}, delta=d, fn=_kn(dim) * d, fntot=_kn(dim) * d,
+         force=(-_kn(dim) * d, 0.0, 0.0), torque_i=(0.0, 0.0, 0.0), energy=0.5 * _kn(dim) * d * d, touching=True,
+         sliding=False, note="Fn = kn delta; U = kn delta^2 / 2")
+    for dim in (2, 3) for d in (1e-8, 1e-7, 1e-6))

@@ -13,7 +13,7 @@ import math
 import numba
 
 from ..numba_options import KERNEL
-from .base import Param
+from .base import Case, Param
 from .geometry import onto_plane
 
 SLOT = "rolling"
@@ -67,3 +67,27 @@ def energy(lp, o, dim, ri, rj, delta, fn, kt, hist, k, h):
     if kr <= 0.0:
         return 0.0
     return 0.5 * (hist[k, h] ** 2 + hist[k, h + 1] ** 2 + hist[k, h + 2] ** 2) / kr
+
+
+R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
+
+
+def _kn(dim, young=5e8):
+    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
+    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
+
+
+def _case(w, dim, alpha=0.15, eta=0.5, delta=1e-7, dt=1e-7):
+    """j spins at w about z and i at -R2/R1 w (no slip at the contact): one step bends the pair by
+    (1 + R2/R1) w dt, M = -kr that on j, kr = alpha 0.1 kn R1 R2, capped at eta min(R) Fn."""
+    kn = _kn(dim)
+    m = -alpha * 0.1 * kn * R1 * R2 * (1 + R2 / R1) * w * dt
+    m = max(m, -eta * min(R1, R2) * kn * delta)
+    return Case(f"bending at {w:g} rad/s", dim, {"rolling_stiffness": alpha, "rolling_coefficient": eta},
+                delta=delta, w_i=(0.0, 0.0, -R2 / R1 * w), w_j=(0.0, 0.0, w), dt=dt, force=(-kn * delta, 0.0, 0.0),
+                torque_i=(0.0, 0.0, -m), torque_j=(0.0, 0.0, m), history_after=(0.0, 0.0, m),
+                energy=0.5 * kn * delta**2 + 0.5 * m**2 / (alpha * 0.1 * kn * R1 * R2),
+                note="YADE CohFrictPhys incremental rolling: kr = alphaKr ks R1 R2; the last case is at the cap")
+
+
+REFERENCE_CASES = tuple(_case(w, dim) for dim in (2, 3) for w in (1.0, 10.0, 1e7))

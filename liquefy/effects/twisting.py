@@ -19,7 +19,7 @@ import math
 import numba
 
 from ..numba_options import KERNEL
-from .base import INF, Param
+from .base import INF, Case, Param
 
 SLOT = "twisting"
 NAME = "twisting"
@@ -67,3 +67,24 @@ def energy(lp, o, dim, ri, rj, delta, fn, kt, hist, k, h):
     if ktw <= 0.0:
         return 0.0
     return 0.5 * hist[k, h] ** 2 / ktw
+
+
+R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
+
+
+def _case(w, eta=INF, alpha=2.0, delta=1e-7, dt=1e-7):
+    """j spins at w about the normal (x): M_t = -k_tw w dt on j, k_tw = alpha 0.1 kn R1 R2, capped
+    at eta min(R) Fn (no cap for eta = inf); kn = 2 E R1 R2/(R1 + R2), E = 5e8 Pa."""
+    kn = 2 * 5e8 * R1 * R2 / (R1 + R2)
+    ktw = alpha * 0.1 * kn * R1 * R2
+    m = -ktw * w * dt
+    if eta < INF:
+        m = max(m, -eta * min(R1, R2) * kn * delta)
+    return Case(f"twist at {w:g} rad/s, etaTwist {eta:g}", 3, {"twisting_stiffness": alpha,
+                                                               "twisting_coefficient": eta},
+                delta=delta, w_j=(w, 0.0, 0.0), dt=dt, force=(-kn * delta, 0.0, 0.0), torque_i=(-m, 0.0, 0.0),
+                torque_j=(m, 0.0, 0.0), history_after=(m,), energy=0.5 * kn * delta**2 + 0.5 * m**2 / ktw,
+                note="YADE CohFrictPhys ktw = alphaKtw ks R1 R2, maxTwistPl = etaTwist min(R)")
+
+
+REFERENCE_CASES = (_case(1.0), _case(10.0), _case(1e7, eta=0.5), _case(1e7))

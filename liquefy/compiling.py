@@ -1,20 +1,29 @@
 """Say so while numba compiles: the first run compiles the kernels (about half a minute on two
-cores), later runs load them from numba's cache and compile nothing.
+idle cores, minutes on a loaded machine), later runs load them from numba's cache and compile nothing.
 
 :func:`watch` registers a listener on numba's compile events (``numba.core.event``, kind
 ``numba:compile``), which numba emits only when it really compiles, not when it loads a cached
-function; so the message appears exactly when the cache is cold (first run, a new effect, an
-edited kernel) and never on a warm run. :func:`seconds` is the wall clock spent compiling so far.
+function; so the messages appear exactly when the cache is cold (first run, a new effect, an
+edited kernel) and never on a warm run. While a compilation runs, a live line says what is being
+compiled and for how long (refreshed every :data:`TICK` seconds on a terminal, a new line every
+:data:`TICK_LOG` seconds otherwise), so the screen is never silent for long. :func:`seconds` is the
+wall clock spent compiling so far, :func:`per_function` the same per compiled function.
 """
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 NOTICE = ("compiling numba kernels (first run only: ~30 s on two idle cores, longer on a busy machine; "
           "later runs load them from the cache) ...")
+#: seconds between refreshes of the live line on a terminal, and between lines in a log
+TICK = 1.0
+TICK_LOG = 5.0
 
-_STATE = {"listener": None, "depth": 0, "t0": 0.0, "seconds": 0.0, "count": 0, "said": False, "say": None}
+_STATE = {"listener": None, "depth": 0, "t0": 0.0, "seconds": 0.0, "count": 0, "said": False, "say": None,
+          "status": None, "stack": [], "per": {}, "ticker": None}
+_LOCK = threading.Lock()
 
 
 def _say(msg: str) -> None:
@@ -26,30 +35,101 @@ def _say(msg: str) -> None:
     sys.stdout.flush()
 
 
-def watch(say=None) -> None:
+class _Status:
+    """The live line: rewritten in place on a terminal, one line per TICK_LOG seconds otherwise."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stdout
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.last = -float("inf")
+        self.width = 0
+
+    def __call__(self, text: str | None) -> None:
+        if text is None:  # compilation over: clear the line
+            if self.tty and self.width:
+                self.stream.write("\r" + " " * self.width + "\r")
+                self.stream.flush()
+            self.width = 0
+            return
+        now = time.perf_counter()
+        if self.tty:
+            self.stream.write("\r" + text.ljust(self.width))
+            self.width = max(self.width, len(text))
+        elif now - self.last >= TICK_LOG:
+            self.stream.write(text + "\n")
+        else:
+            return
+        self.last = now
+        self.stream.flush()
+
+
+def _name(ev) -> str:
+    d = getattr(ev, "data", None) or {}
+    disp = d.get("dispatcher")
+    f = getattr(disp, "py_func", None)
+    mod = getattr(f, "__module__", "") or ""
+    # generated kernel modules are named by a hash: say "kernels" rather than the hash
+    mod = "kernels" if mod.startswith("liquefy_kernels_") else mod
+    return f"{mod}.{f.__qualname__}" if f is not None else "a numba function"
+
+
+def status_line(name: str, elapsed: float, total: float, count: int) -> str:
+    """The live line's text: what is compiling, for how long, and the total so far."""
+    return f"  compiling {name}: {elapsed:.0f} s (compilation so far {total:.0f} s, {count} function(s))"
+
+
+def _tick() -> None:
+    while True:
+        time.sleep(TICK)
+        with _LOCK:
+            if _STATE["depth"] == 0:
+                _STATE["ticker"] = None
+                _STATE["status"](None)
+                return
+            name, t_start = _STATE["stack"][-1]
+            now = time.perf_counter()
+            total = _STATE["seconds"] + now - _STATE["t0"]
+            _STATE["status"](status_line(name, now - t_start, total, _STATE["count"]))
+
+
+def watch(say=None, status=None) -> None:
     """Print :data:`NOTICE` (through ``say``, default: above any tqdm bar on stdout) when numba
-    next starts a compilation (once per call of :func:`watch`), and count the time spent compiling."""
+    next starts a compilation (once per call of :func:`watch`), show the live line (through
+    ``status``: a callable taking the line's text, or None when the compilation ends; default:
+    stdout) while it runs, and count the time spent compiling."""
     from numba.core import event
 
     _STATE["say"] = say or _say
+    _STATE["status"] = status or _Status()
     _STATE["said"] = False
     if _STATE["listener"] is not None:
         return
 
     class _Listener(event.Listener):
         def on_start(self, ev):
-            if _STATE["depth"] == 0:
-                _STATE["t0"] = time.perf_counter()
+            with _LOCK:
+                now = time.perf_counter()
+                if _STATE["depth"] == 0:
+                    _STATE["t0"] = now
+                    if not _STATE["said"]:
+                        _STATE["said"] = True
+                        _STATE["say"](NOTICE)
+                    if _STATE["ticker"] is None:
+                        _STATE["ticker"] = threading.Thread(target=_tick, daemon=True, name="liquefy-compiling")
+                        _STATE["ticker"].start()
                 _STATE["count"] += 1
-                if not _STATE["said"]:
-                    _STATE["said"] = True
-                    _STATE["say"](NOTICE)
-            _STATE["depth"] += 1
+                _STATE["stack"].append((_name(ev), now))
+                _STATE["depth"] += 1
 
         def on_end(self, ev):
-            _STATE["depth"] -= 1
-            if _STATE["depth"] == 0:
-                _STATE["seconds"] += time.perf_counter() - _STATE["t0"]
+            with _LOCK:
+                now = time.perf_counter()
+                name, t_start = _STATE["stack"].pop()
+                _STATE["depth"] -= 1
+                if not _STATE["stack"]:  # time of the outermost compilation (it includes the ones it starts)
+                    _STATE["per"][name] = _STATE["per"].get(name, 0.0) + now - t_start
+                if _STATE["depth"] == 0:
+                    _STATE["seconds"] += now - _STATE["t0"]
 
     _STATE["listener"] = _Listener()
     event.register("numba:compile", _STATE["listener"])
@@ -58,3 +138,9 @@ def watch(say=None) -> None:
 def seconds() -> float:
     """Wall clock [s] spent in numba compilations since :func:`watch` (0 on a warm cache)."""
     return _STATE["seconds"]
+
+
+def per_function() -> dict[str, float]:
+    """{function: wall clock [s] of its compilations since :func:`watch`} (outermost ones: a kernel's
+    time includes the functions it compiles on the way)."""
+    return dict(_STATE["per"])

@@ -1,0 +1,58 @@
+"""While numba compiles, a live line says what is compiling and for how long (never silent), and
+the time per compiled function is kept (benchmarks/first_run_compile.py prints it)."""
+import time
+from types import SimpleNamespace
+
+import numba
+
+from liquefy import compiling
+
+
+def _event(f):
+    return SimpleNamespace(data={"dispatcher": SimpleNamespace(py_func=f)})
+
+
+def test_the_live_line_names_what_compiles_while_it_compiles(monkeypatch):
+    monkeypatch.setattr(compiling, "TICK", 0.02)
+    said, lines = [], []
+    compiling.watch(said.append, status=lines.append)
+
+    def advance():
+        pass
+
+    listener = compiling._STATE["listener"]
+    listener.on_start(_event(advance))
+    deadline = time.perf_counter() + 30.0
+    while not any(isinstance(s, str) for s in lines) and time.perf_counter() < deadline:
+        time.sleep(0.02)  # a compilation that lasts: the ticker speaks while it runs
+    listener.on_end(_event(advance))
+    while lines[-1:] != [None] and time.perf_counter() < deadline:
+        time.sleep(0.02)
+    texts = [s for s in lines if isinstance(s, str)]
+    assert said == [compiling.NOTICE]
+    assert texts and all(t.startswith(f"  compiling {__name__}.{advance.__qualname__}: ") for t in texts), lines
+    assert lines[-1] is None  # the line is cleared when the compilation ends
+    assert compiling.per_function()[f"{__name__}.{advance.__qualname__}"] > 0
+
+
+def test_a_real_compilation_is_timed_by_function():
+    compiling.watch(lambda m: None, status=lambda s: None)
+
+    @numba.njit(cache=False)
+    def fresh_kernel(x):
+        return x * 3.0
+
+    assert fresh_kernel(1.0) == 3.0
+    assert any(k.endswith("fresh_kernel") for k in compiling.per_function())
+
+
+def test_the_status_on_a_log_is_one_line_per_interval(monkeypatch):
+    import io
+
+    buf = io.StringIO()
+    status = compiling._Status(buf)
+    monkeypatch.setattr(compiling, "TICK_LOG", 1e9)
+    status("  compiling a: 1 s")  # the first line is written, the next ones wait for the interval
+    status("  compiling a: 2 s")
+    status(None)
+    assert buf.getvalue() == "  compiling a: 1 s\n"

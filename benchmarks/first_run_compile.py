@@ -48,8 +48,8 @@ print(json.dumps({"import_s": t_import, "wall_s": time.perf_counter() - t0, "com
 
 
 def run(dim: int, threads: int, env: dict) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, str(dim)], cwd=ROOT, env={**env, "NUMBA_NUM_THREADS": str(threads)},
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", CHILD, str(dim)], cwd=ROOT,
+                         env={**env, "NUMBA_NUM_THREADS": str(threads)}, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -71,7 +71,8 @@ def main(argv=None) -> int:
     for name, s in sorted(cold["per_function"].items(), key=lambda kv: -kv[1]):
         print(f"{name:60s} {s:9.1f}")
     for label, r in (("cold cache", cold), ("warm cache", warm)):
-        print(f"{label}: total {r['wall_s']:.1f} s, of which compiling {r['compile_s']:.1f} s, imports {r['import_s']:.1f} s")
+        print(f"{label}: total {r['wall_s']:.1f} s, of which compiling {r['compile_s']:.1f} s, "
+              f"imports {r['import_s']:.1f} s")
     return 0
 
 

@@ -175,7 +175,8 @@ def _loaded_pair(e, dim: int, rot=None, second: bool = True) -> tuple[Pair, dict
 
 
 def _scale(out: dict) -> float:
-    return float(np.abs(out["force"]).max() + (np.abs(out["torque_i"]).max() + np.abs(out["torque_j"]).max()) / RADII[1])
+    torques = np.abs(out["torque_i"]).max() + np.abs(out["torque_j"]).max()
+    return float(np.abs(out["force"]).max() + torques / RADII[1])
 
 
 # ------------------------------------------------------------------------------------------ checks
@@ -216,10 +217,8 @@ def _objectivity(e, dim) -> str:
     rot = (Rotation.from_euler("xyz", [0.4, -1.1, 2.3]) if dim == 3 else Rotation.from_euler("z", 1.3)).as_matrix()
     _, a = _loaded_pair(e, dim)
     _, b = _loaded_pair(e, dim, rot)
-    scale = _scale(a)
     for key in ("force", "torque_i", "torque_j"):
-        arm = 1.0 if key == "force" else RADII[1]
-        _close(f"{dim}D rotated {key}", b[key], rot @ a[key], 0.0, 1e-9 * scale * arm)
+        _close(f"{dim}D rotated {key}", b[key], rot @ a[key], 0.0, 1e-9 * np.abs(a[key]).max() + 1e-300)
     _close(f"{dim}D rotated fn", b["fntot"], a["fntot"], 1e-12, 1e-300)
     return "passed"
 
@@ -250,12 +249,17 @@ def _newton(e, dim) -> str:
 
 def _exchange(e, dim) -> str:
     p, q, a, b, sign, scale = _exchange_pair(e, dim)
-    _close(f"{dim}D exchanged torque on i", b["torque_i"], a["torque_j"], 0.0, 1e-9 * scale * RADII[1])
-    _close(f"{dim}D exchanged torque on j", b["torque_j"], a["torque_i"], 0.0, 1e-9 * scale * RADII[1])
+    # each quantity to its own scale: a small moment law beside a large friction torque still counts
+    for got, want, what in ((b["torque_i"], a["torque_j"], "torque on i"),
+                            (b["torque_j"], a["torque_i"], "torque on j")):
+        _close(f"{dim}D exchanged {what}", got, want, 0.0, 1e-9 * np.abs(want).max() + 1e-300)
     _close(f"{dim}D exchanged fntot", b["fntot"], a["fntot"], 1e-9, 1e-300)
-    hs = np.abs(p.hist).max()
-    _close(f"{dim}D exchanged history after the step (HISTORY_KIND {e.history_kind!r})", q.hist * sign, p.hist,
-           0.0, 1e-9 * hs + 1e-300)
+    for slot, (h, n) in p.model.history_layout().items():
+        if n:
+            cols = p.hist[0, h:h + n]
+            _close(f"{dim}D exchanged {slot} history after the step (HISTORY_KIND "
+                   f"{effects.get(slot, getattr(p.model, slot)).history_kind!r})", (q.hist * sign)[0, h:h + n], cols,
+                   0.0, 1e-9 * np.abs(cols).max() + 1e-300)
     return "passed" if e.history else "passed (no history)"
 
 
@@ -270,7 +274,9 @@ def _generalised(e, dim, kind, x, axis=None) -> tuple[float, float, float]:
         p = Pair(model, dim, x)
         _prepare(p, e)
         return p.energy(), p.step_free()["fntot"], p.stiffness()[0]
-    delta = 1e-6
+    # a light normal load: the normal spring's energy, subtracted below, then leaves many digits of
+    # the effect's own (small) energy; the shear spring needs a Coulomb limit above its force
+    delta = 1e-8 if kind == "shear" else 1e-10
     base = Pair(model, dim, delta)
     _prepare(base, e)
     e0 = base.energy()

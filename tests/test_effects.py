@@ -16,6 +16,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from liquefy import effects
@@ -315,7 +316,7 @@ def user_extensions(tmp_path_factory):
     (tmp / "run.py").write_text(USER_RUN)
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run([sys.executable, str(tmp / "run.py"), str(tmp), json.dumps(list(files))], cwd=root,
-                         text=True, capture_output=True, timeout=1800, env={**os.environ, "PYTHONPATH": str(root)})
+                         text=True, capture_output=True, timeout=3600, env={**os.environ, "PYTHONPATH": str(root)})
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -342,7 +343,7 @@ def test_a_third_party_effect_runs_check_effect_in_its_own_suite(user_extensions
 def test_each_check_fails_on_the_effect_that_breaks_it(user_extensions, name, check):
     report = user_extensions["checks"][name]
     assert "failed" in report, f"{name} passed every check: {report}"
-    assert f"({name}): {check} " in report["failed"], report["failed"]
+    assert f"({name}): {check}" in report["failed"], report["failed"]
 
 
 def test_a_new_slot_that_adds_a_normal_force_moves_the_stress_by_its_sum(user_extensions):

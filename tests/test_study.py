@@ -151,9 +151,11 @@ def test_a_stiffer_law_than_the_samples_gets_its_own_time_step(tmp_path):
     rows = read_csv(tmp_path / "out" / "features.csv")
     assert s["failed"] == [] and {r["stopped_because"] for r in rows} == {"max_strain"}
     soft, stiff = sorted(rows, key=lambda r: float(r["young"]))
-    # both runs reach a peak within 1 % strain, so both secant moduli exist; the stiffer law's is larger
-    assert math.isfinite(float(soft["E50"])) and math.isfinite(float(stiff["E50"])), (soft, stiff)
-    assert float(stiff["E50"]) > float(soft["E50"])
+    # the step is the law's own: dt ~ sqrt(m / k), and both tests last the same physical time (the strain
+    # rate comes from the inertial number), so the stiff law takes sqrt(8) times the steps. (E50 is no
+    # measure here: these 60 discs peak within the first recorded strains, so it is NaN for both laws.)
+    ratio = int(stiff["steps"]) / int(soft["steps"])
+    assert ratio == pytest.approx(math.sqrt(4e9 / float(soft["young"])), rel=0.05), (soft, stiff)
 
 
 def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):

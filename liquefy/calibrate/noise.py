@@ -67,7 +67,7 @@ class Noise:
     measurement : the measurement's own noise where known. mean : model mean over seeds.
     dof : degrees of freedom of the estimated variance (the smallest over groups; inf when every
     key's variance is known; 0 when there is one seed and the floor alone is used).
-    n_seeds : seeds the scatter came from.
+    n_seeds : seeds the scatter came from. scale : the key's scale of the floor (and of the pooling).
     """
 
     sigma: Mapping[str, float]
@@ -76,6 +76,7 @@ class Noise:
     mean: Mapping[str, float]
     dof: float
     n_seeds: int
+    scale: Mapping[str, float] | None = None
 
 
 def estimate_noise(seed_features: Sequence[Mapping[str, float]], measured: Mapping[str, float],
@@ -146,7 +147,7 @@ def estimate_noise(seed_features: Sequence[Mapping[str, float]], measured: Mappi
     if all(k in mnoise for k in keys):
         dof = math.inf  # the seed part only enters through the mean's uncertainty
     return Noise(dict(zip(keys, sig)), dict(zip(keys, seed)), {k: mnoise[k] for k in keys if k in mnoise},
-                 dict(zip(keys, mean)), float(dof), n)
+                 dict(zip(keys, mean)), float(dof), n, dict(zip(keys, map(float, scale))))
 
 
 def declared_noise(tests, keys) -> dict[str, float]:

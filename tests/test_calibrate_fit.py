@@ -45,8 +45,11 @@ def test_fit_recovers_parameters_with_batched_evaluations():
     assert res.history[0] > 50 * res.history[-1]          # the error falls
     assert res.error_total == pytest.approx(res.history[-1])
     assert res.error_total < 2 * len(meas)                 # down to the noise
-    # the p finite-difference steps of each iteration go out as one batch (the centre is memoised)
-    assert max(batches) == len(S.BASE_FREE) and batches.count(len(S.BASE_FREE)) >= 3
+    # the p finite-difference steps of an iteration go out as one batch (the centre is memoised); an
+    # iterate whose neighbourhood the cache already spans takes its Jacobian from a local model instead
+    p = len(S.BASE_FREE)
+    assert max(batches) == p and batches.count(p) >= 1
+    assert batches.count(p) < len(res.history), batches          # some iterates cost no differences
     assert sum(batches) == res.n_evaluations and len(batches) == res.n_calls
     assert res.jacobian.shape == (len(meas), 2) and np.all(np.isfinite(res.jacobian))
 

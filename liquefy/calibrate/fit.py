@@ -46,12 +46,13 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
+from scipy import linalg
 from scipy.optimize import lsq_linear
 
 from .executor import Failed
 
 __all__ = ["FD_STEP", "RADIUS", "to_unit", "from_unit", "residuals", "error_noise", "FitResult", "fit",
-           "fd_jacobian", "InfeasibleStart", "parameter_intervals", "UNPINNED_SHARE", "TRADE_OFF_CORR"]
+           "fd_jacobian", "local_jacobian", "LOCAL_RADIUS", "InfeasibleStart", "parameter_intervals", "UNPINNED_SHARE", "TRADE_OFF_CORR"]
 
 FD_STEP = 0.15  #: forward-difference step in the unit cube (fraction of each parameter's range)
 RADIUS = 0.25   #: initial trust-region radius in the unit cube (infinity norm)
@@ -163,6 +164,9 @@ class FitResult:
     success : True when the fit stopped because nothing beyond the noise was left to gain;
     message : why it stopped. failures : the infeasible points met, [{"params", "error"}].
     frozen : names of parameters held at some iteration (both finite-difference steps failed).
+    points : every feasible evaluation [(u (p,), r (n,))], for local models (`local_jacobian`).
+    jacobian_source : "regression" when ``jacobian`` was fitted over cached points near the fit,
+    "differences" (forward differences), "secant" (the caller's, Broyden-updated), "none".
     """
 
     params: dict
@@ -180,6 +184,8 @@ class FitResult:
     message: str = ""
     failures: list = field(default_factory=list)
     frozen: list = field(default_factory=list)
+    points: list = field(default_factory=list)
+    jacobian_source: str = "differences"
 
 
 def fit(evaluate_many: EvaluateMany, free: Sequence, measured: Mapping[str, float],
@@ -257,6 +263,7 @@ def fit(evaluate_many: EvaluateMany, free: Sequence, measured: Mapping[str, floa
     else:
         J, fz = fd_jacobian(u, r, eval_r, step)
         frozen.update(free[j].name for j in fz)
+    source = "secant" if jacobian is not None else "differences"
     history.append(e)
 
     def secant(J, du, dr):
@@ -292,15 +299,60 @@ def fit(evaluate_many: EvaluateMany, free: Sequence, measured: Mapping[str, floa
             delta = size / 2.0
         u, r, e = u_new, r_new, e_new
         if jacobian is None:
-            J, fz = fd_jacobian(u, r, eval_r, step)
-            frozen.update(free[j].name for j in fz)
+            # the cache often holds p + 1 points around the new iterate (the old one and its
+            # differences): a local linear model over them costs no new runs (issue 26)
+            Jl = local_jacobian(_points(memo), u, r, step)
+            if Jl is not None:
+                J, source = Jl, "regression"
+            else:
+                J, fz = fd_jacobian(u, r, eval_r, step)
+                frozen.update(free[j].name for j in fz)
+                source = "differences"
         history.append(e)
     params = {**fixed, **exact.get(tuple(u), from_unit(u, free))}
     return FitResult(params, free, u, r, keys, e, J, feats[tuple(u)], history, count["evals"], count["calls"],
-                     success, message, list(failures.values()), sorted(frozen))
+                     success, message, list(failures.values()), sorted(frozen), _points(memo), source)
 
 
-def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = math.inf) -> dict:
+def _points(memo: dict) -> list:
+    return [(np.array(k), v) for k, v in memo.items() if v is not None]
+
+
+LOCAL_RADIUS = 2.0  #: points within LOCAL_RADIUS * step (infinity norm, in u) enter a local model
+
+
+def local_jacobian(points, u0, r0, step: float = FD_STEP, radius: float | None = None) -> np.ndarray | None:
+    """d r / d u at u0 by least squares over the cached evaluations near it (issue 26; LOOP.md:
+    single forward differences of a chaotic objective bias J^T J upward by about 2 v n / h^2).
+
+    points : [(u (p,), r (n,))]; those within ``radius`` (default LOCAL_RADIUS * step, infinity
+    norm) of u0 other than u0 itself enter the linear model r = b + J (u - u0), with its own
+    intercept b when there are at least p + 2 of them (u0's own noise is then averaged too), else
+    through r0. None when they do not span every direction: fewer than p, or a smallest singular
+    value of the displacements below step / 2 (a direction the cache did not explore).
+    Returns J (n, p).
+    """
+    u0 = np.asarray(u0, dtype=float)
+    p = u0.size
+    rad = LOCAL_RADIUS * step if radius is None else radius
+    near = [(np.asarray(u, float), np.asarray(r, float)) for u, r in points
+            if np.max(np.abs(np.asarray(u) - u0)) <= rad + 1e-12 and np.any(np.asarray(u) != u0)]
+    if p == 0 or len(near) < p:
+        return None
+    D = np.array([u - u0 for u, _ in near])
+    if np.linalg.svd(D, compute_uv=False)[-1] < 0.5 * step:
+        return None
+    R = np.array([r for _, r in near])
+    if len(near) >= p + 2:
+        A = np.column_stack([np.ones(len(near) + 1), np.vstack([D, np.zeros(p)])])
+        coef = np.linalg.lstsq(A, np.vstack([R, r0]), rcond=None)[0]
+        return coef[1:].T
+    coef = np.linalg.lstsq(D, R - r0, rcond=None)[0]
+    return coef.T
+
+
+def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = math.inf, *,
+                        covariance: np.ndarray | None = None) -> dict:
     """How well the data pin each fitted parameter: linearised confidence intervals from the
     Jacobian at the fit (Bates & Watts 1988, Nonlinear Regression Analysis and Its Applications,
     Wiley, sec. 2.3: the linear approximation inference region; Seber & Wild 1989, sec. 5.1).
@@ -323,7 +375,19 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
     where another preparation of the specimen shifts the features beyond the seed scatter (the
     report's caveat), the truth can lie outside them.
 
-    Returns {"level", "dof" (of the quantile), "quantile" (z), "scale_factor" (s), "parameters": {name: {"value",
+    Local model. J is not the fit's last finite differences when the cache holds enough points
+    near the fit: `local_jacobian` fits it over every evaluation within LOCAL_RADIUS * FD_STEP,
+    which averages the evaluation noise that single differences turn into a spurious curvature.
+    Correlated noise. ``covariance`` (n, n) is the covariance of the residuals in the fit's noise
+    units (the synthetic likelihood's C / (sigma_i sigma_j), `liquefy.calibrate.likelihood`): the fit
+    weighs keys by 1 / sigma_i only, so the covariance of u is the sandwich (Huber 1967; White
+    1982, Econometrica 50:1) A+ C A+^T with A+ = (J^T J)^-1 J^T, and the misfit factor compares
+    error_total with its expectation under that noise, tr((I - P) C), P the projection on J.
+    A fit that stopped at its start (no step accepted) says nothing about its curvature beyond its
+    differences: no parameter of it is "pinned", and a note says so.
+
+    Returns {"level", "dof" (of the quantile), "quantile" (z), "scale_factor" (s), "jacobian" (its
+    source: "regression", "differences", "secant"), "parameters": {name: {"value",
     "low", "high", "share" (of the calibration range, in u, that the interval covers), "pinned"
     (share <= UNPINNED_SHARE), "at_bound"}}, "trade_offs": [{"a", "b", "correlation"}] (pairs with
     |correlation| > TRADE_OFF_CORR), "notes": [sentences for the report]}.
@@ -338,11 +402,21 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
     p = len(free)
     n = len(res.residual)
     J = np.asarray(res.jacobian, dtype=float).reshape(n, p)
+    source = res.jacobian_source
+    Jl = local_jacobian(res.points, res.u, res.residual) if p and res.points else None
+    if Jl is not None:
+        J, source = Jl, "regression"
     notes = []
     s2, dof = 1.0, float(noise_dof)
-    if n > p and res.error_total / (n - p) > 1.0:
+    C = None if covariance is None else np.asarray(covariance, dtype=float)
+    if C is not None:
+        Q = linalg.orth(J) if p and np.any(J) else np.zeros((n, 0))
+        expected = float(np.trace(C) - np.trace(Q.T @ C @ Q))
+    else:
+        expected = float(n - p)
+    if n > p and res.error_total / expected > 1.0:
         # the scale is then the residuals' own, estimated from n - p degrees of freedom
-        s2, dof = res.error_total / (n - p), min(dof, float(n - p)) if dof > 0 else float(n - p)
+        s2, dof = res.error_total / expected, min(dof, float(n - p)) if dof > 0 else float(n - p)
     elif n <= p and p:
         notes.append(f"{n} residuals for {p} parameters: no degrees of freedom are left to measure the misfit, "
                      "so it cannot widen these intervals")
@@ -353,7 +427,8 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
     lam, V = np.linalg.eigh(J.T @ J) if p else (np.zeros(0), np.zeros((0, 0)))
     null = lam <= 1e-10 * max(float(lam.max()) if p else 0.0, 1e-300)
     inv = np.where(null, 0.0, 1.0 / np.where(null, 1.0, lam))
-    cov = s2 * (V * inv) @ V.T
+    Finv = (V * inv) @ V.T
+    cov = s2 * (Finv @ J.T @ C @ J @ Finv if C is not None else Finv)
     # a parameter with a share in a flat direction is not determined at all
     free_dir = (np.abs(V[:, null]) > 1e-8).any(axis=1) if null.any() else np.zeros(p, dtype=bool)
     var = np.where(free_dir, np.inf, np.diag(cov))
@@ -363,11 +438,15 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
     lo_u, hi_u = np.clip(u - hw, 0.0, 1.0), np.clip(u + hw, 0.0, 1.0)
     lows, highs = from_unit(lo_u, free), from_unit(hi_u, free)
     out = {}
+    at_start = len(res.history) <= 1
+    if at_start and p:
+        notes.append("the fit stopped at its start (no step was accepted): its intervals rest on the differences "
+                     "there, so no parameter is called pinned; a fit from another start, or more seeds, would tell")
     for k, q in enumerate(free):
         share = float(hi_u[k] - lo_u[k])
         at_bound = bool(u[k] <= 1e-9 or u[k] >= 1.0 - 1e-9)
         out[q.name] = {"value": float(res.params[q.name]), "low": lows[q.name], "high": highs[q.name],
-                       "share": share, "pinned": share <= UNPINNED_SHARE, "at_bound": at_bound}
+                       "share": share, "pinned": share <= UNPINNED_SHARE and not at_start, "at_bound": at_bound}
         if share > UNPINNED_SHARE:
             notes.append(f"{q.name} is not pinned by these data: its {100 * level:.0f} % interval "
                          f"[{lows[q.name]:.4g}, {highs[q.name]:.4g}] covers {100 * share:.0f} % of its "
@@ -387,5 +466,5 @@ def parameter_intervals(res: FitResult, level: float = 0.95, noise_dof: float = 
                 trade.append({"a": free[a].name, "b": free[b].name, "correlation": c})
                 notes.append(f"{free[a].name} and {free[b].name} trade off against each other (correlation "
                              f"{c:+.2f}): these data fix a combination of the two, not each one")
-    return {"level": level, "dof": dof, "quantile": z, "scale_factor": math.sqrt(s2),
-            "parameters": out, "trade_offs": trade, "notes": notes}
+    return {"level": level, "dof": dof, "quantile": z, "scale_factor": math.sqrt(s2), "jacobian": source,
+            "stopped_at_start": at_start, "parameters": out, "trade_offs": trade, "notes": notes}

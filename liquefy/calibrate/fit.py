@@ -57,6 +57,7 @@ __all__ = ["FD_STEP", "RADIUS", "to_unit", "from_unit", "residuals", "error_nois
 FD_STEP = 0.15  #: forward-difference step in the unit cube (fraction of each parameter's range)
 RADIUS = 0.25   #: initial trust-region radius in the unit cube (infinity norm)
 UNPINNED_SHARE = 0.5  #: a parameter whose interval covers more of its calibration range is "not pinned"
+STOP_DECREASE = 1.0  #: a predicted decrease of error_total below this ends the fit (delta chi2 = 1: one standard error)
 TRADE_OFF_CORR = 0.95  #: |correlation| of two fitted parameters above which the data fix only a combination
 
 EvaluateMany = Callable[[list[dict]], list["Mapping[str, float] | Failed"]]
@@ -274,9 +275,21 @@ def fit(evaluate_many: EvaluateMany, free: Sequence, measured: Mapping[str, floa
         lo, hi = np.maximum(-u, -delta), np.minimum(1.0 - u, delta)
         d = lsq_linear(J, -r, bounds=(lo, hi), method="bvls").x if np.any(hi > lo) else np.zeros_like(u)
         pred = float(np.sum((r + J @ d) ** 2))
-        if e - pred <= error_noise(r, v):
-            success, message = True, (f"the linearised model predicts a decrease of {e - pred:.3g}, within the "
-                                      f"noise of error_total ({error_noise(r, v):.3g})")
+        tol = min(error_noise(r, v), STOP_DECREASE)
+        if e - pred <= tol:
+            success, message = True, (f"the linearised model predicts a decrease of {e - pred:.3g}, below "
+                                      f"{tol:.3g} (the noise of error_total, at most {STOP_DECREASE:g}: a step "
+                                      "within one standard error of the parameters)")
+            # the local model's optimum is a better estimate than the iterate, whose lower error may be a
+            # lucky draw of a chaotic run: go there (one more evaluation) whatever its own error says
+            u_new = np.clip(u + d, 0.0, 1.0)
+            if np.any(u_new != u) and trials < max_iter:
+                r_new = eval_r([u_new])[0]
+                trials += 1
+                if r_new is not None:
+                    u, r, e = u_new, r_new, float(r_new @ r_new)
+                    history.append(e)
+                    message += "; the fit ends at the local model's optimum"
             break
         if delta < step / 4.0:
             success, message = True, (f"trust radius {delta:.3g} below a quarter of the finite-difference step "

@@ -42,6 +42,7 @@ p-value is (1 + #{d2* >= d2}) / (B + 1). The error rates this gate reaches are m
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
@@ -56,7 +57,7 @@ __all__ = ["ledoit_wolf", "SyntheticLikelihood", "synthetic_likelihood", "gate",
            "N_DRAWS", "MIN_GATE_SEEDS"]
 
 N_DRAWS = 999        #: simulated null draws of the gate (p-values resolved to 1e-3)
-MIN_GATE_SEEDS = 4   #: below this many seeds the gate's false-alarm rate exceeds 7 % (docs/loop_error_rates.md)
+MIN_GATE_SEEDS = 6   #: below this many seeds the gate calls a right model inadequate more than 7 % of the time (docs/loop_error_rates.md)
 
 
 def ledoit_wolf(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -93,7 +94,8 @@ class SyntheticLikelihood:
     floor alone, taken as known). shrinkage : Ledoit-Wolf's a. n_seeds : S. spec : (K,) True
     where the specimen's scatter enters C (no measurement noise known). measurement : (K,) m_i (0
     where unknown). scale : (K,) the keys' scales (of the floor and of the pooling).
-    groups : (K,) pooling group of each key.
+    groups : (K,) pooling group of each key. sigma_null : (K, K) the covariance the gate draws
+    its null from (`_null_sigma`). seeds : (S, K) the seeds' features.
     """
 
     keys: tuple
@@ -108,12 +110,21 @@ class SyntheticLikelihood:
     measurement: np.ndarray
     scale: np.ndarray
     groups: np.ndarray
+    sigma_null: np.ndarray | None = None
+    seeds: np.ndarray | None = None
     rel_floor: float = REL_FLOOR
 
     @property
     def residual(self) -> np.ndarray:
         """mean - measured, (K,)."""
         return self.mean - self.measured
+
+    @property
+    def cov_full(self) -> np.ndarray:
+        """The predictive covariance built on ``sigma_null`` (every packing mode the seeds show at its
+        full, unbiased size): the covariance for parameter intervals, whose direction (a parameter
+        that moves every key) is often a packing mode that shrinkage would understate."""
+        return _predictive(self.sigma_null, self.n_seeds, self.spec, self.measurement)
 
     @property
     def logdet(self) -> float:
@@ -167,6 +178,29 @@ def _seed_sigma(X: np.ndarray, scale: np.ndarray, groups: np.ndarray, rel_floor:
     return s[..., :, None] * R * s[..., None, :] + np.diag(floor**2), a
 
 
+def _null_sigma(Xs: Sequence[np.ndarray], scale: np.ndarray, groups: np.ndarray, rel_floor: float) -> np.ndarray:
+    """The covariance the gate draws its null from, (K, K): the unbiased sample covariance (every
+    mode the seeds show, at its full size) plus Ledoit-Wolf's shrinkage target times its weight
+    (for the directions they do not show). Xs : sets of seeds at the same point (the fresh ones,
+    and the fit's own where given), each centred on its own mean, pooled (sum of S_j - 1 dof).
+    The shrunk estimate itself would draw a world whose packing modes are weaker than the real
+    ones, and the gate would call the right model inadequate too often (docs/loop_error_rates.md)."""
+    K = scale.size
+    floor = rel_floor * scale
+    Xs = [np.asarray(X, dtype=float) for X in Xs if len(X) > 1]
+    if not Xs:
+        return np.diag(floor**2)
+    D = np.vstack([X - X.mean(axis=0) for X in Xs])
+    dof = sum(len(X) - 1 for X in Xs)
+    s = np.sqrt(np.maximum(_pooled_scale(D, scale, groups, floor) ** 2 * (len(D) - 1) / dof, 0.0))
+    s = np.where(s > 0, s, np.where(floor > 0, floor, 1.0))
+    Z = D / s
+    _, a = ledoit_wolf(Z)
+    E = Z.T @ Z / dof
+    R = E + float(a) * float(np.trace(E)) / K * np.eye(K)
+    return s[:, None] * R * s[None, :] + np.diag(floor**2)
+
+
 def _predictive(sigma: np.ndarray, S: int, spec: np.ndarray, m: np.ndarray) -> np.ndarray:
     """C = Sigma / S + Sigma_spec + diag(m^2) (step 4), batched over sigma's leading axes."""
     return sigma / S + sigma * np.outer(spec, spec) + np.diag(m**2)
@@ -200,7 +234,8 @@ def synthetic_likelihood(seed_features: Sequence[Mapping[str, float]], measured:
     sigma, a = _seed_sigma(X, scale, groups, rel_floor)
     C = _predictive(sigma, S, spec, mvec)
     return SyntheticLikelihood(keys, X.mean(axis=0), sigma, C, y, float(S - 1) if S > 1 else math.inf,
-                               float(a), S, spec, mvec, scale, groups, rel_floor)
+                               float(a), S, spec, mvec, scale, groups, _null_sigma([X], scale, groups, rel_floor),
+                               X, rel_floor)
 
 
 def _fit_projection(jac: np.ndarray | None, weights: np.ndarray) -> np.ndarray:
@@ -218,7 +253,7 @@ def _draws(like: SyntheticLikelihood, H: np.ndarray, n_fit: int, n_fresh: int, n
     """d2 of ``n_draws`` replays of fit + fresh evaluation under N(shift, Sigma) (module doc)."""
     K = len(like.keys)
     jitter = 1e-12 * float(np.trace(like.sigma)) / K
-    L = linalg.cholesky(like.sigma + jitter * np.eye(K), lower=True)
+    L = linalg.cholesky(like.sigma_null + jitter * np.eye(K), lower=True)
     Xf = rng.standard_normal((n_draws, n_fresh, K)) @ L.T
     ey = (rng.standard_normal((n_draws, K)) @ L.T) * like.spec + rng.standard_normal((n_draws, K)) * like.measurement
     if shift is not None:
@@ -237,13 +272,15 @@ def _draws(like: SyntheticLikelihood, H: np.ndarray, n_fit: int, n_fresh: int, n
 
 def gate(fresh: SyntheticLikelihood, *, jacobian: np.ndarray | None = None, weights: np.ndarray | None = None,
          n_fit_seeds: int | None = None, refit: bool = True, n_draws: int = N_DRAWS, alpha: float = ALPHA,
-         seed: int = 0) -> dict:
+         seed: int = 0, fit_seed_features: Sequence[Mapping[str, float]] | None = None) -> dict:
     """Is the fit consistent with the noise? The simulated-null test of the module doc.
 
     fresh : the synthetic likelihood at the fitted point from seeds the fit never used (``refit``
     True), or from the fit's own seeds (``refit`` False). jacobian : (K, p) d model / d u of the
     fitted parameters in raw units (None: nothing fitted). weights : (K,) 1 / sigma of the fit's
     residuals (default 1). n_fit_seeds : seeds the fit averaged (default fresh.n_seeds).
+    fit_seed_features : the fit's own seeds at the fitted point (cached runs), which join the fresh
+    ones in the covariance the null is drawn from (more degrees of freedom for its modes).
     Returns {"statistic" (d2), "p_value", "adequate" (p > alpha), "weak" (alpha < p <= 2 alpha or
     too few seeds), "alpha", "null_mean", "null_q95", "n_draws", "n_seeds", "size_ok" (n_seeds >=
     MIN_GATE_SEEDS), "test": "simulated", "dof" (keys), "note"}.
@@ -255,6 +292,10 @@ def gate(fresh: SyntheticLikelihood, *, jacobian: np.ndarray | None = None, weig
     w = np.ones(K) if weights is None else np.asarray(weights, dtype=float)
     H = _fit_projection(None if jacobian is None else np.asarray(jacobian, dtype=float), w)
     d2 = fresh.mahalanobis()
+    if fit_seed_features:
+        Xfit = np.array([[f[k] for k in fresh.keys] for f in fit_seed_features], dtype=float)
+        fresh = dataclasses.replace(fresh, sigma_null=_null_sigma(
+            [fresh.seeds, Xfit], fresh.scale, fresh.groups, fresh.rel_floor))
     null = _draws(fresh, H, int(n_fit_seeds or S), S, n_draws, np.random.default_rng(seed), refit)
     p = float((1 + np.sum(null >= d2)) / (n_draws + 1))
     size_ok = S >= MIN_GATE_SEEDS

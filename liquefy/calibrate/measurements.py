@@ -83,6 +83,9 @@ CONDITION_KEYS = ("sigma3", "p0", "q_amp", "gamma_amp", "mode", "direction", "e0
 _DENSITY_KEYS = ("e0", "ID0", "compaction_friction_deg")
 _MATERIAL_KEYS = {"density", "gsd", "scale", "diameters", "passing", "by"}
 _MODEL_SECTIONS = {"model", "free", "sample", "engine", "loading", "diagnose"}
+#: [sample] seeds when MODEL.toml gives none: the fewest packings at which the adequacy gate holds
+#: its size and the parameter intervals their coverage (measured: docs/loop_error_rates.md)
+DEFAULT_SEEDS = (1, 2, 3, 4, 5, 6)
 _SAMPLE_KEYS = {"n", "seeds"}
 _ENGINE_KEYS = {"damping", "threads", "timestep_rule"}
 _LOADING_KEYS = {"inertial_number", "strain_rate", "max_strain", "max_cycles", "post_cycles",
@@ -555,7 +558,7 @@ def read_model(path, *, check_model: bool = True) -> ModelSpec:
     if "n" in sample:
         if isinstance(sample["n"], bool) or not isinstance(sample["n"], int) or sample["n"] < 2:
             _fail(path, None, "sample.n", f"must be an integer >= 2, got {sample['n']!r}")
-    seeds = sample.get("seeds", [1])
+    seeds = sample.get("seeds", list(DEFAULT_SEEDS))
     if (not isinstance(seeds, list) or not seeds or len(set(seeds)) != len(seeds)
             or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):
         _fail(path, None, "sample.seeds", f"must be a list of distinct integers, got {seeds!r}")

@@ -1,0 +1,116 @@
+"""Error rates of the loop's statistics, measured by Monte Carlo on an analytic stand-in.
+
+The stand-in (tests/calibrate_synthetic.py, `DEMLike`) has the 46-key layout of tests/test_loop.py
+(two drained tests, 7 features and two 8-point curves each) and DEM-like noise: curve points
+correlated 0.9 apart by one grid step, a packing mode shared by every key of both tests (half the
+variance), half of the noise redrawn for every parameter set (chaos), 3 % of each key's scale. The
+model fits one parameter (friction_deg) from a start 0.1 of its range away from the truth, exactly
+as the loop does: noise at the start (`estimate_noise`), `fit`, the synthetic likelihood on S
+fresh seeds at the fit (`synthetic_likelihood`), the gate (`gate`) and the intervals
+(`parameter_intervals` with the likelihood's covariance).
+
+Measured, per number of seeds S (every trial: its own data packing and its own model seeds):
+* false alarms: the right model called inadequate, at nominal 5 % (goal <= 7 %), for the new gate
+  and for the old chi-square/F test on the diagonal noise (`noise.adequacy`), for comparison;
+* power: the model lacking a rolling-like effect (k_r > 0 in the data) called inadequate;
+* coverage of the 95 % interval of friction_deg (goal 90-99 %).
+
+    python benchmarks/gate_error_rates.py [--trials 400] [--draws 499]
+
+prints the table and writes docs/loop_error_rates.md. The rates carry a binomial standard error of
+sqrt(p (1 - p) / trials) (1.1 % at 5 % and 400 trials).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+
+import calibrate_synthetic as CS  # noqa: E402
+from liquefy.calibrate.fit import fit, parameter_intervals, to_unit, from_unit  # noqa: E402
+from liquefy.calibrate.likelihood import gate, synthetic_likelihood  # noqa: E402
+from liquefy.calibrate.noise import adequacy, estimate_noise  # noqa: E402
+
+TRUTH = {"friction_deg": 30.0}
+FREE = (CS.FRICTION,)
+
+
+def trial(model: CS.DEMLike, S: int, t: int, k_r: float = 0.0, draws: int = 499) -> dict:
+    """One data set and one pass of the loop's statistics on it."""
+    base = 100_000 * (t + 1) + 1000 * S
+    fit_seeds, fresh_seeds = range(base, base + S), range(base + S, base + 2 * S)
+    effects = ("rolling",) if k_r > 0 else ()
+    meas = model.data({**TRUTH, "k_r": k_r}, base + 999, effects)
+    start = from_unit(to_unit(TRUTH, FREE) + 0.1, FREE)
+    nz = estimate_noise(model.per_seed(start, fit_seeds), meas)
+    sig = np.array([nz.sigma[k] for k in meas])
+    ev_noise = {k: nz.seed[k] ** 2 / S / nz.sigma[k] ** 2 for k in meas}
+    res = fit(model.evaluate_many(fit_seeds), FREE, meas, nz.sigma, start=start, noise=ev_noise)
+    sl = synthetic_likelihood(model.per_seed(res.params, fresh_seeds), meas)
+    g = gate(sl, jacobian=res.jacobian * sig[:, None], weights=1.0 / sig, n_fit_seeds=S, n_draws=draws, seed=t,
+             fit_seed_features=model.per_seed(res.params, fit_seeds))
+    old = adequacy(res.residual, len(FREE), noise_dof=nz.dof)
+    iv = parameter_intervals(res, noise_dof=S - 1, covariance=sl.cov_full / np.outer(sig, sig))["parameters"]
+    q = iv["friction_deg"]
+    return {"reject": not g["adequate"], "reject_old": not old["adequate"],
+            "covered": q["low"] <= TRUTH["friction_deg"] <= q["high"], "moved": len(res.history) > 1}
+
+
+def rates(S: int, trials: int, draws: int, k_r: float = 0.0) -> dict:
+    model = CS.DEMLike()
+    rows = [trial(model, S, t, k_r, draws) for t in range(trials)]
+    return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=400)
+    ap.add_argument("--draws", type=int, default=499)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[2, 4, 6, 8])
+    ap.add_argument("--power-seeds", type=int, default=None, help="S of the power rows (default: the loop's)")
+    ap.add_argument("--effects", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.4])
+    ap.add_argument("--out", default=str(ROOT / "docs" / "loop_error_rates.md"))
+    a = ap.parse_args(argv)
+    from liquefy.calibrate.measurements import DEFAULT_SEEDS
+    S_power = a.power_seeds or len(DEFAULT_SEEDS)
+    se = lambda p: math.sqrt(max(p * (1 - p), 1e-12) / a.trials)  # noqa: E731
+    t0 = time.time()
+    null = []
+    for S in a.seeds:
+        r = rates(S, a.trials, a.draws)
+        null.append((S, r))
+        print(f"S = {S}: false alarms {100 * r['reject']:.1f} % (old test {100 * r['reject_old']:.1f} %), "
+              f"coverage {100 * r['covered']:.1f} %, fits that moved {100 * r['moved']:.0f} %", flush=True)
+    power = []
+    for k in a.effects:
+        r = rates(S_power, a.trials, a.draws, k_r=k)
+        power.append((k, r))
+        print(f"S = {S_power}, k_r = {k}: power {100 * r['reject']:.1f} % (old test {100 * r['reject_old']:.1f} %)",
+              flush=True)
+    md = ["# Error rates of the loop's adequacy gate and parameter intervals", "",
+          "Written by `python benchmarks/gate_error_rates.py` "
+          f"(--trials {a.trials} --draws {a.draws}; {time.time() - t0:.0f} s). Analytic stand-in with DEM-like noise "
+          "on the 46-key layout of tests/test_loop.py (see the script's docstring); nominal level 5 %, "
+          f"intervals at 95 %; binomial standard error about {100 * se(0.05):.1f} % at 5 % and "
+          f"{100 * se(0.95):.1f} % at 95 %.", "",
+          "## The right model (false alarms) and the interval coverage", "",
+          "| seeds S | false alarms, simulated gate | false alarms, old chi-square/F | coverage of friction_deg | "
+          "fits that moved |", "|---|---|---|---|---|"]
+    md += [f"| {S} | {100 * r['reject']:.1f} % | {100 * r['reject_old']:.1f} % | {100 * r['covered']:.1f} % | "
+           f"{100 * r['moved']:.0f} % |" for S, r in null]
+    md += ["", f"## Power at S = {S_power} (the data made with a rolling-like effect k_r the model lacks)", "",
+           "| k_r | power, simulated gate | power, old chi-square/F |", "|---|---|---|"]
+    md += [f"| {k} | {100 * r['reject']:.1f} % | {100 * r['reject_old']:.1f} % |" for k, r in power]
+    Path(a.out).write_text("\n".join(md) + "\n", encoding="utf-8")
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()

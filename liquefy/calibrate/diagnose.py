@@ -21,23 +21,39 @@ cube), and candidates, each with its parameters (bounds, scale, "off" value) and
 5. Identifiability: signatures with the part the base parameters can already produce projected
    out (orthogonal to span J_theta); two candidates whose projected signatures have
    |cos| > PARALLEL_COS cannot be told apart by these data.
-6. Confirmation: a short real re-fit (`liquefy.calibrate.fit.fit`) of the best ``n_confirm`` candidates
-   by predicted error, with base and effect parameters free, from the best of the linearised
-   optimum and a small Latin hypercube (p + 1 points, one batch for all candidates): a base
-   parameter that stood in for the missing effect (friction raised to the bound for a missing
-   rolling resistance) must be able to come back down, which a local step from the base's fit
-   does not do. From the linearised optimum its Jacobian is the screening's [J_theta, J_phi],
-   corrected by Broyden updates (``refit_iter`` evaluations at most); from a design point it
-   takes finite differences.
-7. Ranking by BIC (Schwarz 1978, Ann. Stat. 6:461): with noise-scaled residuals -2 log L =
-   chi2 + const, so delta_bic = (chi2_k - chi2_base) / c_k + m_k ln n (negative favours the
-   effect), where c_k = max(1, chi2_k / dof_k) inflates the noise by the misfit the extended
-   model still leaves (the Birge ratio, Birge 1932, Phys. Rev. 40:207): a shift no candidate
-   explains must not make a small improvement look decisive. The evidence grade follows Kass &
-   Raftery (1995, JASA 90:773): -delta_bic < 2 "none", 2-6 "positive", 6-10 "strong",
-   > 10 "very strong". The improvement must also be significant: the nested-model F-test
-   (delta chi2 / m_k) / c_k against F(m_k, dof_k) when c_k > 1, else against the noise
-   (F(m_k, noise_dof), or chi-square(m_k) for a known noise), p < alpha.
+6. Screening rule (`screen_out`): a candidate is ruled out only when its signature and each of its
+   parameters' screening steps change the residual by less than the evaluation noise can (squared
+   norm below the 95 % quantile of chi-square(n) times twice the mean evaluation variance): the
+   data cannot see it. The linearised prediction ranks, it never rules out (LOOP.md: it put the
+   true effect below a wrong one).
+7. Confirmation: a short real re-fit (`liquefy.calibrate.fit.fit`) of EVERY candidate the screening
+   keeps, with base and effect parameters free, from the best of the linearised optimum and a
+   small Latin hypercube (p + 1 points, one batch for all candidates): a base parameter that stood
+   in for the missing effect (friction raised to the bound for a missing rolling resistance) must
+   be able to come back down, which a local step from the base's fit does not do. From the
+   linearised optimum its Jacobian is the screening's [J_theta, J_phi], corrected by Broyden
+   updates (``refit_iter`` evaluations at most); from a design point it takes finite differences.
+8. Evidence on fresh packings (``per_seed``): the base's fitted point and every re-fit's final
+   point are evaluated on seeds no fit used, before any difference is computed (the minimum over
+   chaotic evaluations is biased low); at each the synthetic likelihood is re-estimated
+   (`liquefy.calibrate.likelihood`: mean, shrunk covariance, multivariate t, log det), and the gate
+   (simulated null) says whether that point is consistent with its own noise.
+9. Ranking by BIC (Schwarz 1978, Ann. Stat. 6:461) on those likelihoods: delta_bic = -LR / c +
+   m_k ln n with LR = 2 (log L_k - log L_0), c = max(1, d2_k / E0[d2_k]) the Birge ratio (Birge
+   1932, Phys. Rev. 40:207) of the candidate's fresh misfit against its simulated null mean: a
+   shift no candidate explains must not make a small improvement look decisive. The evidence
+   grade follows Kass & Raftery (1995, JASA 90:773): -delta_bic < 2 "none", 2-6 "positive", 6-10
+   "strong", > 10 "very strong". The improvement's p-value (chi-square(m_k) of LR / c, or F(m_k,
+   dof_k) when c > 1) is corrected over the confirmed candidates by Holm's step-down (`holm`).
+   Without ``per_seed`` (an analytic model) the fits' own chi2 take the place of the likelihoods:
+   delta_bic = (chi2_k - chi2_base) / c_k + m_k ln n with c_k = max(1, chi2_k / dof_k).
+10. ``missing``: the confirmed candidate with the lowest delta_bic among those with delta_bic < 0
+   and a Holm-adjusted p < alpha, when the base is inadequate; otherwise "none".
+11. The verdict, exactly one sentence of four kinds: "adequate"; "missing: X (its evidence)";
+   "inadequate, and no candidate explains it: <where the residual sits>" (`describe_residual`);
+   "these data cannot decide: ..." when the gate's p is within a factor 2 above alpha (with the
+   seeds that would decide, `liquefy.calibrate.likelihood.seeds_to_decide`) or when the base looks
+   inadequate with fewer seeds than the gate needs to hold its size.
 
 Failed evaluations (``evaluate_many`` or ``batch`` returning a `liquefy.calibrate.executor.Failed`):
 a candidate whose on point fails is dropped (listed in "dropped" with the reason); a
@@ -45,9 +61,6 @@ finite-difference step that fails drops that parameter's direction from the line
 prediction (the parameter stays at its on value); a re-fit that cannot start leaves the
 candidate unconfirmed. Each is a note ("rolling: 1 of 3 design points failed: ...").
 
-``missing`` is "none" when the base is adequate (`liquefy.calibrate.noise.adequacy`, p > alpha) or no
-confirmed candidate has delta_bic < 0 and a significant improvement; otherwise the confirmed
-candidate with the lowest BIC.
 """
 from __future__ import annotations
 
@@ -61,9 +74,10 @@ from scipy.optimize import lsq_linear
 
 from .executor import Failed
 from .fit import FD_STEP, EvaluateMany, FitResult, InfeasibleStart, fit, from_unit, residuals, to_unit
-from .noise import ALPHA, adequacy
+from .likelihood import MIN_GATE_SEEDS, N_DRAWS, gate, seeds_to_decide, synthetic_likelihood
+from .noise import ALPHA, adequacy, group_of
 
-__all__ = ["PARALLEL_COS", "Candidate", "diagnose", "evidence_grade"]
+__all__ = ["PARALLEL_COS", "Candidate", "diagnose", "evidence_grade", "holm", "screen_out", "describe_residual"]
 
 PARALLEL_COS = 0.95  #: |cos| of projected signatures above which two candidates are not identifiable
 
@@ -196,28 +210,148 @@ def _failure_note(name: str, out, what: str = "design points") -> str | None:
     return f"{name}: {len(bad)} of {len(out)} {what} failed: {bad[0]}" if bad else None
 
 
+def holm(pvalues: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values (Holm 1979, Scand. J. Stat. 6:65), in the given order:
+    sorted ascending, p_(j) (m - j) for j = 0.. m-1, made monotone and capped at 1."""
+    p = np.asarray(pvalues, dtype=float)
+    m = p.size
+    out = np.empty(m)
+    run = 0.0
+    for j, i in enumerate(np.argsort(p, kind="stable")):
+        run = max(run, min(1.0, (m - j) * p[i]))
+        out[i] = run
+    return out.tolist()
+
+
+def screen_out(g, steps, noise) -> bool:
+    """The screening rule: True (ruled out) when the candidate's signature g (n,) and every column
+    of ``steps`` (n, m: the residual change of each parameter's screening step) have a squared norm
+    below the 95 % quantile of chi-square(n) times twice the mean evaluation noise (``noise``: the
+    variance of one residual's evaluation, (n,) or scalar, noise units): the difference of two
+    evaluations is then all the data see of it. A noise-free model rules out only an exact zero."""
+    g = np.asarray(g, dtype=float)
+    v = float(np.mean(np.broadcast_to(np.asarray(noise, dtype=float), g.shape)))
+    thr = float(stats.chi2.ppf(0.95, g.size)) * 2.0 * v
+    cols = [np.asarray(steps)[:, j] for j in range(np.asarray(steps).shape[1])] if np.size(steps) else []
+    return all(float(x @ x) <= thr for x in [g, *cols])
+
+
+def describe_residual(keys: Sequence[str], r, n_groups: int = 3) -> str:
+    """What a misfit looks like, in words from its numbers: the features (curves) that carry the
+    largest share of sum r^2, each with its sign, and the share of each test."""
+    r = np.asarray(r, dtype=float)
+    tot = float(r @ r)
+    if tot <= 0:
+        return "the residual is zero"
+    by_g, by_t, sign = {}, {}, {}
+    for k, x in zip(keys, r):
+        g, t = group_of(k), k.split("/", 1)[0]
+        by_g[g] = by_g.get(g, 0.0) + x * x
+        by_t[t] = by_t.get(t, 0.0) + x * x
+        sign[g] = sign.get(g, 0.0) + x
+    top = sorted(by_g, key=lambda g: -by_g[g])[:n_groups]
+    parts = [f"{g}{' (curve)' if any(k.endswith(tuple(f'{g}@{i}' for i in range(100))) for k in keys) else ''}: "
+             f"model {'above' if sign[g] > 0 else 'below'} the data, {100 * by_g[g] / tot:.0f} %" for g in top]
+    tests = ", ".join(f"{t} {100 * v / tot:.0f} %" for t, v in sorted(by_t.items(), key=lambda kv: -kv[1]))
+    return "largest in " + "; ".join(parts) + f" of the misfit (by test: {tests})"
+
+
+def _evidence(fits: Sequence[tuple[str | None, FitResult]], measured, sig_vec, per_seed, measurement_noise,
+              alpha: float, n_draws: int) -> list:
+    """For each (candidate name or None, fit): its final point on fresh seeds ->
+    (synthetic likelihood, simulated gate), or the `Failed` / reason why it cannot be had."""
+    pairs = [(name, res.params) for name, res in fits]
+    fresh = list(per_seed(pairs, True))
+    own = list(per_seed(pairs, False))
+    out = []
+    for (name, res), fr, ow in zip(fits, fresh, own):
+        if isinstance(fr, Failed):
+            out.append(fr)
+            continue
+        try:
+            sl = synthetic_likelihood(fr, measured, measurement_noise)
+        except ValueError as exc:      # a key the model does not reach on a fresh seed
+            out.append(Failed("UndefinedFeature", str(exc)))
+            continue
+        J = np.asarray(res.jacobian, dtype=float) * sig_vec[:, None]
+        inside = [j for j in range(J.shape[1]) if 1e-9 < res.u[j] < 1 - 1e-9]   # a parameter at a bound cannot move
+        own_ok = None if isinstance(ow, Failed) else ow
+        if own_ok is not None and not all(k in f and math.isfinite(f[k]) for f in own_ok for k in measured):
+            own_ok = None
+        g = gate(sl, jacobian=J[:, inside], weights=1.0 / sig_vec, n_fit_seeds=len(own_ok) if own_ok else None,
+                 n_draws=n_draws, alpha=alpha, fit_seed_features=own_ok)
+        out.append((sl, g))
+    return out
+
+
+def _compare_likelihoods(base_sl, sl, gate_after: dict, m: int, n: int, dof_new: int) -> tuple[float, float]:
+    """(delta_bic, p_value) from the synthetic likelihoods on fresh seeds at the base's and the
+    candidate's fitted points: LR = 2 (log L_k - log L_0) (multivariate t, log det included),
+    divided by the Birge factor c = max(1, d2_k / E0[d2]) with E0[d2] the mean of the candidate's
+    simulated null (a misfit the candidate leaves widens the noise, as `_compare` does); p from
+    chi-square(m) when c = 1, else F(m, dof_new). delta_bic = -LR / c + m ln n. The chi-square of
+    the likelihood ratio is Wilks's asymptotics: its size at few seeds was not measured."""
+    lr = 2.0 * (sl.loglik() - base_sl.loglik())
+    c = max(1.0, gate_after["statistic"] / gate_after["null_mean"]) if gate_after["null_mean"] > 0 else 1.0
+    d = max(lr, 0.0) / c
+    mm = max(m, 1)
+    p = float(stats.chi2.sf(d, mm)) if c == 1.0 else float(stats.f.sf(d / mm, mm, max(dof_new, 1)))
+    return -lr / c + m * math.log(n), p
+
+
+def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None) -> str:
+    """Exactly one of: "adequate"; "missing: X (...)"; "inadequate, and no candidate explains it:
+    ..."; "these data cannot decide: ..." (module doc, step 11)."""
+    p, alpha = adeq["p_value"], adeq["alpha"]
+    if adeq["adequate"]:
+        if p <= 2 * alpha and adeq.get("test") == "simulated":
+            more = (f"about {n_more} seeds would" if n_more else
+                    "more model seeds would not (the measured specimen's own scatter dominates); repeated "
+                    "tests, which measure it, would")
+            return f"these data cannot decide: the gate's p = {p:.3g} is within a factor 2 of alpha; {more}"
+        return "adequate"
+    if missing != "none":
+        e = next(x for x in ranking if x["effect"] == missing)
+        return (f"missing: {missing} (delta BIC {e['delta_bic']:.1f}, {e['evidence']}; Holm-adjusted "
+                f"p = {e['p_holm']:.2g}; explains {100 * e['explained']:.0f} % of the residual)")
+    if not adeq.get("size_ok", True):
+        return (f"these data cannot decide: with {adeq['n_seeds']} seeds the gate calls a right model inadequate "
+                f"too often; about {MIN_GATE_SEEDS} seeds would")
+    return "inadequate, and no candidate explains it: " + describe_residual(keys, r0)
+
+
 def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str, float],
              candidates: Sequence[Candidate], *, noise_dof: float = math.inf, alpha: float = ALPHA,
-             step: float = FD_STEP, n_confirm: int = 2, refit_iter: int = 8,
+             step: float = FD_STEP, refit_iter: int = 8,
              refit_when_adequate: bool = False, noise: float | Mapping[str, float] = 0.0,
              n_design: int | None = None, confirm_all: bool = False,
-             batch: Callable[[list[tuple[str, dict]]], list[Mapping[str, float]]] | None = None) -> dict:
+             batch: Callable[[list[tuple[str, dict]]], list[Mapping[str, float]]] | None = None,
+             per_seed: Callable[[list[tuple[str | None, dict]], bool], list] | None = None,
+             measurement_noise: Mapping[str, float] | None = None, n_draws: int = N_DRAWS) -> dict:
     """Rank the candidates (see the module doc). measured, sigma : the keys of the base fit.
 
     batch : evaluates (candidate name, parameter dict) pairs in ONE call, so the screening runs of
     every candidate go to the executor together; default: one call of each candidate's
     ``evaluate_many``. The re-fits use the candidates' own ``evaluate_many``.
+    per_seed : (pairs of (candidate name or None for the base, parameter dict), fresh) -> for each
+    pair its features on every seed, a list of dicts (or a `Failed`): on seeds the fits never used
+    when ``fresh`` is True, on the fits' own seeds (cached runs) when False. With it the evidence is
+    the synthetic likelihood on fresh seeds and the gate is simulated (module doc, steps 8-10);
+    without it the fits' own residuals and the chi-square/F gate are used (an analytic model whose
+    noise is known). measurement_noise : key -> the measurement's own noise (declared, or from
+    repeated tests). n_draws : simulated draws of each gate.
 
-    Returns the summary.json "diagnose" dict: {"adequate", "missing", "error_total",
-    "ranking": [{"effect", "params", "predicted_error", "achieved_error", "delta_bic", "fixes",
-    ...}], plus "adequacy", "identifiability", "residual", "evaluations", "notes"}.
+    Returns the summary.json "diagnose" dict: {"verdict" (the sentence), "adequate", "missing",
+    "error_total", "ranking": [{"effect", "params", "predicted_error", "achieved_error",
+    "delta_bic", "p_holm", "fixes", ...}], plus "adequacy", "identifiability", "residual",
+    "evaluations", "notes", "screened_out", "seeds_to_decide"}.
     ``achieved_error`` is None for candidates not re-fitted; their delta_bic uses the predicted
     error and "confirmed" is False. noise : evaluation-noise variance of each residual, passed to
-    the re-fits (`liquefy.calibrate.fit.fit`). confirm_all : re-fit the best ``n_confirm`` candidates even
-    when the base is adequate or their predicted error is no lower (``calibrate --add``: the user
-    chose the effect). n_design : Latin-hypercube starts tried per re-fit beside
-    the linearised optimum (default p + 1 for p free parameters of the extended model). "dropped": [{"effect", "reason"}] for candidates whose on
-    point could not be evaluated.
+    the re-fits (`liquefy.calibrate.fit.fit`) and to the screening rule. confirm_all : re-fit every
+    candidate even when the base is adequate or the screening rules it out (``calibrate --add``:
+    the user chose the effect). n_design : Latin-hypercube starts tried per re-fit beside the
+    linearised optimum (default p + 1 for p free parameters of the extended model). "dropped":
+    [{"effect", "reason"}] for candidates whose on point could not be evaluated.
     """
     keys = list(measured)
     if tuple(keys) != tuple(base.keys):
@@ -226,7 +360,17 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     n = r0.size
     e0 = float(r0 @ r0)
     p_base = base.jacobian.shape[1]
-    adeq = adequacy(r0, p_base, noise_dof=noise_dof, alpha=alpha)
+    sig_vec = np.array([float(sigma[k]) for k in keys])
+    v_eval = (np.array([float(noise.get(k, 0.0)) for k in keys]) if isinstance(noise, Mapping)
+              else np.full(n, float(noise)))
+    base_sl = None
+    if per_seed is not None:
+        ev0 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws)[0]
+        if not isinstance(ev0, tuple):
+            raise RuntimeError(f"the fitted base model cannot be evaluated on fresh seeds: {ev0}")
+        base_sl, adeq = ev0
+    else:
+        adeq = adequacy(r0, p_base, noise_dof=noise_dof, alpha=alpha)
     notes: list[str] = []   # the adequacy verdict is in adeq["note"]
     evaluations = 0
     if len({c.name for c in candidates}) != len(candidates):
@@ -244,6 +388,7 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     else:
         outs = {c.name: list(c.evaluate_many(plan[c.name][3])) for c in candidates}
     screens, dropped = {}, []
+    screens_steps = {c.name: plan[c.name][1] for c in candidates}
     for c in candidates:
         u_on, hs, pts, _ = plan[c.name]
         if len(outs[c.name]) != len(pts):
@@ -297,18 +442,27 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
         })
 
     by_pred = sorted(entries, key=lambda e: e["predicted_error"])
+    # screening: a candidate is ruled out only when switching it on, and moving each of its
+    # parameters, changes no residual beyond the evaluation noise (the data cannot see it)
+    screened_out = []
+    for e in entries:
+        s_ = screens[e["effect"]]
+        if screen_out(s_["g"], s_["J_phi"] * screens_steps[e["effect"]], v_eval):
+            screened_out.append(e["effect"])
+            notes.append(f"{e['effect']}: ruled out by the screening: switching it on changes no residual beyond "
+                         "the evaluation noise (chi-square(n) 95 % quantile of twice that noise)")
     if not adeq["adequate"] or refit_when_adequate or confirm_all:
         cmap = {c.name: c for c in candidates}
-        chosen = [e for e in by_pred if e["predicted_error"] < e0 or confirm_all][:n_confirm]
+        chosen = [e for e in by_pred if confirm_all or e["effect"] not in screened_out]
         # starts of the re-fits: the linearised optimum and a small Latin hypercube over the
         # extended model's free parameters, all candidates' points in one batch; the best is kept,
         # so a base parameter that stood in for the missing effect can come back down
         plans = {}
         for e in chosen:
-            c, s = cmap[e["effect"]], screens[e["effect"]]
-            kept = tuple(base.free[j] for j in s["cols"])
+            c, s_ = cmap[e["effect"]], screens[e["effect"]]
+            kept = tuple(base.free[j] for j in s_["cols"])
             allp = kept + tuple(c.params)
-            start = {**from_unit(s["u_theta"], kept), **from_unit(s["u_phi"], c.params)}
+            start = {**from_unit(s_["u_theta"], kept), **from_unit(s_["u_phi"], c.params)}
             pts = [start] + [from_unit(u, allp) for u in _design(len(allp), n_design)]
             plans[c.name] = (kept, allp, pts)
         pairs = [(name, {**base.params, **pt}) for name, (_, _, pts) in plans.items() for pt in pts]
@@ -324,8 +478,9 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
                     for f in flat[i:i + len(pts)]]
             i += len(pts)
             starts[name] = (int(np.argmin(errs)), errs)
+        refits = {}
         for e in chosen:
-            c, s = cmap[e["effect"]], screens[e["effect"]]
+            c, s_ = cmap[e["effect"]], screens[e["effect"]]
             kept, allp, pts = plans[c.name]
             best, errs = starts[c.name]
             if not math.isfinite(errs[best]):
@@ -335,7 +490,7 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
             fixed = {k: v for k, v in base.params.items() if k not in start}
             # from the linearised optimum the screening's differences are the re-fit's Jacobian
             # (Broyden-updated, no new finite-difference batches); from a design point, new ones
-            J0 = np.hstack([base.jacobian[:, s["cols"]], s["J_phi"]]) if best == 0 else None
+            J0 = np.hstack([base.jacobian[:, s_["cols"]], s_["J_phi"]]) if best == 0 else None
             try:
                 res = fit(c.evaluate_many, allp, measured, sigma, start=start,
                           fixed=fixed, step=step, max_iter=refit_iter, noise=noise, jacobian=J0)
@@ -346,23 +501,46 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
             if res.failures:
                 notes.append(f"{c.name}: {len(res.failures)} of {res.n_evaluations} re-fit evaluations failed and "
                              f"were treated as infeasible: {res.failures[0]['error']}")
+            refits[c.name] = res
+        # evidence: every final point on fresh seeds, the likelihood and the gate re-estimated there
+        fresh = {}
+        if per_seed is not None and refits:
+            got = _evidence(list(refits.items()), measured, sig_vec, per_seed, measurement_noise, alpha, n_draws)
+            fresh = dict(zip(refits, got))
+        for e in chosen:
+            if e["effect"] not in refits:
+                continue
+            res = refits[e["effect"]]
             m = e["n_params"]
             dof_new = n - p_base - m
-            dbic, pval = _compare(e0, res.error_total, m, n, dof_new, noise_dof)
             fx, cant = _fixes(keys, r0, res.residual)
-            ad = adequacy(res.residual, p_base + e["n_params"], noise_dof=noise_dof, alpha=alpha)
-            e.update(params={p.name: res.params[p.name] for p in c.params}, achieved_error=res.error_total,
-                     delta_bic=dbic, fixes=fx, cannot_fix=cant,
+            if base_sl is not None and isinstance(fresh.get(e["effect"]), tuple):
+                sl, ad = fresh[e["effect"]]
+                dbic, pval = _compare_likelihoods(base_sl, sl, ad, m, n, dof_new)
+                ev_note = {"d2_after": ad["statistic"], "loglik_base": base_sl.loglik(), "loglik_after": sl.loglik()}
+            else:
+                if base_sl is not None:
+                    notes.append(f"{e['effect']}: its fitted point cannot be run on fresh seeds "
+                                 f"({fresh.get(e['effect'])}), so it is not confirmed")
+                    continue
+                dbic, pval = _compare(e0, res.error_total, m, n, dof_new, noise_dof)
+                ad = adequacy(res.residual, p_base + e["n_params"], noise_dof=noise_dof, alpha=alpha)
+                ev_note = {}
+            e.update(params={p.name: res.params[p.name] for p in cmap[e["effect"]].params},
+                     achieved_error=res.error_total, delta_bic=dbic, fixes=fx, cannot_fix=cant,
                      explained=1.0 - res.error_total / e0 if e0 > 0 else 0.0, confirmed=True, p_value=pval,
                      misfit_scale=_misfit_scale(res.error_total, dof_new), adequate_after=ad["adequate"],
-                     fit_params=res.params, history=res.history)
+                     fit_params=res.params, history=res.history, **ev_note)
     for e in entries:
         e["evidence"] = evidence_grade(e["delta_bic"])
+    conf = [e for e in entries if e["confirmed"]]
+    for e, q in zip(conf, holm([e["p_value"] for e in conf])):
+        e["p_holm"] = q
     ranking = sorted(entries, key=lambda e: (not e["confirmed"], e["delta_bic"] if e["confirmed"]
                                              else e["predicted_error"]))
     missing = "none"
     if not adeq["adequate"]:
-        ok = [e for e in ranking if e["confirmed"] and e["delta_bic"] < 0 and e["p_value"] < alpha]
+        ok = [e for e in ranking if e["confirmed"] and e["delta_bic"] < 0 and e["p_holm"] < alpha]
         if ok:
             best = ok[0]
             missing = best["effect"]
@@ -378,6 +556,12 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
         else:
             notes.append("the model is not consistent with the noise, but no candidate improves it beyond the "
                          "noise: the shift is not evidence for the candidate that comes closest")
-    return {"adequate": adeq["adequate"], "missing": missing, "error_total": e0, "ranking": ranking,
-            "adequacy": adeq, "identifiability": ident, "residual": dict(zip(keys, map(float, r0))),
-            "evaluations": evaluations, "notes": notes, "dropped": dropped}
+    n_more = None
+    if base_sl is not None and adeq.get("weak") and missing == "none":
+        J = base.jacobian * sig_vec[:, None]
+        n_more = seeds_to_decide(base_sl, jacobian=J, weights=1.0 / sig_vec, alpha=alpha)
+    verdict = _verdict(adeq, missing, ranking, r0, keys, n_more)
+    return {"verdict": verdict, "adequate": adeq["adequate"], "missing": missing, "error_total": e0,
+            "ranking": ranking, "adequacy": adeq, "identifiability": ident,
+            "residual": dict(zip(keys, map(float, r0))), "evaluations": evaluations, "notes": notes,
+            "dropped": dropped, "screened_out": screened_out, "seeds_to_decide": n_more}

@@ -248,10 +248,16 @@ def describe_residual(keys: Sequence[str], r, n_groups: int = 3) -> str:
         g, t = group_of(k), k.split("/", 1)[0]
         by_g[g] = by_g.get(g, 0.0) + x * x
         by_t[t] = by_t.get(t, 0.0) + x * x
-        sign[g] = sign.get(g, 0.0) + x
+        sign.setdefault(g, {})[t] = sign.get(g, {}).get(t, 0.0) + x
     top = sorted(by_g, key=lambda g: -by_g[g])[:n_groups]
-    parts = [f"{g}{' (curve)' if any(k.endswith(tuple(f'{g}@{i}' for i in range(100))) for k in keys) else ''}: "
-             f"model {'above' if sign[g] > 0 else 'below'} the data, {100 * by_g[g] / tot:.0f} %" for g in top]
+
+    def where(g):
+        signs = {t: "above" if v > 0 else "below" for t, v in sign[g].items()}
+        if len(set(signs.values())) == 1:
+            return f"model {next(iter(signs.values()))} the data"
+        return "model " + ", ".join(f"{w} the data in {t}" for t, w in sorted(signs.items()))
+    curves = {group_of(k) for k in keys if "@" in k}
+    parts = [f"{g}{' (curve)' if g in curves else ''}: {where(g)}, {100 * by_g[g] / tot:.0f} %" for g in top]
     tests = ", ".join(f"{t} {100 * v / tot:.0f} %" for t, v in sorted(by_t.items(), key=lambda kv: -kv[1]))
     return "largest in " + "; ".join(parts) + f" of the misfit (by test: {tests})"
 
@@ -284,19 +290,41 @@ def _evidence(fits: Sequence[tuple[str | None, FitResult]], measured, sig_vec, p
     return out
 
 
-def _compare_likelihoods(base_sl, sl, gate_after: dict, m: int, n: int, dof_new: int) -> tuple[float, float]:
-    """(delta_bic, p_value) from the synthetic likelihoods on fresh seeds at the base's and the
-    candidate's fitted points: LR = 2 (log L_k - log L_0) (multivariate t, log det included),
-    divided by the Birge factor c = max(1, d2_k / E0[d2]) with E0[d2] the mean of the candidate's
-    simulated null (a misfit the candidate leaves widens the noise, as `_compare` does); p from
-    chi-square(m) when c = 1, else F(m, dof_new). delta_bic = -LR / c + m ln n. The chi-square of
-    the likelihood ratio is Wilks's asymptotics: its size at few seeds was not measured."""
-    lr = 2.0 * (sl.loglik() - base_sl.loglik())
+def _compare_likelihoods(base_sl, sl, gate_after: dict, m: int, n: int) -> tuple[float, float, dict]:
+    """(delta_bic, p_value, numbers) of a candidate against the base, both on the same fresh seeds.
+
+    Each point's own likelihood (its covariance, log det included) judges that point (its gate);
+    the difference between the two points is measured against ONE covariance, the pooled Sigma of
+    both points' fresh seeds: the log det of two covariances estimated from S seeds each differs
+    by far more than any effect (measured on the 46-key stand-in at S = 6: a likelihood ratio of 17
+    from that noise alone). The improvement I = d2_0 - d2_k under the pooled C is a paired
+    comparison (the fresh seeds are common random numbers of both points): its standard error is
+    the delta method's, sqrt(4 w^T V w) with w = C^-1 r_k and V the Ledoit-Wolf covariance of the
+    per-seed differences x_kj - x_0j over S, widened by the 2 m of chi-square(m) that fitting m more
+    parameters to the same data gains on average (its expectation m is subtracted). A misfit the
+    candidate leaves divides I by the Birge ratio c = max(1, d2_k / E0[d2_k]) (its simulated null
+    mean). p = 1 - Phi((I / c - m) / se); delta_bic = -I / c + m ln n. The size of this test at
+    few seeds is not derived; benchmarks/gate_error_rates.py does not measure it."""
+    from .likelihood import _predictive, ledoit_wolf
+    S = sl.n_seeds
+    pooled = 0.5 * (base_sl.sigma + sl.sigma)
+    C = _predictive(pooled, S, sl.spec, sl.measurement)
+    L = linalg.cholesky(C, lower=True)
+
+    def d2(r):
+        w = linalg.solve_triangular(L, r, lower=True)
+        return float(w @ w)
+    r0, rk = base_sl.residual, sl.residual
+    imp = d2(r0) - d2(rk)
+    diff = sl.seeds - base_sl.seeds                      # (S, K): paired over the same fresh seeds
+    sc = np.sqrt(np.diag(pooled))
+    V, _ = ledoit_wolf((diff - diff.mean(axis=0)) / sc) if S > 1 else (np.zeros((sc.size, sc.size)), 0)
+    V = V * (S / max(S - 1, 1)) * np.outer(sc, sc) / S
+    w = linalg.cho_solve((L, True), rk)
+    se = math.sqrt(max(4.0 * float(w @ V @ w), 0.0) + 2.0 * m)
     c = max(1.0, gate_after["statistic"] / gate_after["null_mean"]) if gate_after["null_mean"] > 0 else 1.0
-    d = max(lr, 0.0) / c
-    mm = max(m, 1)
-    p = float(stats.chi2.sf(d, mm)) if c == 1.0 else float(stats.f.sf(d / mm, mm, max(dof_new, 1)))
-    return -lr / c + m * math.log(n), p
+    p = float(stats.norm.sf((imp / c - m) / se)) if se > 0 else float(imp / c <= m)
+    return -imp / c + m * math.log(n), p, {"improvement": imp, "improvement_se": se, "birge": c}
 
 
 def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None) -> str:
@@ -516,8 +544,9 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
             fx, cant = _fixes(keys, r0, res.residual)
             if base_sl is not None and isinstance(fresh.get(e["effect"]), tuple):
                 sl, ad = fresh[e["effect"]]
-                dbic, pval = _compare_likelihoods(base_sl, sl, ad, m, n, dof_new)
-                ev_note = {"d2_after": ad["statistic"], "loglik_base": base_sl.loglik(), "loglik_after": sl.loglik()}
+                dbic, pval, nums = _compare_likelihoods(base_sl, sl, ad, m, n)
+                ev_note = {"d2_after": ad["statistic"], "p_after": ad["p_value"], "loglik_base": base_sl.loglik(),
+                           "loglik_after": sl.loglik(), **nums}
             else:
                 if base_sl is not None:
                     notes.append(f"{e['effect']}: its fitted point cannot be run on fresh seeds "

@@ -15,10 +15,10 @@ Measured, per number of seeds S (every trial: its own data packing and its own m
 * power: the model lacking a rolling-like effect (k_r > 0 in the data) called inadequate;
 * coverage of the 95 % interval of friction_deg (goal 90-99 %).
 
-    python benchmarks/gate_error_rates.py [--trials 400] [--draws 499]
+    python benchmarks/gate_error_rates.py [--trials 300] [--power-trials 200] [--draws 299]
 
 prints the table and writes docs/loop_error_rates.md. The rates carry a binomial standard error of
-sqrt(p (1 - p) / trials) (1.1 % at 5 % and 400 trials).
+sqrt(p (1 - p) / trials) (1.3 % at 5 % and 300 trials).
 """
 from __future__ import annotations
 
@@ -69,45 +69,56 @@ def rates(S: int, trials: int, draws: int, k_r: float = 0.0) -> dict:
     return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
 
 
+def misfit_of(k_r: float, S: int) -> float:
+    """The effect's size in noise units: error_total of the noise-free model fitted (friction) to
+    noise-free data made with k_r, each key's noise the stand-in's seed scatter times sqrt(1 + 1/S)."""
+    model = CS.DEMLike()
+    truth = CS.layout_exact({**TRUTH, "k_r": k_r}, ("rolling",))
+    sc = CS._layout_scale(truth)
+    sig = dict(zip(truth, model.rel * sc * math.sqrt(1 + 1 / S)))
+    ev = lambda plist: [CS.layout_exact(p) for p in plist]  # noqa: E731
+    return fit(ev, FREE, truth, sig, start=TRUTH).error_total
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=400)
-    ap.add_argument("--draws", type=int, default=499)
+    ap.add_argument("--trials", type=int, default=300)
+    ap.add_argument("--power-trials", type=int, default=200)
+    ap.add_argument("--draws", type=int, default=299)
     ap.add_argument("--seeds", type=int, nargs="+", default=[2, 4, 6, 8])
-    ap.add_argument("--power-seeds", type=int, default=None, help="S of the power rows (default: the loop's)")
-    ap.add_argument("--effects", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.4])
+    ap.add_argument("--effects", type=float, nargs="+", default=[0.1, 0.2])
     ap.add_argument("--out", default=str(ROOT / "docs" / "loop_error_rates.md"))
     a = ap.parse_args(argv)
     from liquefy.calibrate.measurements import DEFAULT_SEEDS
-    S_power = a.power_seeds or len(DEFAULT_SEEDS)
-    se = lambda p: math.sqrt(max(p * (1 - p), 1e-12) / a.trials)  # noqa: E731
+    se = lambda p, n: math.sqrt(max(p * (1 - p), 1e-12) / n)  # noqa: E731
     t0 = time.time()
-    null = []
+    rows = []
     for S in a.seeds:
         r = rates(S, a.trials, a.draws)
-        null.append((S, r))
-        print(f"S = {S}: false alarms {100 * r['reject']:.1f} % (old test {100 * r['reject_old']:.1f} %), "
-              f"coverage {100 * r['covered']:.1f} %, fits that moved {100 * r['moved']:.0f} %", flush=True)
-    power = []
-    for k in a.effects:
-        r = rates(S_power, a.trials, a.draws, k_r=k)
-        power.append((k, r))
-        print(f"S = {S_power}, k_r = {k}: power {100 * r['reject']:.1f} % (old test {100 * r['reject_old']:.1f} %)",
-              flush=True)
+        line = (f"S = {S}: false alarms {100 * r['reject']:.1f} % (old test {100 * r['reject_old']:.1f} %), "
+                f"coverage {100 * r['covered']:.1f} %")
+        pw = []
+        for k in a.effects:
+            q = rates(S, a.power_trials, a.draws, k_r=k)
+            pw.append((q["reject"], q["reject_old"]))
+            line += f"; power at k_r = {k}: {100 * q['reject']:.0f} % (old {100 * q['reject_old']:.0f} %)"
+        rows.append((S, r, pw))
+        print(line, flush=True)
+    sizes = ", ".join(f"k_r = {k}: error_total {misfit_of(k, 6):.0f} over 46 keys at S = 6" for k in a.effects)
     md = ["# Error rates of the loop's adequacy gate and parameter intervals", "",
           "Written by `python benchmarks/gate_error_rates.py` "
-          f"(--trials {a.trials} --draws {a.draws}; {time.time() - t0:.0f} s). Analytic stand-in with DEM-like noise "
-          "on the 46-key layout of tests/test_loop.py (see the script's docstring); nominal level 5 %, "
-          f"intervals at 95 %; binomial standard error about {100 * se(0.05):.1f} % at 5 % and "
-          f"{100 * se(0.95):.1f} % at 95 %.", "",
-          "## The right model (false alarms) and the interval coverage", "",
+          f"(--trials {a.trials} --power-trials {a.power_trials} --draws {a.draws}; {time.time() - t0:.0f} s). "
+          "Analytic stand-in with DEM-like noise on the 46-key layout of tests/test_loop.py (see the script's "
+          "docstring); nominal level 5 %, intervals at 95 %; binomial standard error about "
+          f"{100 * se(0.05, a.trials):.1f} % at 5 % and {100 * se(0.95, a.trials):.1f} % at 95 % "
+          f"({a.trials} trials), {100 * se(0.5, a.power_trials):.1f} % at 50 % power ({a.power_trials} trials). "
+          f"Effect sizes (the misfit they leave after the friction is re-fitted, noise-free): {sizes}. "
+          f"The loop's default: {len(DEFAULT_SEEDS)} seeds.", "",
           "| seeds S | false alarms, simulated gate | false alarms, old chi-square/F | coverage of friction_deg | "
-          "fits that moved |", "|---|---|---|---|---|"]
+          + " | ".join(f"power at k_r = {k} (old test)" for k in a.effects) + " |",
+          "|---|---|---|---|" + "---|" * len(a.effects)]
     md += [f"| {S} | {100 * r['reject']:.1f} % | {100 * r['reject_old']:.1f} % | {100 * r['covered']:.1f} % | "
-           f"{100 * r['moved']:.0f} % |" for S, r in null]
-    md += ["", f"## Power at S = {S_power} (the data made with a rolling-like effect k_r the model lacks)", "",
-           "| k_r | power, simulated gate | power, old chi-square/F |", "|---|---|---|"]
-    md += [f"| {k} | {100 * r['reject']:.1f} % | {100 * r['reject_old']:.1f} % |" for k, r in power]
+           + " | ".join(f"{100 * p:.0f} % ({100 * o:.0f} %)" for p, o in pw) + " |" for S, r, pw in rows]
     Path(a.out).write_text("\n".join(md) + "\n", encoding="utf-8")
     print("\n".join(md))
 

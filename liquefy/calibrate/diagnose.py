@@ -340,8 +340,9 @@ def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None) ->
         return "adequate"
     if missing != "none":
         e = next(x for x in ranking if x["effect"] == missing)
-        return (f"missing: {missing} (delta BIC {e['delta_bic']:.1f}, {e['evidence']}; Holm-adjusted "
-                f"p = {e['p_holm']:.2g}; explains {100 * e['explained']:.0f} % of the residual)")
+        on = "on fresh seeds; " if "improvement" in e else ""
+        return (f"missing: {missing} (delta BIC {e['delta_bic']:.1f}, {e['evidence']}; {on}Holm-adjusted "
+                f"p = {e['p_holm']:.2g})")
     if not adeq.get("size_ok", True):
         return (f"these data cannot decide: with {adeq['n_seeds']} seeds the gate calls a right model inadequate "
                 f"too often; about {MIN_GATE_SEEDS} seeds would")

@@ -128,11 +128,13 @@ class Loop:
         loop.prepare_samples()
         return loop
 
-    def prepare_samples(self) -> None:
-        """Prepare every test's samples (all seeds, one batch) before any model run. A test whose
-        initial state the DEM cannot reach (spheres do not pack as loose as a loose sand) is left
-        out of the comparison, with a note that says so, instead of stopping the command."""
-        seeds = self.spec.sample.get("seeds", (1,))
+    def prepare_samples(self, seeds=None) -> None:
+        """Prepare every test's samples (all ``seeds``, default [sample] seeds, one batch) before
+        any model run. A test whose initial state the DEM cannot reach (spheres do not pack as
+        loose as a loose sand) is left out of the comparison, with a note that says so, instead of
+        stopping the command."""
+        extra = seeds is not None   # fresh seeds: a failure shows in the runs' results, it drops no test
+        seeds = self.spec.sample.get("seeds", (1,)) if seeds is None else tuple(seeds)
         n = int(self.spec.sample.get("n", 1000))
         damping = float(self.spec.engine.get("damping", 0.2))
         jobs = []
@@ -150,6 +152,8 @@ class Loop:
                 if not res[i]["ok"]:
                     bad.setdefault(t.name, res[i]["error"])
                 i += 1
+        if extra:
+            return
         for name, msg in bad.items():
             self.notes.append(f"test {name} left out: {msg}")
             self.log(f"note: test {name} left out: {msg}")
@@ -187,8 +191,16 @@ class Loop:
     def _material(self) -> dict:
         return {k: v for k, v in dataclasses.asdict(self.measurements.material).items() if v is not None}
 
-    def jobs(self, model: dict, tests) -> list[Job]:
-        seeds = self.spec.sample.get("seeds", (1,))
+    @property
+    def fresh_seeds(self) -> tuple:
+        """Seeds no fit uses, as many as [sample] seeds, after the largest of them: the packings on
+        which the final points are judged (evidence on fresh packings, liquefy.calibrate.diagnose)."""
+        seeds = tuple(self.spec.sample.get("seeds", (1,)))
+        return tuple(max(seeds) + 1 + i for i in range(len(seeds)))
+
+    def jobs(self, model: dict, tests, seeds=None) -> list[Job]:
+        extra = seeds is not None   # fresh seeds: a failure shows in the runs' results, it drops no test
+        seeds = self.spec.sample.get("seeds", (1,)) if seeds is None else tuple(seeds)
         n = int(self.spec.sample.get("n", 1000))
         out = []
         for t in tests:
@@ -204,13 +216,14 @@ class Loop:
                 out.append(Job(dem.run_job, kwargs={**run, "sample_dir": str(self.sample_dir)}, inputs=key))
         return out
 
-    def evaluate(self, models: list[dict], tests, label: str | None = None) -> list[list[dict] | Failed]:
+    def evaluate(self, models: list[dict], tests, label: str | None = None,
+                 seeds=None) -> list[list[dict] | Failed]:
         """Features of every model on every test, per seed: [model][seed] -> {key: value}, or a
         `Failed` for a model some of whose runs failed (it says how many and the first reason).
-        All jobs of the call go to the executor in one batch."""
+        All jobs of the call go to the executor in one batch. seeds : default [sample] seeds."""
         tests = list(tests)
-        seeds = self.spec.sample.get("seeds", (1,))
-        jobs = [j for m in models for j in self.jobs(m, tests)]
+        seeds = self.spec.sample.get("seeds", (1,)) if seeds is None else tuple(seeds)
+        jobs = [j for m in models for j in self.jobs(m, tests, seeds)]
         results = self.executor.run(jobs)
         self.dem_runs += self.executor.computed
         per_model = len(tests) * len(seeds)
@@ -270,7 +283,7 @@ class Loop:
         if dropped:
             self.log(f"note: left out of the comparison (undefined for the model on some seed): {dropped}")
             self.measured = {k: self.measured[k] for k in keys}
-        mnoise = declared_noise(self.measurements.tests, keys)
+        mnoise = _measurement_noise(self, keys)
         nz = estimate_noise(per_seed, self.measured, mnoise)
         self.sigma, self.noise_dof = dict(nz.sigma), nz.dof
         bare = [k for k in keys if k not in mnoise]
@@ -573,7 +586,37 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
         return [loop.mean_or_failed(f, keys) for f in feats]
     return rank_candidates(res, {k: loop.measured[k] for k in keys}, {k: loop.sigma[k] for k in keys}, cands,
                            noise_dof=loop.noise_dof, batch=batch, refit_iter=refit_iterations,
-                           noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all)
+                           noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all,
+                           per_seed=_per_seed(loop, base, exts, tests),
+                           measurement_noise=_measurement_noise(loop, keys))
+
+
+def _measurement_noise(loop: Loop, keys) -> dict:
+    """The measurement's own noise of ``keys``: the tests' ``noise`` tables, else the scatter of
+    repeated tests (`liquefy.calibrate.noise.repeat_noise`: same kind and conditions), for features."""
+    from .noise import repeat_groups, repeat_noise
+    tests = loop.measurements.tests
+    by_test: dict = {}
+    for k, v in loop.measured.items():
+        t, _, f = k.partition("/")
+        if "@" not in f:
+            by_test.setdefault(t, {})[f] = v
+    rep = repeat_noise(repeat_groups(tests), by_test) if by_test else {}
+    return {**{k: rep[k] for k in keys if k in rep}, **declared_noise(tests, keys)}
+
+
+def _per_seed(loop: Loop, base: Version, exts: dict, tests):
+    """The ``per_seed`` of liquefy.calibrate.diagnose: (candidate or None, parameters) pairs ->
+    features per seed, on the fresh seeds (prepared first, in one batch) or on the fit's own."""
+    prepared = []
+
+    def run(pairs, fresh: bool):
+        if fresh and not prepared:
+            loop.prepare_samples(loop.fresh_seeds)
+            prepared.append(True)
+        models = [(base if name is None else exts[name]).model(p) for name, p in pairs]
+        return loop.evaluate(models, tests, seeds=loop.fresh_seeds if fresh else None)
+    return run
 
 
 def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, refit_iterations: int = 8,
@@ -598,7 +641,7 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
                         title="what the model must change (-residual) and what each candidate changes")
         figs.append("signatures.png")
     intervals = parameter_intervals(res, noise_dof=loop.noise_dof)
-    summary = {"command": "diagnose", "adequate": d["adequate"], "missing": d["missing"],
+    summary = {"command": "diagnose", "verdict": d["verdict"], "adequate": d["adequate"], "missing": d["missing"],
                "error_total": d["error_total"], "ranking": d["ranking"], "fitted_model": fitted.model(),
                "fitted_parameters": intervals,
                "fit_history": res.history, "adequacy": d.get("adequacy"), "identifiability": d.get("identifiability"),
@@ -610,7 +653,7 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
     from .report import terminal_table
     loop.log(terminal_table([{k: e.get(k) for k in ("effect", "predicted_error", "achieved_error", "delta_bic")}
                              for e in d["ranking"]], ("effect", "predicted_error", "achieved_error", "delta_bic")))
-    loop.log(f"missing: {d['missing']} (adequate: {d['adequate']}); {loop.dem_runs} DEM runs; written to {loop.out}")
+    loop.log(f"verdict: {d['verdict']}; {loop.dem_runs} DEM runs; written to {loop.out}")
     loop.executor.close()
     return summary
 

@@ -95,7 +95,9 @@ def why(entry: Mapping, n_features: int = 3) -> str:
     if down:
         parts.append("lowers " + ", ".join(down))
     how = "re-fitted" if entry.get("confirmed") else "predicted"
-    parts.append(f"explains {100 * entry.get('explained', 0.0):.0f} % of the residual ({how})")
+    ex = entry.get("explained", 0.0)
+    parts.append(f"explains {100 * ex:.0f} % of the residual ({how})" if ex > 0
+                 else f"does not reduce the residual ({how}: error {100 * -ex:.0f} % higher)")
     parts.append(f"cos = {entry.get('cos', 0.0):.2f}")
     if entry.get("delta_bic") is not None:
         parts.append(f"delta BIC = {entry['delta_bic']:.1f} ({entry.get('evidence', '?')})")
@@ -139,7 +141,7 @@ def terminal_table(rows: Sequence[Mapping], columns: Sequence[str]) -> str:
     return "\n".join(out)
 
 
-RANK_COLUMNS = ("effect", "predicted_error", "achieved_error", "delta_bic", "evidence", "cos", "explained")
+RANK_COLUMNS = ("effect", "predicted_error", "achieved_error", "delta_bic", "evidence", "p_holm", "cos", "explained")
 
 
 def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
@@ -169,7 +171,8 @@ def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
                f"{'Adequate' if adequacy['adequate'] else 'Not adequate'}: {adequacy['note']}.", ""]
     if diagnosis:
         md += ["## Which effect is missing", "",
-               f"**missing: {diagnosis['missing']}** (error_total of the fitted model {diagnosis['error_total']:.4g}).",
+               f"**{diagnosis.get('verdict') or 'missing: ' + diagnosis['missing']}** (error_total of the fitted "
+               f"model {diagnosis['error_total']:.4g}).",
                "", markdown_table(diagnosis["ranking"], RANK_COLUMNS), ""]
         md += [f"- {why(e)}" for e in diagnosis["ranking"]] + [""]
         for it in diagnosis.get("identifiability", []):

@@ -425,7 +425,7 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
     mean = loop.mean_features(per_seed, loop.measured)
     cal, val = loop.keys("calibration"), loop.keys("validation")
     rows, vrows = loop.rows(mean, cal), loop.rows(mean, val)
-    adeq = adequacy(np.array([r["z"] for r in rows]), 0, noise_dof=loop.noise_dof)
+    adeq = _compare_gate(loop, per_seed, cal, np.array([r["z"] for r in rows]))
     tests = {}
     for t in loop.measurements.tests:
         curves = loop.curves["model"][t.name]
@@ -447,6 +447,17 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
              f"{loop.dem_runs} DEM runs; written to {loop.out}")
     loop.executor.close()
     return summary
+
+
+def _compare_gate(loop: Loop, per_seed: list[dict], keys, z) -> dict:
+    """compare's adequacy: the synthetic likelihood of the model's own seeds and the gate with a
+    simulated null (nothing fitted, no fresh seeds: the null replays the same seeds' role); the
+    chi-square/F test on the diagonal noise with one seed."""
+    from .likelihood import gate, synthetic_likelihood
+    if len(per_seed) < 2:
+        return adequacy(z, 0, noise_dof=loop.noise_dof)
+    sl = synthetic_likelihood(per_seed, {k: loop.measured[k] for k in keys}, _measurement_noise(loop, keys))
+    return gate(sl, refit=False)
 
 
 def _fit_version(loop: Loop, version: Version, start: dict | None = None, max_iter: int = 20):
@@ -528,23 +539,27 @@ def _validation(loop: Loop, version: Version, label: str) -> tuple[float | None,
     return loop.errors(feats, keys), loop.rows(feats, keys)
 
 
-def _own_noise_adequacy(loop: Loop, version: Version, label: str) -> dict:
-    """Adequacy of a fitted version against its OWN seed scatter (its runs are cached).
-
-    error_total is in the starting model's noise units, so that versions compare; but an effect
-    can change the scatter itself (rolling resistance makes a small sample's peak and dilatancy
-    jerkier), and the data, if the version is right, scatter like it. This second verdict tests
-    each version against the noise it predicts; the report gives both."""
-    per_seed = loop.evaluate_one(version.model(), loop.measurements.by_role("calibration"),
-                                 what=f"the fitted model {label}")
-    # a scatter needs the key on every seed (a peak the fitted model does not reach on one is left out)
-    keys = [k for k in loop.keys("calibration") if all(k in f and math.isfinite(f[k]) for f in per_seed)]
+def _own_noise_adequacy(loop: Loop, version: Version, label: str, res) -> dict:
+    """Adequacy of a fitted version against its OWN noise, on fresh seeds: the synthetic likelihood
+    at its fitted point from packings the fit never used, and the gate whose null is simulated
+    (`liquefy.calibrate.likelihood`). error_total stays in the starting model's noise units so that
+    versions compare; but an effect can change the scatter itself (rolling resistance makes a small
+    sample's peak and dilatancy jerkier), and the data, if the version is right, scatter like it."""
+    from .diagnose import _evidence
+    if len(loop.fresh_seeds) < 2:     # one seed: no scatter to simulate a null from
+        return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof)
+    keys = loop.keys("calibration")
     meas = {k: loop.measured[k] for k in keys}
-    nz = estimate_noise(per_seed, meas, declared_noise(loop.measurements.tests, keys))
-    mean = loop.mean_features(per_seed, keys)
-    r = np.array([(mean[k] - meas[k]) / nz.sigma[k] for k in keys])
-    ad = adequacy(r, len(version.free), noise_dof=nz.dof)
-    note = f"{label}: against its own seed scatter, {ad['note']}"
+    sig = np.array([loop.sigma[k] for k in keys])
+    per_seed = _per_seed(loop, version, {}, loop.measurements.by_role("calibration"))
+    got = _evidence([(None, res)], meas, sig, per_seed, _measurement_noise(loop, keys), 0.05, 999)[0]
+    if not isinstance(got, tuple):
+        note = f"{label}: cannot be judged on fresh seeds ({got}); its adequacy is that of its own fit's noise"
+        loop.notes.append(note)
+        loop.log(f"  {note}")
+        return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof)
+    ad = got[1]
+    note = f"{label}: on fresh seeds, against its own noise, {ad['note']}"
     loop.notes.append(note)
     loop.log(f"  {note}")
     return ad
@@ -587,7 +602,7 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
     return rank_candidates(res, {k: loop.measured[k] for k in keys}, {k: loop.sigma[k] for k in keys}, cands,
                            noise_dof=loop.noise_dof, batch=batch, refit_iter=refit_iterations,
                            noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all,
-                           per_seed=_per_seed(loop, base, exts, tests),
+                           per_seed=_per_seed(loop, base, exts, tests) if len(loop.fresh_seeds) > 1 else None,
                            measurement_noise=_measurement_noise(loop, keys))
 
 
@@ -708,10 +723,10 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     verr, _ = _validation(loop, fitted, label)
     versions.append({"added": None, "model": fitted.model(), "error_total": res.error_total, "validation_error": verr,
                      "iterations": len(res.history), "dem_runs": runs,
-                     "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label),
+                     "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label, res),
                      "parameters": parameter_intervals(res, noise_dof=loop.noise_dof)})
     histories[label] = res.history
-    adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
+    adeq = versions[-1]["adequacy_own_noise"]
     todo = [add] if add else []
     diagnoses = []
     confirmed: dict = {}
@@ -756,10 +771,10 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
         verr, _ = _validation(loop, fitted, label)
         versions.append({"added": name, "model": fitted.model(), "error_total": res.error_total,
                          "validation_error": verr, "iterations": len(res.history), "dem_runs": runs,
-                         "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label),
+                         "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label, res),
                          "parameters": parameter_intervals(res, noise_dof=loop.noise_dof)})
         histories[label] = res.history
-        adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
+        adeq = versions[-1]["adequacy_own_noise"]
         loop.log(f"  error_total {versions[-2]['error_total']:.4g} -> {res.error_total:.4g}"
                  + (f", validation {versions[-2]['validation_error']:.4g} -> {verr:.4g}" if verr is not None else ""))
         if not auto:

@@ -5,7 +5,8 @@ Data: liquefy's own drained biaxial tests (2D, 100 discs) with an effect switche
 effect and fits its friction angle only. Diagnose must rank the hidden effect first; calibrate
 --add must cut the calibration error by at least half and lower the validation error. The negative
 control (data from the model itself at another friction, on the other packing) must give
-"missing": "none" with an adequate fit.
+"missing": "none" with an adequate fit; the second (data prepared looser than the file says, a
+cause outside every candidate) must name no effect. Every registered candidate competes.
 """
 from __future__ import annotations
 
@@ -45,8 +46,6 @@ threads = 1
 [loading]
 inertial_number = {inertial}
 max_strain = {max_strain}
-[diagnose]
-candidates = ["rolling", "bond", "viscous"]
 """
 FAST = {"workers": 2, "progress": False, "fit_iterations": 10, "refit_iterations": 8}
 
@@ -98,6 +97,8 @@ def test_hidden_rolling_resistance_is_named_and_its_addition_halves_the_error(wo
     d, c = _hidden(work, "rolling", hidden, "rolling")
     assert d["ranking"][0]["effect"] == "rolling", d["ranking"]
     assert d["missing"] == "rolling" and not d["adequate"]
+    assert d["verdict"].startswith("missing: rolling (delta BIC"), d["verdict"]
+    assert all(e["confirmed"] for e in d["ranking"] if e["effect"] not in d.get("screened_out", []))
     _check_calibration(work, "rolling", c, "rolling")
     summary = json.loads((work / "rolling_diagnose" / "summary.json").read_text())
     assert {"adequate", "missing", "error_total", "ranking"} <= set(summary)
@@ -126,6 +127,23 @@ def test_data_from_the_model_itself_give_missing_none(work):
     d = loop.diagnose(work / "MODEL.toml", meas, work / "none_diagnose", cache=work / "cache", **FAST)
     assert d["missing"] == "none", d["ranking"]
     assert d["adequate"], d["adequacy"]
+    assert d["verdict"] == "adequate" or d["verdict"].startswith("these data cannot decide"), d["verdict"]
+
+
+def test_a_preparation_shift_no_candidate_explains_names_no_effect(work):
+    """Negative control: the data's samples are prepared looser (compaction friction 30 deg) than the
+    model's (10 deg, what the file says): a cause outside every candidate. No effect may be named."""
+    meas = write_measurements(work / "prep", {"normal": "linear", "params": {"friction_deg": 30.0}},
+                              [{**t, "compaction_friction_deg": 30.0} for t in TESTS], n=N, seed=DATA_SEED,
+                              engine={"threads": 1}, loading=LOADING, title="looser preparation")
+    text = meas.read_text()
+    assert text.count("compaction_friction_deg = 30.0") == len(TESTS)
+    meas.write_text(text.replace("compaction_friction_deg = 30.0", "compaction_friction_deg = 10.0"))
+    d = loop.diagnose(work / "MODEL.toml", meas, work / "prep_diagnose", cache=work / "cache", **FAST)
+    assert d["missing"] == "none", (d["verdict"], d["ranking"])
+    assert not d["verdict"].startswith("missing"), d["verdict"]
+    assert not d["adequate"], d["adequacy"]
+    assert d["verdict"].startswith(("inadequate, and no candidate explains it", "these data cannot decide"))
 
 
 def test_compare_writes_errors_overlays_and_where_it_fails(work):
@@ -179,8 +197,7 @@ def test_a_candidate_whose_runs_fail_does_not_stop_the_diagnosis(work, monkeypat
                               [dict(TESTS[0])], n=N, seed=DATA_SEED, engine={"threads": 1}, loading=LOADING)
     (d / "MODEL.toml").write_text(MODEL_TOML.format(n=N, inertial=LOADING["inertial_number"],
                                                     max_strain=LOADING["max_strain"])
-                                  .replace("seeds = [1, 2]", "seeds = [1]")
-                                  .replace('["rolling", "bond", "viscous"]', '["rolling", "viscous"]'))
+                                  .replace("seeds = [1, 2]", "seeds = [1]"))
     real = dem.run_test
 
     def viscous_fails(model, *a, **k):
@@ -224,8 +241,6 @@ seeds = [1, 2]
 [engine]
 damping = 0.2
 threads = 1
-[diagnose]
-candidates = ["hertz", "rolling", "viscous"]
 """
 
 

@@ -373,7 +373,8 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     Returns the summary.json "diagnose" dict: {"verdict" (the sentence), "adequate", "missing",
     "error_total", "ranking": [{"effect", "params", "predicted_error", "achieved_error",
     "delta_bic", "p_holm", "fixes", ...}], plus "adequacy", "identifiability", "residual",
-    "evaluations", "notes", "screened_out", "seeds_to_decide"}.
+    "evaluations", "notes", "screened_out", "seeds_to_decide", "likelihood" (the base's
+    `liquefy.calibrate.likelihood.SyntheticLikelihood` on fresh seeds, or None; not for JSON)}.
     ``achieved_error`` is None for candidates not re-fitted; their delta_bic uses the predicted
     error and "confirmed" is False. noise : evaluation-noise variance of each residual, passed to
     the re-fits (`liquefy.calibrate.fit.fit`) and to the screening rule. confirm_all : re-fit every
@@ -594,4 +595,4 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     return {"verdict": verdict, "adequate": adeq["adequate"], "missing": missing, "error_total": e0,
             "ranking": ranking, "adequacy": adeq, "identifiability": ident,
             "residual": dict(zip(keys, map(float, r0))), "evaluations": evaluations, "notes": notes,
-            "dropped": dropped, "screened_out": screened_out, "seeds_to_decide": n_more}
+            "dropped": dropped, "screened_out": screened_out, "seeds_to_decide": n_more, "likelihood": base_sl}

@@ -539,15 +539,25 @@ def _validation(loop: Loop, version: Version, label: str) -> tuple[float | None,
     return loop.errors(feats, keys), loop.rows(feats, keys)
 
 
-def _own_noise_adequacy(loop: Loop, version: Version, label: str, res) -> dict:
+def _intervals(loop: Loop, res, sl=None) -> dict:
+    """`parameter_intervals` of a fit: with the synthetic likelihood at its fitted point, the
+    sandwich covariance of correlated noise and Student's t with S - 1 degrees of freedom."""
+    if sl is None:
+        return parameter_intervals(res, noise_dof=loop.noise_dof)
+    sig = np.array([loop.sigma[k] for k in res.keys])
+    return parameter_intervals(res, noise_dof=sl.n_seeds - 1, covariance=sl.cov_full / np.outer(sig, sig))
+
+
+def _own_noise_adequacy(loop: Loop, version: Version, label: str, res) -> tuple[dict, object]:
     """Adequacy of a fitted version against its OWN noise, on fresh seeds: the synthetic likelihood
     at its fitted point from packings the fit never used, and the gate whose null is simulated
     (`liquefy.calibrate.likelihood`). error_total stays in the starting model's noise units so that
     versions compare; but an effect can change the scatter itself (rolling resistance makes a small
-    sample's peak and dilatancy jerkier), and the data, if the version is right, scatter like it."""
+    sample's peak and dilatancy jerkier), and the data, if the version is right, scatter like it.
+    Returns (the adequacy dict, the synthetic likelihood or None)."""
     from .diagnose import _evidence
     if len(loop.fresh_seeds) < 2:     # one seed: no scatter to simulate a null from
-        return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof)
+        return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof), None
     keys = loop.keys("calibration")
     meas = {k: loop.measured[k] for k in keys}
     sig = np.array([loop.sigma[k] for k in keys])
@@ -557,12 +567,18 @@ def _own_noise_adequacy(loop: Loop, version: Version, label: str, res) -> dict:
         note = f"{label}: cannot be judged on fresh seeds ({got}); its adequacy is that of its own fit's noise"
         loop.notes.append(note)
         loop.log(f"  {note}")
-        return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof)
-    ad = got[1]
+        return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof), None
+    sl, ad = got
     note = f"{label}: on fresh seeds, against its own noise, {ad['note']}"
     loop.notes.append(note)
     loop.log(f"  {note}")
-    return ad
+    return ad, sl
+
+
+def _judged(loop: Loop, version: Version, label: str, res) -> dict:
+    """A version's {"adequacy_own_noise", "parameters"}: its gate on fresh seeds and its intervals."""
+    ad, sl = _own_noise_adequacy(loop, version, label, res)
+    return {"adequacy_own_noise": ad, "parameters": _intervals(loop, res, sl)}
 
 
 def _start(loop: Loop) -> Version:
@@ -655,7 +671,7 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
         plot_signatures(loop.out / "signatures.png", dict(zip(keys, res.residual)), d["ranking"],
                         title="what the model must change (-residual) and what each candidate changes")
         figs.append("signatures.png")
-    intervals = parameter_intervals(res, noise_dof=loop.noise_dof)
+    intervals = _intervals(loop, res, d.get("likelihood"))
     summary = {"command": "diagnose", "verdict": d["verdict"], "adequate": d["adequate"], "missing": d["missing"],
                "error_total": d["error_total"], "ranking": d["ranking"], "fitted_model": fitted.model(),
                "fitted_parameters": intervals,
@@ -723,8 +739,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     verr, _ = _validation(loop, fitted, label)
     versions.append({"added": None, "model": fitted.model(), "error_total": res.error_total, "validation_error": verr,
                      "iterations": len(res.history), "dem_runs": runs,
-                     "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label, res),
-                     "parameters": parameter_intervals(res, noise_dof=loop.noise_dof)})
+                     **_judged(loop, fitted, label, res)})
     histories[label] = res.history
     adeq = versions[-1]["adequacy_own_noise"]
     todo = [add] if add else []
@@ -771,8 +786,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
         verr, _ = _validation(loop, fitted, label)
         versions.append({"added": name, "model": fitted.model(), "error_total": res.error_total,
                          "validation_error": verr, "iterations": len(res.history), "dem_runs": runs,
-                         "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label, res),
-                         "parameters": parameter_intervals(res, noise_dof=loop.noise_dof)})
+                         **_judged(loop, fitted, label, res)})
         histories[label] = res.history
         adeq = versions[-1]["adequacy_own_noise"]
         loop.log(f"  error_total {versions[-2]['error_total']:.4g} -> {res.error_total:.4g}"

@@ -188,7 +188,8 @@ def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
         if not prm:
             continue
         md += [f"## Fitted parameters: {label}", "",
-               f"{100 * iv['level']:.0f} % intervals from the Jacobian at the fit (linearised; "
+               f"{100 * iv['level']:.0f} % intervals from the Jacobian at the fit ({iv.get('jacobian', 'differences')}; "
+               "linearised, the covariance of the synthetic likelihood where known; "
                + (f"Student's t quantile {iv['quantile']:.3g} for {iv['dof']:.3g} degrees of freedom"
                   if math.isfinite(iv["dof"]) else f"normal quantile {iv['quantile']:.3g}")
                + f"; widened by the misfit factor {iv['scale_factor']:.3g}); share: of the calibration range. They "

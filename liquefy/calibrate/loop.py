@@ -8,8 +8,11 @@ figures into its output folder.
 Residuals and noise. Every test contributes its features and a few curve points
 (:func:`liquefy.calibrate.dem.test_features`); each key's noise comes from the scatter over the model's
 seeds at the starting model (:func:`liquefy.calibrate.noise.estimate_noise`, combined with the
-measurement's own ``noise`` table where given) and stays fixed for the whole command, so errors of
-all versions are in the same units. ``error_total`` = sum over the calibration keys of
+measurement's own ``noise`` table or the scatter of repeated tests) and weighs every fit of the
+command, so errors of all versions are in the same units. The verdicts do not use it: each
+compared point (the base's fit, each candidate's, each version's) is run again on fresh seeds
+(:attr:`Loop.fresh_seeds`), and its synthetic likelihood and simulated gate are estimated there
+(:mod:`liquefy.calibrate.likelihood`, docs/loop_statistics.md). ``error_total`` = sum over the calibration keys of
 ((model - measured) / sigma)^2; ``validation_error`` the same sum over the validation keys
 (never fitted). Every evaluation of every parameter set uses the same seeds (common random
 numbers, LOOP.md).

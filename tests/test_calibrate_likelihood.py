@@ -133,11 +133,13 @@ def test_holm_and_the_screening_rule():
 
 def test_seeds_to_decide_grows_as_the_misfit_shrinks():
     model = CS.DEMLike()
-    _, _, res, sl, g, sig = _one_fit(model, 5, k_r=0.06)
-    n = seeds_to_decide(sl, jacobian=res.jacobian * sig[:, None], weights=1 / sig, n_draws=200)
-    assert n is None or n > S
-    _, _, res2, sl2, g2, sig2 = _one_fit(model, 5, k_r=0.4)
-    assert not g2["adequate"]
+
+    def needed(k_r):
+        _, _, res, sl, _, sig = _one_fit(model, 5, k_r=k_r, n_seeds=2)
+        return seeds_to_decide(sl, jacobian=res.jacobian * sig[:, None], weights=1 / sig, n_draws=200)
+    big, small = needed(0.2), needed(0.05)
+    assert big is not None and 2 < big <= 8                 # a clear misfit: a few more seeds decide it
+    assert small is None or small > big                     # a small one needs more, or more seeds cannot
 
 
 # --- the diagnosis with evidence on fresh seeds ----------------------------------------------------

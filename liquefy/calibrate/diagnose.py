@@ -396,9 +396,13 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     base_sl = None
     if per_seed is not None:
         ev0 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws)[0]
-        if not isinstance(ev0, tuple):
-            raise RuntimeError(f"the fitted base model cannot be evaluated on fresh seeds: {ev0}")
-        base_sl, adeq = ev0
+        if isinstance(ev0, tuple):
+            base_sl, adeq = ev0
+        else:
+            notes.append(f"the fitted base model cannot be judged on fresh seeds ({ev0}): the evidence is that of "
+                         "the fits' own evaluations and the chi-square/F gate, not on fresh packings")
+            per_seed = None
+            adeq = adequacy(r0, p_base, noise_dof=noise_dof, alpha=alpha)
     else:
         adeq = adequacy(r0, p_base, noise_dof=noise_dof, alpha=alpha)
     notes: list[str] = []   # the adequacy verdict is in adeq["note"]

@@ -66,17 +66,18 @@ def _one_fit(model, t, k_r=0.0, n_seeds=S):
 
 
 def test_the_gate_holds_its_size_where_the_old_test_does_not():
+    """Two seeds (the old default of every example): the chi-square/F test on the pooled diagonal
+    noise calls the right model inadequate in about 20 % of these data sets (12 of 60 here)."""
     model = CS.DEMLike()
     new = old = 0
-    trials = 40
+    trials = 60
     for t in range(trials):
-        _, nz, res, _, g, _ = _one_fit(model, t)
+        _, nz, res, _, g, _ = _one_fit(model, t, n_seeds=2)
         new += not g["adequate"]
         old += not adequacy(res.residual, 1, noise_dof=nz.dof)["adequate"]
         assert g["test"] == "simulated" and 0 < g["p_value"] <= 1
-    # binomial(40, 0.05): P(X >= 7) < 1 %; the chi-square/F test on "46 independent residuals"
-    # is measured at 10-20 % on this noise (docs/loop_error_rates.md)
-    assert new <= 6, (new, old)
+    # binomial(60, 0.05) reaches 8 with probability < 2 %
+    assert new <= 7, (new, old)
 
 
 def test_the_gate_sees_a_missing_effect():

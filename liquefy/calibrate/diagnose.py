@@ -344,8 +344,8 @@ def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None) ->
         return (f"missing: {missing} (delta BIC {e['delta_bic']:.1f}, {e['evidence']}; {on}Holm-adjusted "
                 f"p = {e['p_holm']:.2g})")
     if not adeq.get("size_ok", True):
-        return (f"these data cannot decide: with {adeq['n_seeds']} seeds the gate calls a right model inadequate "
-                f"too often; about {MIN_GATE_SEEDS} seeds would")
+        return (f"these data cannot decide: with {adeq['n_seeds']} seeds the gate's false-alarm rate is not shown "
+                f"to hold (p = {p:.3g}); about {MIN_GATE_SEEDS} seeds would")
     return "inadequate, and no candidate explains it: " + describe_residual(keys, r0)
 
 

@@ -57,7 +57,9 @@ __all__ = ["ledoit_wolf", "SyntheticLikelihood", "synthetic_likelihood", "gate",
            "N_DRAWS", "MIN_GATE_SEEDS"]
 
 N_DRAWS = 999        #: simulated null draws of the gate (p-values resolved to 1e-3)
-MIN_GATE_SEEDS = 6   #: below this many seeds the gate calls a right model inadequate more than 7 % of the time (docs/loop_error_rates.md)
+#: the fewest seeds from which on every measured seed count kept the gate's false-alarm rate <= 7 % at
+#: nominal 5 % (benchmarks/gate_error_rates.py, docs/loop_error_rates.md)
+MIN_GATE_SEEDS = 6
 
 
 def ledoit_wolf(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -303,8 +305,8 @@ def gate(fresh: SyntheticLikelihood, *, jacobian: np.ndarray | None = None, weig
     note = (f"d2 = {d2:.1f} over {K} residuals against {n_draws} simulated draws of the fitted noise model "
             f"(mean {null.mean():.1f}, 95 % quantile {np.quantile(null, 0.95):.1f}): p = {p:.3g}, {verdict}")
     if not size_ok:
-        note += (f"; with {S} seeds this gate calls a right model inadequate more often than its nominal "
-                 f"{100 * alpha:g} % (docs/loop_error_rates.md): give at least {MIN_GATE_SEEDS} seeds")
+        note += (f"; with {S} seeds this gate's false-alarm rate is not shown to stay near its nominal "
+                 f"{100 * alpha:g} % (measured from {MIN_GATE_SEEDS} seeds on: docs/loop_error_rates.md)")
     weak = bool(alpha < p <= 2 * alpha or not size_ok)
     return {"statistic": d2, "p_value": p, "adequate": bool(p > alpha), "weak": weak, "alpha": alpha,
             "null_mean": float(null.mean()), "null_q95": float(np.quantile(null, 0.95)), "n_draws": n_draws,

@@ -53,7 +53,7 @@ cube), and candidates, each with its parameters (bounds, scale, "off" value) and
    "inadequate, and no candidate explains it: <where the residual sits>" (`describe_residual`);
    "these data cannot decide: ..." when the gate's p is within a factor 2 above alpha (with the
    seeds that would decide, `liquefy.calibrate.likelihood.seeds_to_decide`) or when the base looks
-   inadequate with fewer seeds than the gate needs to hold its size.
+   inadequate (alpha / 5 < p <= alpha) with fewer seeds than the gate was shown to hold its size at.
 
 Failed evaluations (``evaluate_many`` or ``batch`` returning a `liquefy.calibrate.executor.Failed`):
 a candidate whose on point fails is dropped (listed in "dropped" with the reason); a
@@ -343,7 +343,7 @@ def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None) ->
         on = "on fresh seeds; " if "improvement" in e else ""
         return (f"missing: {missing} (delta BIC {e['delta_bic']:.1f}, {e['evidence']}; {on}Holm-adjusted "
                 f"p = {e['p_holm']:.2g})")
-    if not adeq.get("size_ok", True):
+    if not adeq.get("size_ok", True) and p > alpha / 5:     # a clear rejection stands even with few seeds
         return (f"these data cannot decide: with {adeq['n_seeds']} seeds the gate's false-alarm rate is not shown "
                 f"to hold (p = {p:.3g}); about {MIN_GATE_SEEDS} seeds would")
     return "inadequate, and no candidate explains it: " + describe_residual(keys, r0)

@@ -57,8 +57,8 @@ __all__ = ["ledoit_wolf", "SyntheticLikelihood", "synthetic_likelihood", "gate",
            "N_DRAWS", "MIN_GATE_SEEDS"]
 
 N_DRAWS = 999        #: simulated null draws of the gate (p-values resolved to 1e-3)
-#: the fewest seeds from which on every measured seed count kept the gate's false-alarm rate <= 7 % at
-#: nominal 5 % (benchmarks/gate_error_rates.py, docs/loop_error_rates.md)
+#: the seed count at which benchmarks/gate_error_rates.py measured the gate's false-alarm rate within its
+#: goal (<= 7 % at nominal 5 %; 4 seeds exceeded it): docs/loop_error_rates.md, docs/loop_statistics.md
 MIN_GATE_SEEDS = 6
 
 

@@ -54,12 +54,14 @@ def trial(model: CS.DEMLike, S: int, t: int, k_r: float = 0.0, draws: int = 499)
     ev_noise = {k: nz.seed[k] ** 2 / S / nz.sigma[k] ** 2 for k in meas}
     res = fit(model.evaluate_many(fit_seeds), FREE, meas, nz.sigma, start=start, noise=ev_noise)
     sl = synthetic_likelihood(model.per_seed(res.params, fresh_seeds), meas)
+    from liquefy.calibrate.likelihood import GATE_MIN_SEEDS
     g = gate(sl, jacobian=res.jacobian * sig[:, None], weights=1.0 / sig, n_fit_seeds=S, n_draws=draws, seed=t,
-             fit_seed_features=model.per_seed(res.params, fit_seeds))
+             fit_seed_features=model.per_seed(res.params, fit_seeds)) if S >= GATE_MIN_SEEDS else {"adequate": math.nan}
     old = adequacy(res.residual, len(FREE), noise_dof=nz.dof)
-    iv = parameter_intervals(res, noise_dof=S - 1, covariance=sl.cov_full / np.outer(sig, sig))["parameters"]
+    iv = parameter_intervals(res, noise_dof=S - 1, covariance=sl.cov_full / np.outer(sig, sig)
+                             if S >= GATE_MIN_SEEDS else None)["parameters"]
     q = iv["friction_deg"]
-    return {"reject": not g["adequate"], "reject_old": not old["adequate"],
+    return {"reject": math.nan if g["adequate"] is math.nan else not g["adequate"], "reject_old": not old["adequate"],
             "covered": q["low"] <= TRUTH["friction_deg"] <= q["high"], "moved": len(res.history) > 1}
 
 
@@ -95,7 +97,7 @@ def main(argv=None) -> None:
     rows = []
     for S in a.seeds:
         r = rates(S, a.trials, a.draws)
-        line = (f"S = {S}: false alarms {100 * r['reject']:.1f} % (old test {100 * r['reject_old']:.1f} %), "
+        line = (f"S = {S}: false alarms {r['reject'] * 100:.1f} % (old test {100 * r['reject_old']:.1f} %), "
                 f"coverage {100 * r['covered']:.1f} %")
         pw = []
         for k in a.effects:
@@ -117,8 +119,9 @@ def main(argv=None) -> None:
           "| seeds S | false alarms, simulated gate | false alarms, old chi-square/F | coverage of friction_deg | "
           + " | ".join(f"power at k_r = {k} (old test)" for k in a.effects) + " |",
           "|---|---|---|---|" + "---|" * len(a.effects)]
-    md += [f"| {S} | {100 * r['reject']:.1f} % | {100 * r['reject_old']:.1f} % | {100 * r['covered']:.1f} % | "
-           + " | ".join(f"{100 * p:.0f} % ({100 * o:.0f} %)" for p, o in pw) + " |" for S, r, pw in rows]
+    pc = lambda x, d=1: "not run (needs 3 seeds)" if math.isnan(x) else f"{100 * x:.{d}f} %"  # noqa: E731
+    md += [f"| {S} | {pc(r['reject'])} | {100 * r['reject_old']:.1f} % | {100 * r['covered']:.1f} % | "
+           + " | ".join(f"{pc(p, 0)} ({100 * o:.0f} %)" for p, o in pw) + " |" for S, r, pw in rows]
     Path(a.out).write_text("\n".join(md) + "\n", encoding="utf-8")
     print("\n".join(md))
 

@@ -21,6 +21,18 @@ FREE = (CS.FRICTION,)
 S = 6
 
 
+def test_two_seeds_are_refused_by_the_gate():
+    """Two centred seeds are opposite vectors: Ledoit-Wolf's shrinkage is exactly 0 and C is one
+    direction plus the floor, so the gate refuses them (the loop then uses the chi-square/F test)."""
+    rng = np.random.default_rng(4)
+    keys = [f"t/f{i}" for i in range(20)]
+    seeds = [dict(zip(keys, 10 + rng.standard_normal(20))) for _ in range(2)]
+    sl = synthetic_likelihood(seeds, dict(zip(keys, 10 + rng.standard_normal(20))))
+    assert sl.shrinkage == 0.0
+    with pytest.raises(ValueError, match="at least 3 seeds"):
+        gate(sl)
+
+
 def test_ledoit_wolf_is_sklearns_and_batches():
     rng = np.random.default_rng(0)
     X = rng.standard_normal((3, 5, 46))
@@ -66,13 +78,13 @@ def _one_fit(model, t, k_r=0.0, n_seeds=S):
 
 
 def test_the_gate_holds_its_size_where_the_old_test_does_not():
-    """Two seeds (the old default of every example): the chi-square/F test on the pooled diagonal
-    noise calls the right model inadequate in about 20 % of these data sets (12 of 60 here)."""
+    """Three seeds: the chi-square/F test on the pooled diagonal noise calls the right model
+    inadequate far more often than its nominal 5 % on this noise (docs/loop_error_rates.md)."""
     model = CS.DEMLike()
     new = old = 0
     trials = 60
     for t in range(trials):
-        _, nz, res, _, g, _ = _one_fit(model, t, n_seeds=2)
+        _, nz, res, _, g, _ = _one_fit(model, t, n_seeds=3)
         new += not g["adequate"]
         old += not adequacy(res.residual, 1, noise_dof=nz.dof)["adequate"]
         assert g["test"] == "simulated" and 0 < g["p_value"] <= 1
@@ -136,10 +148,10 @@ def test_seeds_to_decide_grows_as_the_misfit_shrinks():
     model = CS.DEMLike()
 
     def needed(k_r):
-        _, _, res, sl, _, sig = _one_fit(model, 5, k_r=k_r, n_seeds=2)
+        _, _, res, sl, _, sig = _one_fit(model, 5, k_r=k_r, n_seeds=3)
         return seeds_to_decide(sl, jacobian=res.jacobian * sig[:, None], weights=1 / sig, n_draws=200)
     big, small = needed(0.2), needed(0.05)
-    assert big is not None and 2 < big <= 8                 # a clear misfit: a few more seeds decide it
+    assert big is not None and 3 < big <= 8                 # a clear misfit: a few more seeds decide it
     assert small is None or small > big                     # a small one needs more, or more seeds cannot
 
 

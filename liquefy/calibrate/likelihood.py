@@ -54,12 +54,13 @@ from scipy.special import gammaln
 from .noise import ALPHA, REL_FLOOR, estimate_noise
 
 __all__ = ["ledoit_wolf", "SyntheticLikelihood", "synthetic_likelihood", "gate", "seeds_to_decide",
-           "N_DRAWS", "MIN_GATE_SEEDS"]
+           "N_DRAWS", "MIN_GATE_SEEDS", "GATE_MIN_SEEDS"]
 
 N_DRAWS = 999        #: simulated null draws of the gate (p-values resolved to 1e-3)
 #: the seed count at which benchmarks/gate_error_rates.py measured the gate's false-alarm rate within its
 #: goal (<= 7 % at nominal 5 %; 4 seeds exceeded it): docs/loop_error_rates.md, docs/loop_statistics.md
 MIN_GATE_SEEDS = 6
+GATE_MIN_SEEDS = 3   #: seeds the gate needs at all (with 2, Ledoit-Wolf's shrinkage is identically 0)
 
 
 def ledoit_wolf(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -289,8 +290,11 @@ def gate(fresh: SyntheticLikelihood, *, jacobian: np.ndarray | None = None, weig
     """
     K = len(fresh.keys)
     S = fresh.n_seeds
-    if S < 2:
-        raise ValueError(f"the gate needs at least 2 seeds to simulate its null distribution, got {S}")
+    if S < GATE_MIN_SEEDS:
+        # two centred seeds are opposite vectors: their covariance has one direction and Ledoit-Wolf's
+        # shrinkage is then exactly 0, so C is that direction plus the floor and d2 is meaningless
+        raise ValueError(f"the gate needs at least {GATE_MIN_SEEDS} seeds (two give a degenerate covariance), "
+                         f"got {S}")
     w = np.ones(K) if weights is None else np.asarray(weights, dtype=float)
     H = _fit_projection(None if jacobian is None else np.asarray(jacobian, dtype=float), w)
     d2 = fresh.mahalanobis()

@@ -452,12 +452,27 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
     return summary
 
 
+def _gate_ok(loop: Loop) -> bool:
+    """Enough seeds for the synthetic likelihood's gate; else the chi-square/F test, with a note."""
+    from .likelihood import GATE_MIN_SEEDS
+    s = len(loop.spec.sample.get("seeds", (1,)))
+    if s >= GATE_MIN_SEEDS:
+        return True
+    note = (f"{s} seed(s): the verdicts rest on the chi-square/F test of the pooled diagonal noise, which calls a "
+            f"right model inadequate far more often than its nominal 5 % (docs/loop_error_rates.md); the simulated "
+            f"gate needs at least {GATE_MIN_SEEDS} seeds")
+    if note not in loop.notes:
+        loop.notes.append(note)
+        loop.log(f"note: {note}")
+    return False
+
+
 def _compare_gate(loop: Loop, per_seed: list[dict], keys, z) -> dict:
     """compare's adequacy: the synthetic likelihood of the model's own seeds and the gate with a
     simulated null (nothing fitted, no fresh seeds: the null replays the same seeds' role); the
     chi-square/F test on the diagonal noise with one seed."""
     from .likelihood import gate, synthetic_likelihood
-    if len(per_seed) < 2:
+    if not _gate_ok(loop):
         return adequacy(z, 0, noise_dof=loop.noise_dof)
     sl = synthetic_likelihood(per_seed, {k: loop.measured[k] for k in keys}, _measurement_noise(loop, keys))
     return gate(sl, refit=False)
@@ -559,7 +574,7 @@ def _own_noise_adequacy(loop: Loop, version: Version, label: str, res) -> tuple[
     sample's peak and dilatancy jerkier), and the data, if the version is right, scatter like it.
     Returns (the adequacy dict, the synthetic likelihood or None)."""
     from .diagnose import _evidence
-    if len(loop.fresh_seeds) < 2:     # one seed: no scatter to simulate a null from
+    if not _gate_ok(loop):
         return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof), None
     keys = loop.keys("calibration")
     meas = {k: loop.measured[k] for k in keys}
@@ -621,7 +636,7 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
     return rank_candidates(res, {k: loop.measured[k] for k in keys}, {k: loop.sigma[k] for k in keys}, cands,
                            noise_dof=loop.noise_dof, batch=batch, refit_iter=refit_iterations,
                            noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all,
-                           per_seed=_per_seed(loop, base, exts, tests) if len(loop.fresh_seeds) > 1 else None,
+                           per_seed=_per_seed(loop, base, exts, tests) if _gate_ok(loop) else None,
                            measurement_noise=_measurement_noise(loop, keys))
 
 

@@ -52,7 +52,8 @@ from scipy.optimize import lsq_linear
 from .executor import Failed
 
 __all__ = ["FD_STEP", "RADIUS", "to_unit", "from_unit", "residuals", "error_noise", "FitResult", "fit",
-           "fd_jacobian", "local_jacobian", "LOCAL_RADIUS", "InfeasibleStart", "parameter_intervals", "UNPINNED_SHARE", "TRADE_OFF_CORR"]
+           "fd_jacobian", "local_jacobian", "LOCAL_RADIUS", "InfeasibleStart", "parameter_intervals",
+           "UNPINNED_SHARE", "TRADE_OFF_CORR", "STOP_DECREASE"]
 
 FD_STEP = 0.15  #: forward-difference step in the unit cube (fraction of each parameter's range)
 RADIUS = 0.25   #: initial trust-region radius in the unit cube (infinity norm)

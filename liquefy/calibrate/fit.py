@@ -21,7 +21,10 @@ Each residual then carries an evaluation noise of variance v_i (in units of sigm
 the share of the model mean's uncertainty in sigma_i^2), and error_total one of variance
 sum(4 r_i^2 v_i + 2 v_i^2) (the delta method for a sum of squares of normals). The iteration
 therefore stops (1) when the linearised model predicts no decrease beyond that noise (one
-standard deviation of error_total): what is left cannot be told from the noise; (2) when the
+standard deviation of error_total), or beyond STOP_DECREASE = 1 (a step within one standard error
+of the parameters), whichever is smaller: what is left cannot be told from the noise; it then
+moves to that model's optimum (one more evaluation, kept whatever its own noisy error says),
+which is a better estimate than the luckiest evaluation; (2) when the
 radius falls below a quarter of the finite-difference step: the linear model, built from
 differences over h, says nothing about the noise-level wiggles of shorter steps; (3) when
 ``max_iter`` trial points are spent. A
@@ -30,6 +33,10 @@ by noise. The step h (FD_STEP = 0.15 of the range in u) balances truncation erro
 h, against that noise, falling like 1 / h (More & Wild 2011, ACM TOMS 38:19, "Estimating
 derivatives of noisy simulations": h ~ 2 sqrt(noise / |f''|), which is of order 0.1-0.5 for a
 noise of one sigma and curvatures of 10-100 sigma per unit of u^2).
+
+Jacobians. The first iterate takes forward differences; a later one takes a local linear model
+over the cached evaluations within LOCAL_RADIUS steps when they span every direction
+(`local_jacobian`), which costs no runs and averages their noise, else new differences.
 
 Failed evaluations. ``evaluate_many`` may return a `liquefy.calibrate.executor.Failed` for a parameter
 set that cannot be run (a DEM test that does not start or consolidate): that point is

@@ -98,7 +98,7 @@ def test_hidden_rolling_resistance_is_named_and_its_addition_halves_the_error(wo
     assert d["ranking"][0]["effect"] == "rolling", d["ranking"]
     assert d["missing"] == "rolling" and not d["adequate"]
     assert d["verdict"].startswith("missing: rolling (delta BIC"), d["verdict"]
-    assert all(e["confirmed"] for e in d["ranking"] if e["effect"] not in d.get("screened_out", []))
+    assert all(e["confirmed"] for e in d["ranking"] if e["effect"] not in d["screened_out"]), d["ranking"]
     _check_calibration(work, "rolling", c, "rolling")
     summary = json.loads((work / "rolling_diagnose" / "summary.json").read_text())
     assert {"adequate", "missing", "error_total", "ranking"} <= set(summary)

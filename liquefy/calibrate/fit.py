@@ -23,8 +23,8 @@ sum(4 r_i^2 v_i + 2 v_i^2) (the delta method for a sum of squares of normals). T
 therefore stops (1) when the linearised model predicts no decrease beyond that noise (one
 standard deviation of error_total), or beyond STOP_DECREASE = 1 (a step within one standard error
 of the parameters), whichever is smaller: what is left cannot be told from the noise; it then
-moves to that model's optimum (one more evaluation, kept whatever its own noisy error says),
-which is a better estimate than the luckiest evaluation; (2) when the
+moves to that model's optimum (one more evaluation, kept unless its error is worse by more than
+that noise), which is a better estimate than the luckiest evaluation; (2) when the
 radius falls below a quarter of the finite-difference step: the linear model, built from
 differences over h, says nothing about the noise-level wiggles of shorter steps; (3) when
 ``max_iter`` trial points are spent. A
@@ -294,7 +294,8 @@ def fit(evaluate_many: EvaluateMany, free: Sequence, measured: Mapping[str, floa
             if np.any(u_new != u) and trials < max_iter:
                 r_new = eval_r([u_new])[0]
                 trials += 1
-                if r_new is not None:
+                # kept unless its error is worse beyond the noise (a local model that misleads)
+                if r_new is not None and float(r_new @ r_new) <= e + error_noise(r, v):
                     u, r, e = u_new, r_new, float(r_new @ r_new)
                     history.append(e)
                     message += "; the fit ends at the local model's optimum"

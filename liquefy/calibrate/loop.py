@@ -694,7 +694,8 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
                "error_total": d["error_total"], "ranking": d["ranking"], "fitted_model": fitted.model(),
                "fitted_parameters": intervals,
                "fit_history": res.history, "adequacy": d.get("adequacy"), "identifiability": d.get("identifiability"),
-               "dropped": d.get("dropped", []), "notes": (d.get("notes") or []) + loop.notes,
+               "dropped": d.get("dropped", []), "screened_out": d.get("screened_out", []),
+               "seeds_to_decide": d.get("seeds_to_decide"), "notes": (d.get("notes") or []) + loop.notes,
                "dem_runs": loop.dem_runs}
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"diagnose: {loop.measurements.title}", rows=rows, adequacy=d.get("adequacy"),

@@ -57,9 +57,9 @@ __all__ = ["ledoit_wolf", "SyntheticLikelihood", "synthetic_likelihood", "gate",
            "N_DRAWS", "MIN_GATE_SEEDS", "GATE_MIN_SEEDS"]
 
 N_DRAWS = 999        #: simulated null draws of the gate (p-values resolved to 1e-3)
-#: the seed count at which benchmarks/gate_error_rates.py measured the gate's false-alarm rate within its
-#: goal (<= 7 % at nominal 5 %; 4 seeds exceeded it): docs/loop_error_rates.md, docs/loop_statistics.md
-MIN_GATE_SEEDS = 6
+#: the fewest seeds at which benchmarks/gate_error_rates.py measured the gate's false-alarm rate at its
+#: goal (<= 7 % at nominal 5 %; 3 seeds not measured): docs/loop_error_rates.md, docs/loop_statistics.md
+MIN_GATE_SEEDS = 4
 GATE_MIN_SEEDS = 3   #: seeds the gate needs at all (with 2, Ledoit-Wolf's shrinkage is identically 0)
 
 

@@ -8,8 +8,11 @@ figures into its output folder.
 Residuals and noise. Every test contributes its features and a few curve points
 (:func:`liquefy.calibrate.dem.test_features`); each key's noise comes from the scatter over the model's
 seeds at the starting model (:func:`liquefy.calibrate.noise.estimate_noise`, combined with the
-measurement's own ``noise`` table where given) and stays fixed for the whole command, so errors of
-all versions are in the same units. ``error_total`` = sum over the calibration keys of
+measurement's own ``noise`` table or the scatter of repeated tests) and weighs every fit of the
+command, so errors of all versions are in the same units. The verdicts do not use it: each
+compared point (the base's fit, each candidate's, each version's) is run again on fresh seeds
+(:attr:`Loop.fresh_seeds`), and its synthetic likelihood and simulated gate are estimated there
+(:mod:`liquefy.calibrate.likelihood`, docs/loop_statistics.md). ``error_total`` = sum over the calibration keys of
 ((model - measured) / sigma)^2; ``validation_error`` the same sum over the validation keys
 (never fitted). Every evaluation of every parameter set uses the same seeds (common random
 numbers, LOOP.md).
@@ -201,11 +204,13 @@ class Loop:
         loop.prepare_samples()
         return loop
 
-    def prepare_samples(self) -> None:
-        """Prepare every test's samples (all seeds, one batch) before any model run. A test whose
-        initial state the DEM cannot reach (spheres do not pack as loose as a loose sand) is left
-        out of the comparison, with a note that says so, instead of stopping the command."""
-        seeds = self.spec.sample.get("seeds", (1,))
+    def prepare_samples(self, seeds=None) -> None:
+        """Prepare every test's samples (all ``seeds``, default [sample] seeds, one batch) before
+        any model run. A test whose initial state the DEM cannot reach (spheres do not pack as
+        loose as a loose sand) is left out of the comparison, with a note that says so, instead of
+        stopping the command."""
+        extra = seeds is not None   # fresh seeds: a failure shows in the runs' results, it drops no test
+        seeds = self.spec.sample.get("seeds", (1,)) if seeds is None else tuple(seeds)
         n = int(self.spec.sample.get("n", 1000))
         damping = float(self.spec.engine.get("damping", 0.2))
         jobs = []
@@ -223,6 +228,8 @@ class Loop:
                 if not res[i]["ok"]:
                     bad.setdefault(t.name, res[i]["error"])
                 i += 1
+        if extra:
+            return
         for name, msg in bad.items():
             self.notes.append(f"test {name} left out: {msg}")
             self.log(f"note: test {name} left out: {msg}")
@@ -250,8 +257,15 @@ class Loop:
     def _material(self) -> dict:
         return {k: v for k, v in dataclasses.asdict(self.measurements.material).items() if v is not None}
 
-    def jobs(self, model: dict, tests) -> list[Job]:
-        seeds = self.spec.sample.get("seeds", (1,))
+    @property
+    def fresh_seeds(self) -> tuple:
+        """Seeds no fit uses, as many as [sample] seeds, after the largest of them: the packings on
+        which the final points are judged (evidence on fresh packings, liquefy.calibrate.diagnose)."""
+        seeds = tuple(self.spec.sample.get("seeds", (1,)))
+        return tuple(max(seeds) + 1 + i for i in range(len(seeds)))
+
+    def jobs(self, model: dict, tests, seeds=None) -> list[Job]:
+        seeds = self.spec.sample.get("seeds", (1,)) if seeds is None else tuple(seeds)
         n = int(self.spec.sample.get("n", 1000))
         out = []
         for t in tests:
@@ -267,13 +281,14 @@ class Loop:
                 out.append(Job(dem.run_job, kwargs={**run, "sample_dir": str(self.sample_dir)}, inputs=key))
         return out
 
-    def evaluate(self, models: list[dict], tests, label: str | None = None) -> list[list[dict] | Failed]:
+    def evaluate(self, models: list[dict], tests, label: str | None = None,
+                 seeds=None) -> list[list[dict] | Failed]:
         """Features of every model on every test, per seed: [model][seed] -> {key: value}, or a
         `Failed` for a model some of whose runs failed (it says how many and the first reason).
-        All jobs of the call go to the executor in one batch."""
+        All jobs of the call go to the executor in one batch. seeds : default [sample] seeds."""
         tests = list(tests)
-        seeds = self.spec.sample.get("seeds", (1,))
-        jobs = [j for m in models for j in self.jobs(m, tests)]
+        seeds = self.spec.sample.get("seeds", (1,)) if seeds is None else tuple(seeds)
+        jobs = [j for m in models for j in self.jobs(m, tests, seeds)]
         results = self.executor.run(jobs)
         self.dem_runs += self.executor.computed
         per_model = len(tests) * len(seeds)
@@ -333,7 +348,7 @@ class Loop:
         if dropped:
             self.log(f"note: left out of the comparison (undefined for the model on some seed): {dropped}")
             self.measured = {k: self.measured[k] for k in keys}
-        mnoise = declared_noise(self.measurements.tests, keys)
+        mnoise = _measurement_noise(self, keys)
         nz = estimate_noise(per_seed, self.measured, mnoise)
         self.sigma, self.noise_dof = dict(nz.sigma), nz.dof
         bare = [k for k in keys if k not in mnoise]
@@ -462,7 +477,7 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
     mean = loop.mean_features(per_seed, loop.measured)
     cal, val = loop.keys("calibration"), loop.keys("validation")
     rows, vrows = loop.rows(mean, cal), loop.rows(mean, val)
-    adeq = adequacy(np.array([r["z"] for r in rows]), 0, noise_dof=loop.noise_dof)
+    adeq = _compare_gate(loop, per_seed, cal, np.array([r["z"] for r in rows]))
     tests = {}
     for t in loop.measurements.tests:
         curves = loop.curves["model"][t.name]
@@ -488,6 +503,32 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
         loop.log(line)
     loop.executor.close()
     return summary
+
+
+def _gate_ok(loop: Loop) -> bool:
+    """Enough seeds for the synthetic likelihood's gate; else the chi-square/F test, with a note."""
+    from .likelihood import GATE_MIN_SEEDS
+    s = len(loop.spec.sample.get("seeds", (1,)))
+    if s >= GATE_MIN_SEEDS:
+        return True
+    note = (f"{s} seed(s): the verdicts rest on the chi-square/F test of the pooled diagonal noise, which calls a "
+            f"right model inadequate far more often than its nominal 5 % (docs/loop_error_rates.md); the simulated "
+            f"gate needs at least {GATE_MIN_SEEDS} seeds")
+    if note not in loop.notes:
+        loop.notes.append(note)
+        loop.log(f"note: {note}")
+    return False
+
+
+def _compare_gate(loop: Loop, per_seed: list[dict], keys, z) -> dict:
+    """compare's adequacy: the synthetic likelihood of the model's own seeds and the gate with a
+    simulated null (nothing fitted, no fresh seeds: the null replays the same seeds' role); the
+    chi-square/F test on the diagonal noise with one seed."""
+    from .likelihood import gate, synthetic_likelihood
+    if not _gate_ok(loop):
+        return adequacy(z, 0, noise_dof=loop.noise_dof)
+    sl = synthetic_likelihood(per_seed, {k: loop.measured[k] for k in keys}, _measurement_noise(loop, keys))
+    return gate(sl, refit=False)
 
 
 def _fit_version(loop: Loop, version: Version, start: dict | None = None, max_iter: int = 20):
@@ -569,27 +610,46 @@ def _validation(loop: Loop, version: Version, label: str) -> tuple[float | None,
     return loop.errors(feats, keys), loop.rows(feats, keys)
 
 
-def _own_noise_adequacy(loop: Loop, version: Version, label: str) -> dict:
-    """Adequacy of a fitted version against its OWN seed scatter (its runs are cached).
+def _intervals(loop: Loop, res, sl=None) -> dict:
+    """`parameter_intervals` of a fit: with the synthetic likelihood at its fitted point, the
+    sandwich covariance of correlated noise and Student's t with S - 1 degrees of freedom."""
+    if sl is None:
+        return parameter_intervals(res, noise_dof=loop.noise_dof)
+    sig = np.array([loop.sigma[k] for k in res.keys])
+    return parameter_intervals(res, noise_dof=sl.n_seeds - 1, covariance=sl.cov_full / np.outer(sig, sig))
 
-    error_total is in the starting model's noise units, so that versions compare; but an effect
-    can change the scatter itself (rolling resistance makes a small sample's peak and dilatancy
-    jerkier), and the data, if the version is right, scatter like it. This second verdict tests
-    each version against the noise it predicts; the report gives both."""
-    per_seed = loop.evaluate_one(version.model(), loop.measurements.by_role("calibration"),
-                                 what=f"the fitted model {label}")
-    # a scatter needs the key on every seed (a peak the fitted model does not reach on one is left out)
-    keys = [k for k in loop.keys("calibration") if all(k in f and math.isfinite(f[k]) for f in per_seed)]
+
+def _own_noise_adequacy(loop: Loop, version: Version, label: str, res) -> tuple[dict, object]:
+    """Adequacy of a fitted version against its OWN noise, on fresh seeds: the synthetic likelihood
+    at its fitted point from packings the fit never used, and the gate whose null is simulated
+    (`liquefy.calibrate.likelihood`). error_total stays in the starting model's noise units so that
+    versions compare; but an effect can change the scatter itself (rolling resistance makes a small
+    sample's peak and dilatancy jerkier), and the data, if the version is right, scatter like it.
+    Returns (the adequacy dict, the synthetic likelihood or None)."""
+    from .diagnose import _evidence
+    if not _gate_ok(loop):
+        return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof), None
+    keys = loop.keys("calibration")
     meas = {k: loop.measured[k] for k in keys}
-    nz = estimate_noise(per_seed, meas, declared_noise(loop.measurements.tests, keys))
-    mean = loop.mean_features(per_seed, keys)
-    r = np.array([(mean[k] - meas[k]) / nz.sigma[k] for k in keys])
-    ad = adequacy(r, len(version.free), noise_dof=nz.dof)
-    note = (f"{label}: against its own seed scatter (error_total is against the starting model's, so that "
-            f"versions compare), {ad['note']}")
+    sig = np.array([loop.sigma[k] for k in keys])
+    per_seed = _per_seed(loop, version, {}, loop.measurements.by_role("calibration"))
+    got = _evidence([(None, res)], meas, sig, per_seed, _measurement_noise(loop, keys), 0.05, 999)[0]
+    if not isinstance(got, tuple):
+        note = f"{label}: cannot be judged on fresh seeds ({got}); its adequacy is that of its own fit's noise"
+        loop.notes.append(note)
+        loop.log(f"  {note}")
+        return adequacy(res.residual, len(version.free), noise_dof=loop.noise_dof), None
+    sl, ad = got
+    note = f"{label}: on fresh seeds, against its own noise, {ad['note']}"
     loop.notes.append(note)
     loop.log(f"  {note}")
-    return ad
+    return ad, sl
+
+
+def _judged(loop: Loop, version: Version, label: str, res) -> dict:
+    """A version's {"adequacy_own_noise", "parameters"}: its gate on fresh seeds and its intervals."""
+    ad, sl = _own_noise_adequacy(loop, version, label, res)
+    return {"adequacy_own_noise": ad, "parameters": _intervals(loop, res, sl)}
 
 
 def _start(loop: Loop) -> Version:
@@ -628,7 +688,37 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
         return [loop.mean_or_failed(f, keys) for f in feats]
     return rank_candidates(res, {k: loop.measured[k] for k in keys}, {k: loop.sigma[k] for k in keys}, cands,
                            noise_dof=loop.noise_dof, batch=batch, refit_iter=refit_iterations,
-                           noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all)
+                           noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all,
+                           per_seed=_per_seed(loop, base, exts, tests) if _gate_ok(loop) else None,
+                           measurement_noise=_measurement_noise(loop, keys))
+
+
+def _measurement_noise(loop: Loop, keys) -> dict:
+    """The measurement's own noise of ``keys``: the tests' ``noise`` tables, else the scatter of
+    repeated tests (`liquefy.calibrate.noise.repeat_noise`: same kind and conditions), for features."""
+    from .noise import repeat_groups, repeat_noise
+    tests = loop.measurements.tests
+    by_test: dict = {}
+    for k, v in loop.measured.items():
+        t, _, f = k.partition("/")
+        if "@" not in f:
+            by_test.setdefault(t, {})[f] = v
+    rep = repeat_noise(repeat_groups(tests), by_test) if by_test else {}
+    return {**{k: rep[k] for k in keys if k in rep}, **declared_noise(tests, keys)}
+
+
+def _per_seed(loop: Loop, base: Version, exts: dict, tests):
+    """The ``per_seed`` of liquefy.calibrate.diagnose: (candidate or None, parameters) pairs ->
+    features per seed, on the fresh seeds (prepared first, in one batch) or on the fit's own."""
+    prepared = []
+
+    def run(pairs, fresh: bool):
+        if fresh and not prepared:
+            loop.prepare_samples(loop.fresh_seeds)
+            prepared.append(True)
+        models = [(base if name is None else exts[name]).model(p) for name, p in pairs]
+        return loop.evaluate(models, tests, seeds=loop.fresh_seeds if fresh else None)
+    return run
 
 
 def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, refit_iterations: int = 8,
@@ -652,12 +742,13 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
         plot_signatures(loop.out / "signatures.png", dict(zip(keys, res.residual)), d["ranking"],
                         title="what the model must change (-residual) and what each candidate changes")
         figs.append("signatures.png")
-    intervals = parameter_intervals(res, noise_dof=loop.noise_dof)
-    summary = {"command": "diagnose", "adequate": d["adequate"], "missing": d["missing"],
+    intervals = _intervals(loop, res, d.get("likelihood"))
+    summary = {"command": "diagnose", "verdict": d["verdict"], "adequate": d["adequate"], "missing": d["missing"],
                "error_total": d["error_total"], "ranking": d["ranking"], "fitted_model": fitted.model(),
                "fitted_parameters": intervals,
                "fit_history": res.history, "adequacy": d.get("adequacy"), "identifiability": d.get("identifiability"),
-               "dropped": d.get("dropped", []), "notes": (d.get("notes") or []) + loop.notes,
+               "dropped": d.get("dropped", []), "screened_out": d.get("screened_out", []),
+               "seeds_to_decide": d.get("seeds_to_decide"), "notes": (d.get("notes") or []) + loop.notes,
                "dem_runs": loop.dem_runs}
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"diagnose: {loop.measurements.title}", rows=rows, adequacy=d.get("adequacy"),
@@ -665,7 +756,7 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
     from .report import terminal_table
     loop.log(terminal_table([{k: e.get(k) for k in ("effect", "predicted_error", "achieved_error", "delta_bic")}
                              for e in d["ranking"]], ("effect", "predicted_error", "achieved_error", "delta_bic")))
-    loop.log(f"missing: {d['missing']} (adequate: {d['adequate']}); {loop.dem_runs} DEM runs; written to {loop.out}")
+    loop.log(f"verdict: {d['verdict']}; {loop.dem_runs} DEM runs; written to {loop.out}")
     loop.executor.close()
     return summary
 
@@ -731,10 +822,9 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
     verr, _ = _validation(loop, fitted, label)
     versions.append({"added": None, "model": fitted.model(), "error_total": res.error_total, "validation_error": verr,
                      "iterations": len(res.history), "dem_runs": runs,
-                     "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label),
-                     "parameters": parameter_intervals(res, noise_dof=loop.noise_dof)})
+                     **_judged(loop, fitted, label, res)})
     histories[label] = res.history
-    adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
+    adeq = versions[-1]["adequacy_own_noise"]
     todo = [add] if add else []
     diagnoses = []
     confirmed: dict = {}
@@ -779,10 +869,9 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
         verr, _ = _validation(loop, fitted, label)
         versions.append({"added": name, "model": fitted.model(), "error_total": res.error_total,
                          "validation_error": verr, "iterations": len(res.history), "dem_runs": runs,
-                         "adequacy_own_noise": _own_noise_adequacy(loop, fitted, label),
-                         "parameters": parameter_intervals(res, noise_dof=loop.noise_dof)})
+                         **_judged(loop, fitted, label, res)})
         histories[label] = res.history
-        adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
+        adeq = versions[-1]["adequacy_own_noise"]
         loop.log(f"  error_total {versions[-2]['error_total']:.4g} -> {res.error_total:.4g}"
                  + (f", validation {versions[-2]['validation_error']:.4g} -> {verr:.4g}" if verr is not None else ""))
         if not auto:

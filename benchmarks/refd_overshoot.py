@@ -14,9 +14,6 @@ percent can set off a collapse of the packing that carries it well past the targ
 calibration loop's preparation, ``liquefy.calibrate.dem.prepared_sample``): ID0 = 0.1, the ID it reached and
 the compaction friction it ended at (above 30 deg: REFD started again from the e_max friction), and
 the ID of the 30 deg compaction of the same cloud.
-
---discs: the 2D REFD of tests/test_prepare.py (400 KFS discs at 100 kPa, 30 deg, secant schedule to
-ID0, default 0.5 there), with the radii, e_min / e_max and cloud of each seed (the test's is seed 4).
 """
 import argparse
 import json
@@ -53,35 +50,17 @@ def loose(seeds, rule):
                   f"the 30 deg compaction: ID {id30:.3f}", flush=True)
 
 
-def discs(seeds, ID0):
-    for seed in seeds:
-        radii = sample_radii(KFS, 400, seed, dim=2)
-        lim = limit_void_ratios(radii, 2, P, seed=seed, model=MODEL)
-        sim = cloud_simulation(radii, 2, seed, with_friction(MODEL, 30.0))
-        drops = []
-        res = compress_to_porosity(sim, P, float(lim.porosity(ID0)), limits=lim, schedule="secant",
-                                   progress=lambda d: "friction_deg" in d and drops.append(
-                                       f"{d['friction_deg']:.2f}:{lim.relative_density(d['porosity'] / (1 - d['porosity'])):.3f}"))
-        print(f"discs seed {seed}: e_min {lim.e_min:.4f}, e_max {lim.e_max:.4f}; secant {res.steps:7d} steps, "
-              f"ID {res.ID:.3f} ({res.ID - ID0:+.3f}), friction {res.friction_deg:.2f} deg, converged {res.converged}; "
-              f"drops {' '.join(drops)}", flush=True)
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     ap.add_argument("--rule", choices=sorted(Simulation.TIMESTEP_SAFETY), default=Simulation.default_timestep_rule)
-    ap.add_argument("--ID0", type=float, default=None, help="target ID (default 0.7; --discs: 0.5)")
+    ap.add_argument("--ID0", type=float, default=0.7)
     ap.add_argument("--loose", action="store_true", help="the loose sample of tests/test_undrained.py instead")
-    ap.add_argument("--discs", action="store_true", help="the 2D REFD of tests/test_prepare.py (400 discs) instead")
     a = ap.parse_args(argv)
     numba.set_num_threads(1)
     if a.loose:
         return loose(a.seeds, a.rule)
     Simulation.default_timestep_rule = a.rule
-    if a.discs:
-        return discs(a.seeds, 0.5 if a.ID0 is None else a.ID0)
-    a.ID0 = 0.7 if a.ID0 is None else a.ID0
     radii = sample_radii(KFS, N, 3)
     lim = limit_void_ratios(radii, 3, P, seed=3, model=MODEL)
     print(f"rule {a.rule}: e_min {lim.e_min:.4f}, e_max {lim.e_max:.4f}", flush=True)

@@ -176,6 +176,17 @@ def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):
 
 
 def test_tiny_cyclic_study_censors_and_fits_the_resistance_curve(tmp_path):
+    """Two amplitudes (CSR 0.05 and 0.2) on two 40-disc samples, 2 cycles: the runs that do not
+    liquefy are censored (N_liq NaN), the resistance curve is fitted and drawn.
+
+    Whether one 40-disc sample liquefies within 2 cycles at CSR 0.2 is chaotic: over seeds 1-6
+    four did (N_liq 0.10-1.04) and seeds 2 and 3 did not (ru_max 0.11, 0.71), and before the kernels
+    were compiled without fastmath the answer for a seed changed with the CPU. What holds for every
+    seed is the physics asserted below: the larger amplitude builds more excess pore pressure than
+    the smaller (ru_max 0.11-1.0 against 0.01-0.22 over seeds 1-6), and the smaller one liquefies,
+    if at all, only after the larger; at CSR 0.05 none of the six liquefied
+    (``python benchmarks/tiny_cyclic_study_seeds.py "1, 2, 3, 4, 5, 6" "3e3, 12e3"``). Seed 1
+    liquefies at CSR 0.2, so the fit has an uncensored run as well as censored ones."""
     base = """
 [base.test]
 kind = "cyclic_biaxial"
@@ -204,10 +215,11 @@ snapshots_per_cycle = 1
         else:
             assert float(r["cycles_done"]) >= 2.0 and float(r["ru_max"]) < 0.95
     by = {(float(r["loading.q_amp"]), int(r["seed"])): r for r in rows}
-    for seed in (1, 2):   # the larger amplitude liquefies, and sooner than the smaller one (if that does)
+    for seed in (1, 2):   # more pore pressure at the larger amplitude; the smaller liquefies only later (if at all)
         hi, lo = by[(12e3, seed)], by[(3e3, seed)]
-        assert float(hi["liquefied"]) == 1.0
+        assert float(hi["ru_max"]) > float(lo["ru_max"]), (hi, lo)
         assert float(lo["liquefied"]) == 0.0 or float(lo["N_liq"]) > float(hi["N_liq"])
+    assert any(float(r["liquefied"]) == 1.0 for r in rows) and any(float(r["liquefied"]) == 0.0 for r in rows)
     assert (out / "resistance.png").is_file() and (out / "resistance.md").is_file()
     assert s["resistance"]["groups"][0]["runs"] == 4
 

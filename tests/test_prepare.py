@@ -37,8 +37,14 @@ def test_limit_void_ratios_ordered(limits):
     assert limits.relative_density(limits.e_max) == pytest.approx(0.0)
 
 
-@pytest.mark.parametrize("friction", [8.0, 25.0])
+@pytest.mark.parametrize("friction", [8.0, 12.0])
 def test_samples_between_limits_have_ID_in_unit_interval(limits, friction):
+    """A compaction friction between those of e_min (0 deg) and e_max (60 deg) gives an ID in [0, 1].
+    Frictions below the plateau: from about 25 deg up the void ratio of 200 spheres hardly grows with
+    the friction, and whether one cloud at 25 deg comes out denser than at 60 deg is chance (ID -0.52
+    to 0.53 over seeds 1-6; seed 3, this one, at -0.13 once the kernels lost fastmath, inside before,
+    on this CPU); at 8 and 12 deg every seed is well inside (ID 0.41-0.70:
+    ``python benchmarks/id_between_limits.py 1 2 3 4 5 6``)."""
     sim = cloud_simulation(radii(), 3, 3, with_friction(MODEL, friction))
     res = isotropic_compression(sim, P, limits=limits)
     assert res.converged

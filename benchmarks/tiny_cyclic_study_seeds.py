@@ -32,10 +32,11 @@ snapshots_per_cycle = 1
 """
 with tempfile.TemporaryDirectory() as tmp:
     p = Path(tmp) / "s.toml"
-    p.write_text(f'[study]\ndesign = "grid"\nseeds = [{seeds}]\n{base}\n[parameters]\n[parameters.loading]\nq_amp = [{amps}]\n')
+    p.write_text(f'[study]\ndesign = "grid"\nseeds = [{seeds}]\n{base}\n'
+                 f'[parameters]\n[parameters.loading]\nq_amp = [{amps}]\n')
     run_study(p, Path(tmp) / "out", workers=1, progress=False, log=lambda m: None)
     with open(Path(tmp) / "out" / "features.csv", newline="") as f:
         for r in csv.DictReader(f):
-            print(f"friction {friction} q_amp {float(r['loading.q_amp']):.0f} seed {r['seed']}: liquefied {r['liquefied']} "
-                  f"N_liq {r['N_liq']} cycles {float(r['cycles_done']):.2f} ru_max {float(r['ru_max']):.3f} e0 {r.get('e0', '')}",
-                  flush=True)
+            print(f"friction {friction} q_amp {float(r['loading.q_amp']):.0f} seed {r['seed']}: "
+                  f"liquefied {r['liquefied']} N_liq {r['N_liq']} cycles {float(r['cycles_done']):.2f} "
+                  f"ru_max {float(r['ru_max']):.3f} e0 {r.get('e0', '')}", flush=True)

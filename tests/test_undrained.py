@@ -300,14 +300,18 @@ def test_loop_job_and_features_of_an_extension_test(tmp_path):
 
 
 def test_a_loose_relative_density_is_prepared_from_the_e_max_friction(tmp_path):
-    # ID0 = 0.1 lies above the porosity of the 30 deg compaction of this cloud (seed 1: ID 0.27 at the
-    # bound step, 0.15 at the per-axis one), so REFD from 30 deg cannot reach it: it starts again from 60 deg
+    # ID0 = 0.1 lies above the porosity of the 30 deg compaction of this cloud, so REFD from 30 deg
+    # cannot reach it: it starts again from 60 deg. Which clouds of 300 spheres are that dense at 30 deg
+    # is chance (ID -0.13 to 0.37 over seeds 1-6 since the kernels lost fastmath; seed 1, the cloud
+    # of this test before, is at -0.07 now and was at 0.15 with fastmath on the machine the test was
+    # written on): seed 2 (0.16) is, and its REFD ends at 34 deg
+    seed = 2
     material = {"gsd": "kfs", "scale": 10.0, "density": 2660.0}
-    path, info = dem.prepared_sample(material, "undrained_triaxial", {"p0": 2e5, "ID0": 0.1}, 300, 1,
+    path, info = dem.prepared_sample(material, "undrained_triaxial", {"p0": 2e5, "ID0": 0.1}, 300, seed,
                                      sample_dir=tmp_path)
     _, at30 = dem.prepared_sample(material, "undrained_triaxial", {"p0": 2e5, "compaction_friction_deg": 30.0},
-                                  300, 1, sample_dir=tmp_path)
-    limits = json.loads(dem.limits_path(material, "undrained_triaxial", {"p0": 2e5}, 300, 1,
+                                  300, seed, sample_dir=tmp_path)
+    limits = json.loads(dem.limits_path(material, "undrained_triaxial", {"p0": 2e5}, 300, seed,
                                         sample_dir=tmp_path).read_text())
     assert (limits["e_max"] - at30["e0"]) / (limits["e_max"] - limits["e_min"]) > 0.1 + 0.01  # the premise
     assert path.exists() and info["compaction_friction_deg"] > 30.0

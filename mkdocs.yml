@@ -43,4 +43,5 @@ nav:
       - Parameter identification: identification.md
   - Performance: performance.md
   - Validation: validation.md
+  - Reproducibility: reproducibility.md
   - Developing: developer.md

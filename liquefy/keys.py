@@ -144,11 +144,11 @@ def inputs(spec, parsed: dict) -> dict:
     (:meth:`ProtocolSpec.parse`), and [model] with its slots and every parameter in force."""
     out = {}
     for name, obj in parsed.items():
-        if name == "model":
+        if name in ("model", "law"):   # the law: the [model] section as a ContactModel, below
             continue
         meta = {f.name: f.metadata for f in dataclasses.fields(obj)}
         out[name] = {k: _entry(getattr(obj, k), m.get("unit", ""), m.get("doc", "")) for k, m in meta.items()}
-    model = ContactModel.from_dict(parsed.get("model", {}))
+    model = parsed.get("law") or ContactModel.from_dict(parsed.get("model", {}))
     params = {p.name: p for e in model.sub_models().values() for p in e.params}
     out["model"] = {slot: _entry(name, "", SLOT_MEANING.get(slot, "")) for slot, name in model.names().items()}
     out["model"]["params"] = {k: _entry(v, params[k].unit, params[k].meaning, percent=False)
@@ -169,6 +169,8 @@ def echo(cfg: dict, parsed: dict, notes: dict | None = None) -> list[str]:
     notes = notes or {}
     lines = []
     for name, obj in parsed.items():
+        if name == "law":   # the [model] section as a ContactModel: echoed as [model]
+            continue
         given = {k: v for k, v in (cfg.get(name) or {}).items() if (name, k) != ("test", "kind")}
         if name == "model":
             if not given:

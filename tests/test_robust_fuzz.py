@@ -159,7 +159,9 @@ def test_random_and_malformed_configs_end_cleanly(case, cache, tmp_path_factory)
 IN_PROCESS = settings(max_examples=int(os.environ.get("LIQUEFY_FUZZ_EXAMPLES", 25)), deadline=None,
                       derandomize=True, database=None,
                       suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-CSV = "axial_strain,q_kPa,volumetric_strain\n0.0,0.0,0.0\n0.5,80.0,0.1\n1.0,120.0,-0.2\n2.0,150.0,-1.0\n"
+# a full record (the reader refuses fewer than 9 rows)
+CSV = ("axial_strain,q_kPa,volumetric_strain\n0.0,0.0,0.0\n0.25,50.0,0.05\n0.5,80.0,0.1\n0.75,105.0,0.0\n"
+       "1.0,120.0,-0.2\n1.25,130.0,-0.4\n1.5,140.0,-0.6\n1.75,146.0,-0.8\n2.0,150.0,-1.0\n")
 MEASUREMENTS = {"title": "fuzz", "material": {"density": 2660.0, "gsd": "kfs", "scale": 10.0},
                 "tests": [{"name": "s100", "kind": "drained_triaxial", "sigma3": 100e3, "e0": 0.7613,
                            "curve": "c.csv", "role": "calibration",

@@ -10,7 +10,8 @@ from liquefy import ContactModel, io
 from liquefy.gsd import KFS, sample_radii
 from liquefy.history import read_history
 from liquefy.prepare import cloud_simulation, isotropic_compression, with_friction
-from src3d.triaxial import drained_triaxial, run_triaxial_config
+from liquefy.config import run as run_triaxial_config   # the whole config, parsed once
+from src3d.triaxial import drained_triaxial
 
 SIGMA3 = 1e5
 TEST_LAW = ContactModel(rolling="rolling", params={"young": 5e8, "stiffness_ratio": 0.1, "friction_deg": 30.0,

@@ -15,8 +15,10 @@ import sys
 import threading
 import time
 
-NOTICE = ("compiling numba kernels (first run only: ~30 s on two idle cores, longer on a busy machine; "
-          "later runs load them from the cache) ...")
+#: measured with benchmarks/first_run_compile.py: 176 s of compilation for the main job at load 2-4 on two
+#: cores, 334 s at load 5 (the parallel pair loops of ``advance`` are most of it)
+NOTICE = ("compiling numba kernels (first run only: about 3 minutes on two idle cores, longer on a busy machine; "
+          "later runs load them from the cache; what compiles is shown as it goes) ...")
 #: seconds between refreshes of the live line on a terminal, and between lines in a log
 TICK = 1.0
 TICK_LOG = 5.0

@@ -110,12 +110,25 @@ def test_config_errors_name_key_value_and_range():
 
 
 def test_existing_configs_parse():
+    """Every config of experiments/ parses; one that names a KFS lab test to compare with is refused,
+    naming the data, where the KFS data folder is absent (it is checked before any work)."""
     import tomllib
-    for path in sorted((ROOT / "experiments").glob("*.toml")):
+
+    from src3d import kfs
+    try:
+        kfs.data_dir()
+        have_data = True
+    except FileNotFoundError:
+        have_data = False
+    for path in sorted((ROOT / "experiments").rglob("*.toml")):
         cfg = tomllib.loads(path.read_text())
         if "test" not in cfg:
-            continue  # script configs (fig4, limit_void_ratios study) are read by their scripts
+            continue  # script configs (fig4, limit_void_ratios study, MEASUREMENTS/MODEL files) are read elsewhere
         spec = protocols.get(cfg["test"]["kind"])
+        if (cfg.get("compare") or {}).get("lab") and not have_data:
+            with pytest.raises(ValueError, match="KFS data folder not found"):
+                spec.parse(cfg)
+            continue
         sec = spec.parse(cfg)
         assert sec["loading"] == spec.config_class.from_section(cfg.get("loading"))
 

@@ -13,7 +13,8 @@ import numba  # noqa: E402
 
 from liquefy import ContactModel  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
-from liquefy.prepare import cloud_simulation, isotropic_compression, limit_void_ratios, with_friction  # noqa: E402
+from liquefy.compression import cloud_simulation, isotropic_compression, with_friction  # noqa: E402
+from liquefy.limits import limit_void_ratios  # noqa: E402
 
 numba.set_num_threads(1)
 MODEL = ContactModel(params={"young": 5e8, "stiffness_ratio": 0.1, "friction_deg": 30.0})

@@ -1,7 +1,7 @@
 """Same limit void ratios, faster? e_min / e_max of KFS clouds under variants of the method, seed by seed.
 
 A variant is ``RULE:Q[:CAP]``: the time-step rule of the compressions (``bound`` or ``per_axis``), the
-density scaling of :func:`liquefy.prepare.scaled_masses` (``mass_scaling``: grains below the radius
+density scaling of :func:`liquefy.limits.scaled_masses` (``mass_scaling``: grains below the radius
 quantile Q made heavier; 0: true masses) and the servo's speed cap: a number scales
 ``max_strain_per_step`` (default 1), ``bound`` sets each wall's cap [m/s] from the bound rule's step
 (``max_strain_per_step L / dt_bound``, the physical compression speed of ``bound:0`` at any step rule).
@@ -9,7 +9,7 @@ Each compression also reports ``capped``: the fraction of its servo blocks that 
 speed cap (|F_err / K_wall| > max_vel dt on the last step, the clipping of ``liquefy.walls.servo``).
 For each seed, e_min (friction 0) and e_max (60 deg) at
 ``--p0`` are found under each variant from the same seeded cloud
-(:class:`liquefy.prepare.LimitVoidRatioStudy`, one thread, the Fig. 4 settings: KFS x 10 by mass),
+(:class:`liquefy.limits.LimitVoidRatioStudy`, one thread, the Fig. 4 settings: KFS x 10 by mass),
 and the script prints e_min, e_max, the steps of each compression and the CPU time
 (``time.process_time``), then each variant against the first: mean difference +/- its standard
 error (Welch), the seed-to-seed spread and z (``welch.py``), and the paired difference (the same
@@ -33,15 +33,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from liquefy import prepare  # noqa: E402
+from liquefy import compression  # noqa: E402
 from liquefy.driver import run_protocol  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
-from liquefy.prepare import IsotropicCompressionTest, LimitVoidRatios, LimitVoidRatioStudy  # noqa: E402
+from liquefy.compression import IsotropicCompressionTest  # noqa: E402
+from liquefy.limits import LimitVoidRatios, LimitVoidRatioStudy  # noqa: E402
 from liquefy.simulation import using_timestep_rule  # noqa: E402
 from welch import print_comparison  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 KEYS = ("e_min", "e_max", "steps_emin", "steps_emax", "capped_emin", "capped_emax", "dt_ratio", "cpu_s")
-_servo_all = prepare._servo_all
+_servo_all = compression._servo_all
 
 
 def _capped(sim) -> float:
@@ -83,12 +84,12 @@ class _Count:
 
         self._saved = (after, result)
         IsotropicCompressionTest.after_block, IsotropicCompressionTest.result = after_block, res
-        prepare._servo_all = self.servo_all
+        compression._servo_all = self.servo_all
         return self
 
     def __exit__(self, *exc):
         IsotropicCompressionTest.after_block, IsotropicCompressionTest.result = self._saved
-        prepare._servo_all = _servo_all
+        compression._servo_all = _servo_all
 
 
 def run(seed: int, n: int, p0: float, rule: str, q: float, cap: str = "1", branches=("emin", "emax")) -> dict:

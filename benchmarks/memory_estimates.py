@@ -16,7 +16,7 @@ import tracemalloc
 import numpy as np
 
 from liquefy.gsd import KFS, sample_radii
-from liquefy.prepare import cloud_simulation
+from liquefy.compression import cloud_simulation
 from liquefy.sample import make_sample
 from liquefy.sizes import BYTES_PER_DESIGN_POINT, BYTES_PER_PARTICLE
 

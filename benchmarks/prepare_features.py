@@ -3,7 +3,7 @@
 For each seed, e_min / e_max of the cloud are found once (``limit_void_ratio_curve`` at 100 kPa),
 then a sample at ``--ID0`` is prepared twice from the same seeded cloud (``prepare_sample``: REFD
 from 30 deg, the test law set and settled), once with each friction schedule (``factor``: the
-tutorial's 5 % steps; ``secant``: :func:`liquefy.prepare.compress_to_porosity`), and a drained
+tutorial's 5 % steps; ``secant``: :func:`liquefy.refd.compress_to_porosity`), and a drained
 triaxial test (sigma3 = 100 kPa, I = 1e-3, to ``--max-strain``) runs on each. It prints the state of
 each sample (ID, p, coordination Z, unbalanced force, steps and CPU of the preparation) and the
 test's features (``liquefy.features.drained_features``), then for each quantity the mean
@@ -28,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from liquefy.features import drained_features  # noqa: E402
 from liquefy import ContactModel, measure  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
-from liquefy.prepare import compaction_model, limit_void_ratio_curve  # noqa: E402
+from liquefy.compression import compaction_model  # noqa: E402
+from liquefy.limits import limit_void_ratio_curve  # noqa: E402
 from liquefy.sample import prepare_sample  # noqa: E402
 from welch import print_comparison  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 

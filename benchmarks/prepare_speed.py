@@ -10,8 +10,8 @@ target. One thread (numba), the Fig. 4 settings (seed 1, KFS x 10 by mass, REFD 
 the Table 1 test law for settling). ``--phases``: where the time of the sample goes, one line per
 friction decrease of REFD (friction, settled porosity, steps and CPU since the previous line; the
 first line includes the compression of the cloud at 30 deg). ``--mass-scaling Q``: the density
-scaling of the e_min compression (:func:`liquefy.prepare.scaled_masses`; default
-:data:`liquefy.prepare.LIMITS_MASS_SCALING`, 0: true masses); ``--limits-only``: stop after the limits.
+scaling of the e_min compression (:func:`liquefy.limits.scaled_masses`; default
+:data:`liquefy.limits.LIMITS_MASS_SCALING`, 0: true masses); ``--limits-only``: stop after the limits.
 """
 from __future__ import annotations
 
@@ -27,7 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from liquefy import ContactModel  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
 from liquefy import prepare  # noqa: E402
-from liquefy.prepare import VoidRatioLimits, compaction_model, limit_void_ratio_curve  # noqa: E402
+from liquefy.compression import compaction_model  # noqa: E402
+from liquefy.limits import limit_void_ratio_curve  # noqa: E402
+from liquefy.void_ratio import VoidRatioLimits  # noqa: E402
 from liquefy.sample import prepare_sample  # noqa: E402
 from liquefy.simulation import Simulation  # noqa: E402
 
@@ -44,10 +46,10 @@ def main(argv=None):
     ap.add_argument("--rule", choices=sorted(Simulation.TIMESTEP_SAFETY), default=Simulation.default_timestep_rule)
     ap.add_argument("--method", choices=("servo", "growth"), default="servo")
     ap.add_argument("--schedule", choices=prepare.REFD_SCHEDULES, default=None,
-                    help="REFD friction schedule (default: liquefy.prepare.REFD_SCHEDULE)")
+                    help="REFD friction schedule (default: liquefy.refd.REFD_SCHEDULE)")
     ap.add_argument("--phases", action="store_true", help="print each friction decrease of REFD")
     ap.add_argument("--limits", default=None,
-                    help="JSON of liquefy.prepare.VoidRatioLimits: read if it exists (the limits stage is skipped), "
+                    help="JSON of liquefy.void_ratio.VoidRatioLimits: read if it exists (the limits stage is skipped), "
                          "else written after the limits stage")
     ap.add_argument("--mass-scaling", type=float, default=None,
                     help="radius quantile of the e_min compression's density scaling (default: the library's)")

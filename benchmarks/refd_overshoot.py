@@ -6,7 +6,7 @@
 Default: e_min / e_max of 500 KFS spheres (radii and cloud of seed 3, linear + Coulomb, 100 kPa) are found
 once under the rule, then each cloud seed (the same radii) is compressed at 30 deg and brought to
 ID 0.7 by REFD with each schedule (``factor``: the tutorial's 5 % steps; ``secant``: the default,
-:func:`liquefy.prepare.compress_to_porosity`). It prints the steps, the ID reached and the settled
+:func:`liquefy.refd.compress_to_porosity`). It prints the steps, the ID reached and the settled
 (friction [deg], ID) states of the secant schedule's drops: at 500 spheres a friction drop of a few
 percent can set off a collapse of the packing that carries it well past the target in one drop.
 
@@ -27,7 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from liquefy import ContactModel  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
-from liquefy.prepare import cloud_simulation, compress_to_porosity, limit_void_ratios, with_friction  # noqa: E402
+from liquefy.compression import cloud_simulation, with_friction  # noqa: E402
+from liquefy.limits import limit_void_ratios  # noqa: E402
+from liquefy.refd import compress_to_porosity  # noqa: E402
 from liquefy.simulation import Simulation  # noqa: E402
 
 N, P = 500, 1e5

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from liquefy import ContactModel, io, protocols  # noqa: E402
 from liquefy.gsd import KFS, sample_radii  # noqa: E402
-from liquefy.prepare import cloud_simulation, isotropic_compression, with_friction  # noqa: E402
+from liquefy.compression import cloud_simulation, isotropic_compression, with_friction  # noqa: E402
 from liquefy.simulation import Simulation  # noqa: E402
 
 

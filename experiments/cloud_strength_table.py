@@ -2,7 +2,7 @@
 
 1000 spheres with diameters uniform in [0.04, 0.075] m (Cu ~ 1.5; radii drawn with the cloud's
 seed), compacted by radius growth and friction lowering (REFD: growth at 30 deg, then friction x 0.95
-per step, :func:`liquefy.prepare.compress_to_porosity`) to e0 = 0.761 at 100 kPa, settled with the
+per step, :func:`liquefy.refd.compress_to_porosity`) to e0 = 0.761 at 100 kPa, settled with the
 test law (linear, E_c 5e8 Pa, nu_c 0.1, friction 30 deg, no rolling resistance; damping 0.2), then
 drained triaxial compression at sigma3 = 100 kPa to 20 % axial strain (I = 1e-3).
 
@@ -30,7 +30,8 @@ import fabric
 from liquefy import io, measure
 from liquefy.laws import ContactModel
 from liquefy.packing import cloud_porosity, jittered_lattice_cloud, random_cloud
-from liquefy.prepare import compress_to_porosity, isotropic_compression
+from liquefy.compression import isotropic_compression
+from liquefy.refd import compress_to_porosity
 from liquefy.simulation import Simulation
 from liquefy.state import Particles
 from liquefy.walls import Walls
@@ -46,7 +47,7 @@ SOLID_FRACTION_END = 0.60  # growth: the cloud starts scaled so that the radii e
 
 def make_cloud_sim(cloud: str, seed: int, model: ContactModel, method: str = "growth") -> Simulation:
     """The cloud ``cloud`` of N spheres (radii from ``seed``) in a box of walls; for ``growth`` the
-    whole cloud is scaled down so that the radii end near their size (as prepare.cloud_simulation)."""
+    whole cloud is scaled down so that the radii end near their size (as compression.cloud_simulation)."""
     r0 = np.random.default_rng(seed).uniform(D_MIN / 2, D_MAX / 2, N)
     x, r, lo, hi = CLOUDS[cloud](r0, 3, seed)
     f = ((1.0 - cloud_porosity(r, lo, hi, 3)) / SOLID_FRACTION_END) ** (1.0 / 3.0) if method == "growth" else 1.0

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from liquefy import ContactModel
 from liquefy.gsd import KFS, sample_radii
-from liquefy.prepare import cloud_simulation, isotropic_compression, limit_void_ratio_curve
+from liquefy.compression import cloud_simulation, isotropic_compression
+from liquefy.limits import limit_void_ratio_curve
 
 
 def main(argv=None):

@@ -5,16 +5,16 @@ the test programme) a sample of ``n`` spheres of the up-scaled KFS curve is prep
 relative density *measured against the DEM's own limit void ratios*:
 
   1. e_min / e_max of this grading, N and seed by isotropic compression (friction 0 and 60 deg,
-     linear + Coulomb law; :func:`liquefy.prepare.limit_void_ratio_curve`, its two halves side by
-     side: :func:`liquefy.prepare.limit_void_ratio_branch`) along the tests' sigma3. They are
+     linear + Coulomb law; :func:`liquefy.limits.limit_void_ratio_curve`, its two halves side by
+     side: :func:`liquefy.limits.limit_void_ratio_branch`) along the tests' sigma3. They are
      found at each sigma3 because they fall with the pressure (8000 spheres, 100 -> 300 kPa: e_min
      by 0.006, e_max by 0.013), which taken at 100 kPa would put TMD19's e0 ~0.007 (ID ~0.05) off.
-     True masses (``liquefy.prepare.LIMITS_MASS_SCALING`` = 0): the density scaling of the e_min
+     True masses (``liquefy.limits.LIMITS_MASS_SCALING`` = 0): the density scaling of the e_min
      compression halves its cost at 100 kPa but moves where its creep stops (benchmarks/README.md,
      issue 12 third round), so it stays an option;
   2. the target void ratio e0 = e_max - ID0 (e_max - e_min), reached by REFD: compression at
      30 deg, then the friction is lowered step by step until the porosity is reached
-     (:func:`liquefy.prepare.compress_to_porosity`);
+     (:func:`liquefy.refd.compress_to_porosity`);
   3. the contact law of Table 1 (E_c 5e8 Pa, nu_c 0.1, k_r 0.15, eta 0.5, friction 30 deg, rolling
      resistance; damping 0.2, rho 2660 kg/m3) is set and the sample settled at sigma3;
   4. drained triaxial compression to 25 % (:func:`src3d.triaxial.drained_triaxial`).
@@ -30,7 +30,7 @@ config's ``per_axis``) sets the time-step rule of every stage.
 
 Caching: limit void ratios (JSON) and prepared samples (.npz, ``liquefy.io.save_state``) are kept
 in ``experiments/out/fig4_cache`` (``--cache``), keyed by N, seed, scale, method, start friction, REFD
-schedule and limits' density scaling (:func:`liquefy.prepare.preparation_inputs`) and the time-step
+schedule and limits' density scaling (:func:`liquefy.refd.preparation_inputs`) and the time-step
 rule (:func:`liquefy.simulation.timestep_rule_inputs`); a finished triaxial run (OUT/<test>/meta.json
 with the same settings) is reused, so a re-run only re-plots. ``--force`` re-runs the triaxial tests
 (samples stay cached).
@@ -65,8 +65,10 @@ import numba
 from liquefy.gsd import KFS, sample_radii
 from liquefy.history import read_history
 from liquefy.laws import ContactModel
-from liquefy.prepare import (VoidRatioLimits, compaction_model, limit_void_ratio_branch, limits_inputs,
-                             preparation_inputs)
+from liquefy.compression import compaction_model
+from liquefy.limits import limit_void_ratio_branch, limits_inputs
+from liquefy.refd import preparation_inputs
+from liquefy.void_ratio import VoidRatioLimits
 from liquefy.sample import prepare_sample
 from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
 from liquefy.features import compare_drained, error_table
@@ -80,7 +82,7 @@ ROOT = HERE.parent
 def limits_for(pressures, f, model, n, cache_dir, rule, pool=None):
     """e_min / e_max at every pressure (cached by the settings that determine them, the time-step
     rule and the density scaling among them). pool: an executor; the e_min and the e_max sample
-    (:func:`liquefy.prepare.limit_void_ratio_branch`) then run side by side."""
+    (:func:`liquefy.limits.limit_void_ratio_branch`) then run side by side."""
     tag = (f"limits_n{n}_s{f['seed']}_x{f['scale']:g}_{f['method']}_f{f['friction_min_deg']:g}-"
            f"{f['friction_max_deg']:g}"
            + "".join(f"_{v}" for v in {**limits_inputs(), **timestep_rule_inputs(rule)}.values()) + ".json")

@@ -11,9 +11,9 @@ repeats that study:
 
 Every sample is a seeded random cloud compressed to ``pressure`` (quasi-static: every axis within
 1 % of the target, unbalanced force < 0.01) by the ``isotropic_compression`` protocol on the
-driver (:func:`liquefy.prepare.isotropic_compression`). The e_min / e_max of one cloud along a
+driver (:func:`liquefy.compression.isotropic_compression`). The e_min / e_max of one cloud along a
 pressure path is the ``limit_void_ratios`` test kind (``liquefy run`` with ``[test] kind =
-"limit_void_ratios"``, :func:`liquefy.prepare.limit_void_ratio_curve`).
+"limit_void_ratios"``, :func:`liquefy.limits.limit_void_ratio_curve`).
 Results go to ``OUT/results.csv`` one row per run as it finishes (a re-run skips the runs already
 there), ``OUT/limits.json`` (e_min / e_max per N) and ``OUT/limit_void_ratios.png``. Default OUT: experiments/out/limit_void_ratios.
 
@@ -35,7 +35,8 @@ import numpy as np
 
 from liquefy.gsd import KFS, sample_radii
 from liquefy.laws import ContactModel
-from liquefy.prepare import VoidRatioLimits, with_friction, cloud_simulation, isotropic_compression
+from liquefy.compression import with_friction, cloud_simulation, isotropic_compression
+from liquefy.void_ratio import VoidRatioLimits
 
 HERE = Path(__file__).resolve().parent
 FIELDS = ("study", "n", "seed", "friction_deg", "pressure", "method", "e", "porosity", "Z", "unbalanced",

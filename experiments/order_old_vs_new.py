@@ -18,7 +18,7 @@ from liquefy import measure
 from liquefy.gsd import KFS, sample_radii
 from liquefy.laws import ContactModel
 from liquefy.packing import jittered_lattice_cloud, random_cloud
-from liquefy.prepare import isotropic_compression
+from liquefy.compression import isotropic_compression
 from liquefy.simulation import Simulation
 from liquefy.state import Particles
 from liquefy.walls import Walls

@@ -6,7 +6,8 @@ Public entry points (each one's docstring gives its units and shapes)::
     from liquefy.sample import make_sample, prepare_sample   # KFS cloud -> isotropic compression;
                                                        #   sim.prepared: e0, porosity, ID (SampleInfo)
     from liquefy.gsd import KFS, sample_radii          # the KFS sieve curve, seeded radii
-    from liquefy.prepare import cloud_simulation, isotropic_compression, limit_void_ratio_curve
+    from liquefy.compression import cloud_simulation, isotropic_compression
+    from liquefy.limits import limit_void_ratio_curve
                                                        # a cloud in a box; its compression; e_min / e_max
     from liquefy.cyclic import cyclic_biaxial          # 2D constant-volume cyclic test
     from src3d.triaxial import drained_triaxial        # drained triaxial (3D) / biaxial (2D) test

@@ -32,7 +32,7 @@ import numpy as np
 from . import io, measure
 from .laws import ContactModel
 from .packing import random_cloud
-from .prepare import isotropic_compression
+from .compression import isotropic_compression
 from .simulation import Simulation, timestep_rule_inputs, using_timestep_rule
 from .state import Particles
 from .walls import Walls

@@ -4,7 +4,7 @@
 lists them with their keys): ``cyclic_biaxial`` (2D, :mod:`liquefy.cyclic`), ``drained_triaxial`` (3D;
 ``triaxial`` is accepted as an alias) and ``drained_biaxial`` (the same test on discs,
 :mod:`src3d.triaxial`), ``isotropic_compression`` and ``limit_void_ratios``
-(:mod:`liquefy.prepare`). Every kind's sections and keys, with defaults and ranges, come from its
+(:mod:`liquefy.compression`, :mod:`liquefy.limits`). Every kind's sections and keys, with defaults and ranges, come from its
 dataclasses (``protocols.get(kind).sections``; ``liquefy.options.describe(cls)`` lists them):
 
 [test]     kind (required), out (output folder), title

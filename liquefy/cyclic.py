@@ -347,7 +347,7 @@ def sample_of_config(sec: dict, outdir: Path):
     in ``[sample] cache`` (default ``OUTDIR/sample_<hash of what shapes it>.npz``); returns (sim, info)."""
     import numba
 
-    from .prepare import VoidRatioLimits
+    from .void_ratio import VoidRatioLimits
     from .sample import prepare_sample
 
     s, eng = sec["sample"], sec["engine"]

@@ -133,7 +133,7 @@ class ContactModel:
     @property
     def friction_param(self) -> str:
         """The name of the parameter that is the tangential law's friction angle [deg] (its module's
-        ``FRICTION``): what density control by friction (REFD, :mod:`liquefy.prepare`) sets.
+        ``FRICTION``): what density control by friction (REFD, :mod:`liquefy.refd`) sets.
         ValueError when the tangential law declares none."""
         name = getattr(effects.get("tangential", self.tangential).module, "FRICTION", None)
         if name is None:

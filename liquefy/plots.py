@@ -97,7 +97,7 @@ def compression_figure(hist: dict, path, title: str = "") -> Path:
 
 def limits_figure(limits, path, title: str = "") -> Path:
     """e_min and e_max against the confining pressure [kPa] (log axis) from a list of
-    :class:`liquefy.prepare.VoidRatioLimits`. Writes a PNG."""
+    :class:`liquefy.void_ratio.VoidRatioLimits`. Writes a PNG."""
     p = np.array([lim.pressure for lim in limits], float) / 1e3
     fig, ax = plt.subplots(figsize=(5.5, 4))
     ax.plot(p, [lim.e_max for lim in limits], "o-", label=f"e_max (friction {limits[0].friction_max_deg:g} deg)")

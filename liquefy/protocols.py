@@ -13,7 +13,7 @@ sample. Look-up::
     h = spec.history(sim, sigma3=2e5)              # in-process on a prepared sample: {column: array}
     spec.features                                  # the history columns of the result
 
-Every kind, liquefy's own (``liquefy.cyclic``, ``liquefy.prepare``, ``src3d.triaxial``, ...) and a
+Every kind, liquefy's own (``liquefy.cyclic``, ``liquefy.compression``, ``src3d.triaxial``, ...) and a
 third-party package's alike, is found through the Python entry points of the group
 ``liquefy.protocols`` (``[project.entry-points."liquefy.protocols"]`` in pyproject.toml; a value is
 a module path, importing it registers its kinds), without the engine importing any protocol

@@ -2,7 +2,7 @@
 
 Density is set in one of three ways: the contact friction during compression (0 deg: densest), a
 target porosity, or a target relative density ID0 against e_min / e_max of the same cloud (both by
-the REFD friction lowering of :func:`liquefy.prepare.compress_to_porosity`). The test law is set
+the REFD friction lowering of :func:`liquefy.refd.compress_to_porosity`). The test law is set
 afterwards. Prepared samples can be cached to a file and reloaded (the report's Omega.save /
 Omega.load), so a parametric study runs on one fabric.
 
@@ -23,8 +23,10 @@ from . import io, measure
 from .errors import check_range
 from .gsd import DEFAULT_SCALE, KFS, SieveCurve, sample_radii
 from .laws import ContactModel
-from .prepare import (VoidRatioLimits, cloud_simulation, compaction_model, compress_to_porosity,
-                      isotropic_compression, limit_void_ratio_curve, limits_inputs, preparation_inputs)
+from .compression import cloud_simulation, compaction_model, isotropic_compression
+from .limits import limit_void_ratio_curve, limits_inputs
+from .refd import compress_to_porosity, preparation_inputs
+from .void_ratio import VoidRatioLimits
 from .simulation import Simulation, resolved_timestep_rule
 from .tamping import PREPARATIONS, TAMPING_PRESSURE_RATIO, moist_tamp
 from .sizes import check_particles
@@ -82,10 +84,10 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
 
     model: the test law (default ContactModel()). Density control: ``ID0`` (needs e_min / e_max:
     ``limits``, else loaded from ``limits_cache``, else computed by
-    :func:`liquefy.prepare.limit_void_ratio_curve` at p0 with friction ``friction_min_deg`` /
+    :func:`liquefy.limits.limit_void_ratio_curve` at p0 with friction ``friction_min_deg`` /
     ``friction_max_deg`` and saved there), or a target ``porosity`` (both by REFD from
     ``friction_start_deg``, lowering the friction by ``refd_schedule``: "secant" or "factor", None:
-    :data:`liquefy.prepare.REFD_SCHEDULE`; see :func:`liquefy.prepare.compress_to_porosity`), or
+    :data:`liquefy.refd.REFD_SCHEDULE`; see :func:`liquefy.refd.compress_to_porosity`), or
     plain compression at ``compaction_friction_deg``. find_limits: without ``limits``, find e_min /
     e_max of the same cloud as ``ID0`` does (from ``limits_cache`` or computed and saved there), so
     that a sample compacted at a friction reports its ID. preparation: "compaction" (the above) or
@@ -240,7 +242,7 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
 
 
 #: the modules whose code makes a sample: their source hash is the preparation's code version
-PREPARATION_MODULES = ("gsd", "packing", "prepare", "sample", "tamping")
+PREPARATION_MODULES = ("gsd", "packing", "void_ratio", "compression", "refd", "limits", "sample", "tamping")
 
 
 def preparation_code_version() -> str:

@@ -8,14 +8,14 @@ idea of Jiang et al. (1998, Computers and Geotechnics 23:197; under-compaction w
 inter-particle cohesion; the paper's exact procedure, its layering and its parameter values were not
 checked here):
 
-1. **Moist compaction.** The seeded cloud of :func:`liquefy.prepare.cloud_simulation` is compressed
+1. **Moist compaction.** The seeded cloud of :func:`liquefy.compression.cloud_simulation` is compressed
    isotropically to a low ``tamping_pressure`` with the test law plus a capillary-like cohesion: the
    ``bond`` cohesion effect (:mod:`liquefy.effects.bond`, YADE's fragile CohFrictPhys) with normal and
    shear strength ``tamping_cohesion`` [Pa], and every contact that touches is bonded after every block
    (a meniscus forms at first touch; a bond that breaks forms again when its grains touch again).
 2. **Saturation.** The cohesion is removed (the test law alone: every bond is gone) and the sample is
    compressed to p0 with the test law, then left to reach a quasi-static state there
-   (:func:`liquefy.prepare.isotropic_compression`).
+   (:func:`liquefy.compression.isotropic_compression`).
 
 The density is set by ``tamping_cohesion`` against ``tamping_pressure`` (the strength of a bond
 against the contact force at the tamping stress: more cohesion, a looser honeycomb) and by the test
@@ -34,10 +34,10 @@ from .driver import run_protocol
 from .errors import check_range
 from .laws import ContactModel
 from .options import option
-from .prepare import CompressionResult, IsotropicCompression, IsotropicCompressionTest, isotropic_compression
+from .compression import CompressionResult, IsotropicCompression, IsotropicCompressionTest, isotropic_compression
 
 #: the preparations :func:`liquefy.sample.prepare_sample` knows: "compaction" (isotropic compression at a
-#: friction or by REFD, :mod:`liquefy.prepare`) and "moist_tamping" (this module)
+#: friction, :mod:`liquefy.compression`, or by REFD, :mod:`liquefy.refd`) and "moist_tamping" (this module)
 PREPARATIONS = ("compaction", "moist_tamping")
 #: default tamping stress as a fraction of p0 [-] and cohesion as a multiple of the tamping stress [-]
 TAMPING_PRESSURE_RATIO = 0.1

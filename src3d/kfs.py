@@ -39,7 +39,7 @@ from typing import Mapping
 
 import numpy as np
 
-from liquefy.prepare import relative_density as _relative_density
+from liquefy.void_ratio import relative_density as _relative_density
 
 __all__ = [
     "E_MAX", "E_MIN", "GS", "PHI_CS_DEG", "D50", "CU",
@@ -131,7 +131,7 @@ def require(names=(), kind: str = "drained", path=None) -> Path:
 # --- small soil-mechanics helpers ----------------------------------------------------------------
 def relative_density(e, e_min: float = E_MIN, e_max: float = E_MAX):
     """Relative density ID = (e_max - e) / (e_max - e_min) [-] (report Eq. 1), by default against the
-    KFS lab limits E_MIN / E_MAX: :func:`liquefy.prepare.relative_density` (same argument order)."""
+    KFS lab limits E_MIN / E_MAX: :func:`liquefy.void_ratio.relative_density` (same argument order)."""
     return _relative_density(e, e_min, e_max)
 
 

@@ -101,7 +101,8 @@ from liquefy.inertial import inertial_number as _inertial_number
 from liquefy.inertial import inertial_strain_rate, median_diameter
 from liquefy.laws import ContactModel
 from liquefy.options import SOIL_STRESS, EngineSection, Options, option
-from liquefy.prepare import VoidRatioLimits, isotropic_compression
+from liquefy.compression import isotropic_compression
+from liquefy.void_ratio import VoidRatioLimits
 from liquefy import protocols
 from liquefy.tamping import preparation_option, tamping_cohesion_option, tamping_pressure_option
 from liquefy.protocols import ProtocolSpec, register

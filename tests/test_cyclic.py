@@ -92,7 +92,8 @@ def test_find_limits_reports_the_id_of_the_same_cloud(tmp_path):
     assert len(list(tmp_path.glob("limits_*.json"))) == 1
     # the limits of this cloud (the same radii and seed), as limit_void_ratio_curve finds them
     from liquefy.gsd import KFS, sample_radii
-    from liquefy.prepare import compaction_model, limit_void_ratio_curve
+    from liquefy.compression import compaction_model
+    from liquefy.limits import limit_void_ratio_curve
     model = ContactModel(params={"friction_deg": 30.0})
     ref = limit_void_ratio_curve(sample_radii(KFS, 40, 2, dim=2), 2, [P0], seed=2, model=compaction_model(model, 0.0))[0]
     assert lim["e_min"] == pytest.approx(ref.e_min, rel=1e-12) and lim["e_max"] == pytest.approx(ref.e_max, rel=1e-12)

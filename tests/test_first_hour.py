@@ -20,7 +20,7 @@ from fabric.track import check_run
 from liquefy import cli, compiling, effects, measure, protocols
 from liquefy import keys as keyref
 from liquefy.laws import ContactModel
-from liquefy.prepare import VoidRatioLimits
+from liquefy.void_ratio import VoidRatioLimits
 from liquefy.sample import ID_UNKNOWN, make_sample
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -6,7 +6,7 @@ import pytest
 
 from liquefy import effects
 from liquefy.laws import ContactModel
-from liquefy.prepare import with_friction
+from liquefy.compression import with_friction
 
 
 def test_coulomb_declares_its_friction_angle():

@@ -17,7 +17,7 @@ import fabric
 from liquefy import measure
 from liquefy.laws import ContactModel
 from liquefy.packing import jittered_lattice_cloud, random_cloud
-from liquefy.prepare import isotropic_compression
+from liquefy.compression import isotropic_compression
 from liquefy.sample import prepare_sample
 from liquefy.simulation import Simulation
 from liquefy.state import Particles

@@ -5,7 +5,7 @@ import pytest
 from liquefy import measure
 from liquefy.laws import ContactModel
 from liquefy.packing import random_cloud
-from liquefy.prepare import isotropic_compression
+from liquefy.compression import isotropic_compression
 from liquefy.simulation import Simulation
 from liquefy.state import Particles
 from liquefy.walls import Walls

@@ -7,9 +7,11 @@ import pytest
 
 from liquefy import ContactModel, io, measure
 from liquefy.gsd import KFS, sample_radii
-from liquefy import prepare
-from liquefy.prepare import (VoidRatioLimits, cloud_simulation, compress_to_porosity, isotropic_compression,
-                             limit_void_ratios, preparation_inputs, relative_density, with_friction)
+from liquefy import compression, limits as limits_module, refd
+from liquefy.compression import cloud_simulation, isotropic_compression, with_friction
+from liquefy.limits import limit_void_ratios
+from liquefy.refd import compress_to_porosity, preparation_inputs
+from liquefy.void_ratio import VoidRatioLimits, relative_density
 
 N = 200
 P = 1e5
@@ -182,21 +184,21 @@ def test_refd_bad_input(limits):
 def test_preparation_inputs_name_the_schedule():
     """Cache keys: the old schedule adds nothing (old caches stay valid for it), the secant one is named;
     both carry how e_min / e_max were found."""
-    assert preparation_inputs("factor") == prepare.limits_inputs()
-    assert preparation_inputs("secant") == {"refd_schedule": "secant"} | prepare.limits_inputs()
-    assert preparation_inputs() == preparation_inputs(prepare.REFD_SCHEDULE)
+    assert preparation_inputs("factor") == limits_module.limits_inputs()
+    assert preparation_inputs("secant") == {"refd_schedule": "secant"} | limits_module.limits_inputs()
+    assert preparation_inputs() == preparation_inputs(refd.REFD_SCHEDULE)
 
 
 def test_limits_inputs_name_the_mass_scaling(monkeypatch):
     """True masses add nothing to a key (the limits cached before stay found); a scaling is named, and
     the loop's e_min / e_max file and ID0 sample keys follow it."""
     from liquefy.calibrate import dem
-    assert prepare.limits_inputs(0.0) == {}
-    assert prepare.limits_inputs(0.5) == {"limits_mass_scaling": 0.5}
+    assert limits_module.limits_inputs(0.0) == {}
+    assert limits_module.limits_inputs(0.5) == {"limits_mass_scaling": 0.5}
     cond = {"sigma3": 1e5, "ID0": 0.8}
     keys = {}
     for q in (0.0, 0.5):
-        monkeypatch.setattr(prepare, "LIMITS_MASS_SCALING", q)
+        monkeypatch.setattr(limits_module, "LIMITS_MASS_SCALING", q)
         keys[q] = (dem.limits_path({}, "drained_triaxial", cond, 100, 1, sample_dir="d"),
                    dem.sample_inputs({}, "drained_triaxial", cond, 100, 1, 0.2))
     assert keys[0.0][0] != keys[0.5][0] and keys[0.0][1] != keys[0.5][1]
@@ -211,7 +213,7 @@ def test_scaled_masses_make_small_grains_heavier_and_restore():
     r = sim.particles.radius
     m0, i0, dt0 = sim.particles.mass.copy(), sim.particles.inertia.copy(), sim.dt
     rq = np.quantile(r, 0.5)
-    with prepare.scaled_masses(sim, 0.5):
+    with limits_module.scaled_masses(sim, 0.5):
         f = sim.particles.mass / m0
         small = r < rq
         np.testing.assert_allclose(f[small], (rq / r[small]) ** 2)
@@ -223,7 +225,7 @@ def test_scaled_masses_make_small_grains_heavier_and_restore():
     np.testing.assert_array_equal(sim.particles.inertia, i0)
     assert sim.dt == pytest.approx(sim.estimate_timestep())
     with pytest.raises(ValueError, match="radius_quantile"):
-        with prepare.scaled_masses(sim, 1.5):
+        with limits_module.scaled_masses(sim, 1.5):
             pass
 
 
@@ -248,7 +250,7 @@ def test_loop_sample_keys_follow_the_schedule(monkeypatch):
     cond_id, cond_phi = {"sigma3": 1e5, "ID0": 0.8}, {"sigma3": 1e5, "compaction_friction_deg": 10.0}
     keys = {}
     for schedule in ("factor", "secant"):
-        monkeypatch.setattr(prepare, "REFD_SCHEDULE", schedule)
+        monkeypatch.setattr(refd, "REFD_SCHEDULE", schedule)
         keys[schedule] = [dem.sample_inputs({}, "drained_triaxial", c, 100, 1, 0.2) for c in (cond_id, cond_phi)]
         keys[schedule].append(dem.limits_path({}, "drained_triaxial", cond_id, 100, 1, sample_dir="d"))
     assert keys["factor"][0] != keys["secant"][0] and "refd_schedule" not in keys["factor"][0]["density"]
@@ -298,13 +300,13 @@ def test_save_load_gives_identical_continuation(tmp_path):
 
 @pytest.mark.slow
 def test_the_compression_skin_changes_no_result_only_the_rebuilds(monkeypatch):
-    """The compression widens the Verlet skin while it runs (prepare.COMPRESSION_SKIN) and gives it
+    """The compression widens the Verlet skin while it runs (compression.COMPRESSION_SKIN) and gives it
     back; a frictionless KFS packing compressed under the thin skin and under the wide one ends
     in the same state bit for bit, with fewer neighbour-list rebuilds under the wide one."""
     r = sample_radii(KFS, 300, 2, scale=10.0, by="mass", dim=3)
     runs = {}
-    for ratio in (0.2, prepare.COMPRESSION_SKIN):
-        monkeypatch.setattr(prepare, "COMPRESSION_SKIN", ratio)
+    for ratio in (0.2, compression.COMPRESSION_SKIN):
+        monkeypatch.setattr(compression, "COMPRESSION_SKIN", ratio)
         sim = cloud_simulation(r, 3, 2, ContactModel(params={"friction_deg": 0.0}))
         skin = sim.skin
         res = isotropic_compression(sim, 1e5)

@@ -15,8 +15,8 @@ from liquefy.driver import Outcome, Protocol, run_protocol
 from liquefy.gsd import KFS, sample_radii
 from liquefy.history import read_history
 from liquefy.options import EngineSection, describe
-from liquefy.prepare import (IsotropicCompression, LimitVoidRatios, cloud_simulation, isotropic_compression,
-                             limit_void_ratio_curve, with_friction)
+from liquefy.compression import IsotropicCompression, cloud_simulation, isotropic_compression, with_friction
+from liquefy.limits import LimitVoidRatios, limit_void_ratio_curve
 from liquefy.sample import make_sample
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -213,7 +213,7 @@ def test_interrupt_raise_and_errors_are_recorded(disc_sample, tmp_path):
         raise KeyboardInterrupt
 
     sim = io.load_state(disc_sample)
-    from liquefy.prepare import IsotropicCompressionTest
+    from liquefy.compression import IsotropicCompressionTest
     with pytest.raises(KeyboardInterrupt):
         run_protocol(sim, IsotropicCompressionTest(IsotropicCompression(target=2e5)), tmp_path / "c",
                      interrupt="raise", on_block=stop)
@@ -294,7 +294,7 @@ def test_a_plugin_registers_through_an_entry_point(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_no_import_cycle_and_engine_imports_no_protocol_package():
-    code = ("import sys, liquefy, liquefy.config, liquefy.cli, liquefy.protocols, liquefy.cyclic, liquefy.prepare, "
+    code = ("import sys, liquefy, liquefy.config, liquefy.cli, liquefy.protocols, liquefy.cyclic, liquefy.compression, liquefy.limits, "
             "liquefy.sample, liquefy.driver; assert 'src3d' not in sys.modules, 'src3d imported'; "
             "from liquefy import protocols; assert protocols.get('triaxial').kind == 'drained_triaxial'")
     for c in (code, "import src3d.triaxial", "import src3d.kfs; import liquefy.config"):

@@ -95,7 +95,7 @@ def test_a_truncated_cache_entry_is_named_and_recomputed(tmp_path, capsys):
 def checkpointed(tmp_path):
     """A tiny cloud (no compression) and one checkpoint of it with a protocol-like progress dict."""
     from liquefy.laws import ContactModel
-    from liquefy.prepare import cloud_simulation
+    from liquefy.compression import cloud_simulation
 
     sim = cloud_simulation(np.full(8, 1e-3), 2, 1, ContactModel())
     ck = Checkpointer(tmp_path / "run", every_s=0.0, log=lambda msg: logged.append(msg))

@@ -8,7 +8,7 @@ import pytest
 from liquefy.calibrate.measurements import MeasurementError, read_measurements
 from liquefy.gsd import KFS, sample_radii
 from liquefy.laws import ContactModel
-from liquefy.prepare import cloud_simulation, isotropic_compression
+from liquefy.compression import cloud_simulation, isotropic_compression
 from liquefy.sample import prepare_sample
 from liquefy.tamping import moist_tamp, tamping_model
 

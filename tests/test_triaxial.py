@@ -9,7 +9,7 @@ import pytest
 from liquefy import ContactModel, io
 from liquefy.gsd import KFS, sample_radii
 from liquefy.history import read_history
-from liquefy.prepare import cloud_simulation, isotropic_compression, with_friction
+from liquefy.compression import cloud_simulation, isotropic_compression, with_friction
 from liquefy.config import run as run_triaxial_config   # the whole config, parsed once
 from src3d.triaxial import drained_triaxial
 

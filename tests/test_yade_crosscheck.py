@@ -5,7 +5,7 @@ text format (io.export_yade_text) and compressed isotropically to 100 kPa
 
 * by YADE 2023.02a, ``tests/yade_scripts/isotropic.py``: FrictMat + Law2_ScGeom_FrictPhys_CundallStrack,
   TriaxialStressController servo walls (frictionless), NewtonIntegrator(damping=0.2);
-* by liquefy, ``prepare.isotropic_compression(method='servo', tol=0.01, unbalanced_tol=0.01)``,
+* by liquefy, ``compression.isotropic_compression(method='servo', tol=0.01, unbalanced_tol=0.01)``,
 
 with E_c = 5e8 Pa, ks/kn = 0.1, friction 30 deg, density 2660 kg/m3, local damping 0.2, stopping in
 both at unbalanced force < 0.01 and the stress within 1 % of the target. The servo speed cap is the same
@@ -48,7 +48,7 @@ import pytest
 from liquefy import io
 from liquefy.laws import ContactModel
 from liquefy.packing import random_cloud
-from liquefy.prepare import isotropic_compression
+from liquefy.compression import isotropic_compression
 from liquefy.simulation import Simulation
 from liquefy.state import Particles
 from liquefy.walls import Walls

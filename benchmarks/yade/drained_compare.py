@@ -49,7 +49,7 @@ sys.path.insert(0, str(ROOT))
 from liquefy import io  # noqa: E402
 from liquefy.laws import ContactModel  # noqa: E402
 from liquefy.packing import random_cloud  # noqa: E402
-from liquefy.prepare import isotropic_compression  # noqa: E402
+from liquefy.compression import isotropic_compression  # noqa: E402
 from liquefy.simulation import Simulation  # noqa: E402
 from liquefy.state import Particles  # noqa: E402
 from liquefy.walls import Walls  # noqa: E402

@@ -110,7 +110,7 @@ def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damp
     density_keys = {k: conditions[k] for k in ("e0", "ID0", "compaction_friction_deg", "preparation",
                                                "tamping_pressure", "tamping_cohesion") if k in conditions}
     if "ID0" in density_keys:  # REFD against e_min / e_max: its friction schedule too (e0: no limits, "factor")
-        from liquefy.prepare import preparation_inputs
+        from liquefy.refd import preparation_inputs
         density_keys.update(preparation_inputs())
     return {"dim": dim_of(kind, conditions), "stress": stress_of(kind, conditions), "n": int(n), "seed": int(seed),
             "material": {k: v for k, v in material.items() if v is not None}, "density": density_keys,
@@ -135,8 +135,8 @@ def _hash(obj) -> str:
 def limits_path(material: dict, kind: str, conditions, n: int, seed: int, *, damping: float = 0.2,
                 sample_dir, timestep_rule: str | None = None) -> Path:
     """Where :func:`prepared_sample` keeps e_min / e_max of a test's cloud (JSON of
-    ``liquefy.prepare.VoidRatioLimits``; written when the test's density is an ID0)."""
-    from liquefy.prepare import limits_inputs
+    ``liquefy.void_ratio.VoidRatioLimits``; written when the test's density is an ID0)."""
+    from liquefy.limits import limits_inputs
     inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule)
     return Path(sample_dir) / f"limits-{_hash({**inputs, 'density': limits_inputs()})}.json"
 
@@ -239,7 +239,7 @@ def load_consolidated(path, model: dict, damping: float, stress: float, what: st
     (naming ``what``) when the consolidation does not converge. Shared by the loop and studies."""
     from liquefy import effects, io
     from liquefy.laws import ContactModel
-    from liquefy.prepare import isotropic_compression
+    from liquefy.compression import isotropic_compression
     from liquefy.simulation import Simulation, resolved_timestep_rule
 
     rule = resolved_timestep_rule(timestep_rule)

@@ -69,7 +69,7 @@ def feature_names(kind: str, cfg: dict | None = None) -> tuple:
     if kind == "isotropic_compression":
         return ("e0",) + COMPRESSION
     if kind == "limit_void_ratios":
-        from liquefy.prepare import LimitVoidRatios
+        from liquefy.limits import LimitVoidRatios
         ps = LimitVoidRatios.from_section((cfg or {}).get("loading")).pressures
         return tuple(f"{x}@{p / 1e3:g}kPa" for p in ps for x in ("e_min", "e_max"))
     raise ValueError(f"test kind {kind!r} has no study features; kinds: "
@@ -99,7 +99,7 @@ def sample_plan(kind: str, cfg: dict, base_model: dict, timestep_rule: str | Non
     n, seed = int(s.pop("n")), int(s.pop("seed"))
     if s.get("ID0") is not None or (s.get("porosity") is not None and s.get("e_min") is not None):
         # reached by REFD against e_min / e_max: name its friction schedule (without them it is "factor")
-        from liquefy.prepare import preparation_inputs
+        from liquefy.refd import preparation_inputs
         s.update(preparation_inputs())
     if kind == "cyclic_biaxial":
         stress = float(s.pop("p0"))
@@ -138,7 +138,7 @@ def ensure_sample(plan: dict, sample_dir) -> tuple[Path, dict]:
     it). Raises RuntimeError naming the plan when the preparation does not converge."""
     from liquefy import io
     from liquefy.laws import ContactModel
-    from liquefy.prepare import VoidRatioLimits
+    from liquefy.void_ratio import VoidRatioLimits
     from liquefy.sample import prepare_sample
     from liquefy.simulation import using_timestep_rule
 
@@ -233,7 +233,7 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
 
 def _cloud(kind, sec, model):
     from liquefy.gsd import KFS, sample_radii
-    from liquefy.prepare import cloud_simulation, with_friction
+    from liquefy.compression import cloud_simulation, with_friction
 
     s, ld = sec["sample"], sec["loading"]
     if kind == "isotropic_compression" and s.friction_deg is not None:

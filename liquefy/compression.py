@@ -154,7 +154,8 @@ def _growth_response(sim) -> float:
     return power * p * num / den if den > 0 else 0.0
 
 
-def _result(sim, ok, start, limits=None, target_porosity=math.nan):
+def compression_result(sim, ok, start, limits=None, target_porosity=math.nan) -> CompressionResult:
+    """The :class:`CompressionResult` of ``sim`` now: ``ok`` its convergence, ``start`` the step it began at."""
     e = measure.void_ratio(sim)
     ID = limits.relative_density(e) if limits is not None else math.nan
     return CompressionResult(ok, sim.nstep - start, measure.mean_stress(sim), measure.porosity(sim), e,
@@ -288,7 +289,7 @@ class IsotropicCompressionTest(Protocol):
         return Outcome()
 
     def result(self, run: RunRecord) -> CompressionResult:
-        res = _result(self.sim, self.converged, self.start, self.limits)
+        res = compression_result(self.sim, self.converged, self.start, self.limits)
         res.history = run.history
         res.outdir = run.outdir
         return res
@@ -386,18 +387,10 @@ class CloudSample(Options):
     friction_deg: float | None = option(None, type=float, low=0.0, high=90.0, high_open=True, unit="deg",
                                         doc="compaction friction (isotropic_compression; None: the model's)")
 
-
-def _cloud(sec, model):
-    from .gsd import KFS, sample_radii
-
-    s = sec["sample"]
-    return sample_radii(KFS, s.n, s.seed, scale=s.scale, by=s.by, dim=s.dim), model
-
-
-def _engine(eng):
-    if eng.threads is not None:
-        import numba
-        numba.set_num_threads(eng.threads)
+    def radii(self):
+        """The seeded radii (n,) [m] of the up-scaled KFS curve (:func:`liquefy.gsd.sample_radii`)."""
+        from .gsd import KFS, sample_radii
+        return sample_radii(KFS, self.n, self.seed, scale=self.scale, by=self.by, dim=self.dim)
 
 
 def run_compression_config(cfg: dict, outdir, sec: dict) -> CompressionResult:
@@ -406,12 +399,11 @@ def run_compression_config(cfg: dict, outdir, sec: dict) -> CompressionResult:
     replaced by ``[sample] friction_deg`` if given); writes history.csv (one row per block),
     meta.json and final_state.npz (the compressed sample, :func:`liquefy.io.load_state`)."""
     s, eng, ld = sec["sample"], sec["engine"], sec["loading"]
-    _engine(eng)
+    eng.apply_threads()
     model = sec["law"]
     if s.friction_deg is not None:
         model = with_friction(model, s.friction_deg)
-    r, model = _cloud(sec, model)
-    sim = cloud_simulation(r, s.dim, s.seed, model, damping=eng.damping, density=s.density,
+    sim = cloud_simulation(s.radii(), s.dim, s.seed, model, damping=eng.damping, density=s.density,
                            for_growth=ld.method == "growth")
     print(f"compressing {s.n} {'spheres' if s.dim == 3 else 'discs'} to {ld.target / 1e3:g} kPa "
           f"({ld.method}, friction {model.params[model.friction_param]:g} deg) ...", flush=True)

@@ -345,15 +345,12 @@ def cyclic_biaxial(sim, loading: CyclicBiaxial | None = None, *, outdir="out/cyc
 def sample_of_config(sec: dict, outdir: Path):
     """The prepared 2D sample of a parsed cyclic config (``[sample]``, ``[engine]``, the law): cached
     in ``[sample] cache`` (default ``OUTDIR/sample_<hash of what shapes it>.npz``); returns (sim, info)."""
-    import numba
-
     from .void_ratio import VoidRatioLimits
     from .sample import prepare_sample
 
     s, eng = sec["sample"], sec["engine"]
     model = sec["law"]
-    if eng.threads is not None:
-        numba.set_num_threads(eng.threads)
+    eng.apply_threads()
     if (s.e_min is None) != (s.e_max is None):
         raise ValueError("[sample] needs both e_min and e_max, or neither")
     if s.find_limits and s.e_min is not None:

@@ -26,7 +26,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import io
-from .compression import CloudSample, _cloud, _engine, cloud_simulation, isotropic_compression, with_friction
+from .compression import CloudSample, cloud_simulation, isotropic_compression, with_friction
 from .driver import Outcome, Protocol, RunRecord, run_protocol
 from .errors import check_range
 from .laws import ContactModel
@@ -285,10 +285,9 @@ def run_limits_config(cfg: dict, outdir, sec: dict) -> list[VoidRatioLimits]:
     [model] law as the compaction law (default linear + Coulomb); writes history.csv (one row per
     compression), meta.json, limits.json and the states (``states/emin_<p>Pa.npz``...)."""
     s, eng, ld = sec["sample"], sec["engine"], sec["loading"]
-    _engine(eng)
-    r, model = _cloud(sec, sec["law"])
+    eng.apply_threads()
     outdir = Path(outdir)
-    study = LimitVoidRatioStudy(r, s.dim, ld, seed=ld.seed if ld.seed is not None else s.seed, model=model,
+    study = LimitVoidRatioStudy(s.radii(), s.dim, ld, seed=ld.seed if ld.seed is not None else s.seed, model=sec["law"],
                                 damping=eng.damping, density=s.density, state_dir=outdir / "states")
     result = run_protocol(None, study, outdir, progress=True, meta={"config": cfg})
     lims = result.limits

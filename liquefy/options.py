@@ -221,6 +221,12 @@ class EngineSection(Options):
                                        doc="critical time-step rule of every Simulation of the run (None: the default, "
                                            "per_axis; bound: the rule before, of the figures measured before the switch)")
 
+    def apply_threads(self) -> None:
+        """Set numba's thread count to ``threads`` (None: leave it as it is)."""
+        if self.threads is not None:
+            import numba
+            numba.set_num_threads(self.threads)
+
 
 def _model_keys() -> tuple:
     from .effects import SLOTS

@@ -16,7 +16,7 @@ import math
 import warnings
 
 from . import measure
-from .compression import CompressionResult, _result, isotropic_compression
+from .compression import CompressionResult, compression_result, isotropic_compression
 from .errors import check_range
 from .limits import limits_inputs
 from .void_ratio import VoidRatioLimits
@@ -106,12 +106,12 @@ def compress_to_porosity(sim, target: float, porosity: float, *, friction_start_
         sim.set_params(**{sim.model.friction_param: float(friction_start_deg)})
     first = isotropic_compression(sim, target, method=method, max_steps=max_steps, **kw)
     if not first.converged:
-        return _result(sim, False, start, limits, porosity)
+        return compression_result(sim, False, start, limits, porosity)
     if measure.porosity(sim) < porosity:
         warnings.warn(f"compress_to_porosity: porosity {measure.porosity(sim):.4f} after compression at "
                       f"friction {sim.model.params[sim.model.friction_param]:.3g} deg is already below the target "
                       f"{porosity:.4f}; start from a higher friction_start_deg", stacklevel=2)
-        return _result(sim, False, start, limits, porosity)
+        return compression_result(sim, False, start, limits, porosity)
     phi = float(sim.model.params[sim.model.friction_param])
     floor = float(friction_floor_deg)
     if schedule == "secant":
@@ -136,7 +136,7 @@ def compress_to_porosity(sim, target: float, porosity: float, *, friction_start_
             if not reached:
                 warnings.warn(f"compress_to_porosity: friction at its floor {floor:g} deg but porosity "
                               f"{measure.porosity(sim):.4f} > target {porosity:.4f}", stacklevel=2)
-                return _result(sim, False, start, limits, porosity)
+                return compression_result(sim, False, start, limits, porosity)
             break
         if schedule == "secant":
             points.append((phi, n_now))
@@ -148,7 +148,7 @@ def compress_to_porosity(sim, target: float, porosity: float, *, friction_start_
             settled = isotropic_compression(sim, target, method="servo",
                                             max_steps=max(1, max_steps - (sim.nstep - start)), **kw)
             if not settled.converged:
-                return _result(sim, False, start, limits, porosity)
+                return compression_result(sim, False, start, limits, porosity)
         else:
             phi = phi * factor
             if phi < max(floor, 0.5) and floor == 0.0:
@@ -170,10 +170,10 @@ def compress_to_porosity(sim, target: float, porosity: float, *, friction_start_
             progress({"step": sim.nstep, "p": measure.mean_stress(sim), "porosity": measure.porosity(sim),
                       "friction_deg": phi})
     if not reached:
-        return _result(sim, False, start, limits, porosity)
+        return compression_result(sim, False, start, limits, porosity)
     final = isotropic_compression(sim, target, method="servo", max_steps=max(1, max_steps - (sim.nstep - start)),
                                   **kw)
-    return _result(sim, final.converged, start, limits, porosity)
+    return compression_result(sim, final.converged, start, limits, porosity)
 
 
 def _secant_friction(points, target_n, stop_at, phi0, n0, aim) -> float:

@@ -582,11 +582,8 @@ def prepare_from_section(s: TriaxialSample, eng: EngineSection, model: ContactMo
 def sample_of_config(sec: dict, dim: int, stress: float, outdir: Path):
     """The prepared sample of a parsed shear-test config (``[sample]``, ``[engine]``, ``[model]``)
     at the isotropic ``stress`` [Pa], with ``outdir`` made; returns (sim, sample info)."""
-    import numba
-
     outdir.mkdir(parents=True, exist_ok=True)
-    if sec["engine"].threads is not None:
-        numba.set_num_threads(sec["engine"].threads)
+    sec["engine"].apply_threads()
     return prepare_from_section(sec["sample"], sec["engine"], sec["law"], dim, stress, outdir)
 
 

@@ -193,8 +193,6 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     "stopped_because": str, "steps": int, "wall_s", "cpu_s": of this run [s] (the sample's
     preparation not included)}.
     """
-    import numba
-
     from liquefy.calibrate.dem import load_consolidated
     from liquefy import measure, protocols
     from liquefy.laws import ContactModel
@@ -205,8 +203,7 @@ def run_point(cfg: dict, plan: dict | None, sample_dir: str) -> dict:
     kind = spec.kind
     sec = spec.parse(cfg)
     eng = sec["engine"]
-    if eng.threads is not None:
-        numba.set_num_threads(eng.threads)
+    eng.apply_threads()
     model = ContactModel.from_dict(sec["model"])
     info = {}
     if plan is not None:

@@ -91,10 +91,11 @@ def data(params: dict, effects=(), seed: int = 1001, sigmas=SIGMAS) -> dict[str,
 
 # --- a stand-in with DEM-like noise on the 46-key layout of tests/test_loop.py -----------------
 # Two drained tests (s50, s200), each with 7 features and two curves (q, volumetric_strain) at 8
-# grid points: 2 x (7 + 16) = 46 residual keys. Noise per seed (packing), in units of REL_DEM of each
-# key's scale: correlation CURVE_CORR ** |i - j| between points i, j of one curve, a packing mode
-# shared by every key of both tests (one cloud consolidated at each pressure) carrying MODE_SHARE of
-# the variance; a share CHAOTIC of it is redrawn for every parameter set (a DEM run is chaotic: a
+# grid points: 2 x (7 + 16) = 46 residual keys, in SI units as a DEM run gives them (q and e50 in Pa,
+# strains as fractions: variances up to 20 orders apart, as the loop's covariances must handle).
+# Noise per seed (packing), in units of REL_DEM of each key's scale: correlation CURVE_CORR ** |i - j|
+# between points i, j of one curve, a packing mode shared by every key of both tests (one cloud
+# consolidated at each pressure) carrying MODE_SHARE of the variance; a share CHAOTIC of it is redrawn for every parameter set (a DEM run is chaotic: a
 # change of 1e-12 in a parameter changes a small sample's curve by its seed scatter), the rest is the
 # packing's own (common random numbers).
 LAYOUT_TESTS = {"s50": 0.5, "s200": 2.0}
@@ -118,10 +119,10 @@ def layout_exact(params: dict, effects=(), tests=LAYOUT_TESTS) -> dict[str, floa
     for t, s in tests.items():
         phi = math.radians(0.6 * fr + 12.0 + 8.0 * kr * (1.1 - 0.3 * s))
         K = (1 + math.sin(phi)) / (1 - math.sin(phi))
-        q_peak = 100.0 * s * (K - 1.0)
+        q_peak = 100e3 * s * (K - 1.0)          # Pa, as the loop sees a DEM run's q
         eps_peak = 0.02 * s**0.2 * (1.0 + 0.5 * kd)
         dil = 0.2 + 0.004 * fr + 0.25 * kr * s**0.5
-        f = {"q_peak": q_peak, "eps_peak": eps_peak, "dil_max": dil, "e50": 50.0 * s**0.5 * (1 + 0.4 * kd),
+        f = {"q_peak": q_peak, "eps_peak": eps_peak, "dil_max": dil, "e50": 50e6 * s**0.5 * (1 + 0.4 * kd),
              "q_end": 0.8 * q_peak * (1 - 0.2 * kr), "dil_end": 0.5 * dil, "eps_dil": 0.01 + 0.0002 * fr}
         out.update({f"{t}/{k}": v for k, v in f.items()})
         for i in range(N_GRID):

@@ -205,3 +205,29 @@ def test_describe_residual_names_the_largest_share_with_its_sign():
     assert txt.startswith("largest in q (curve): model below the data, 100 %") and "by test: a 100 %" in txt
     mixed = describe_residual(["a/e50", "b/e50"], [2.0, -1.5])
     assert mixed.startswith("largest in e50: model above the data in a, below the data in b, 100 %")
+
+
+def test_the_gate_and_the_likelihood_do_not_depend_on_the_units():
+    """Stresses in Pa (variances ~1e10) beside strains (~1e-8) put C's eigenvalues 18 orders apart:
+    the same data in other units must give the same d2, log-likelihood (up to the Jacobian of the
+    units) and gate p-value, bit for bit up to rounding."""
+    rng = np.random.default_rng(11)
+    K, n_seeds = 24, 4
+    keys = [f"t/q@{i}%" for i in range(K // 2)] + [f"t/volumetric_strain@{i}%" for i in range(K // 2)]
+    mode = rng.standard_normal(K)
+    draw = lambda: 1.0 + 0.1 * (rng.standard_normal() * mode + rng.standard_normal(K))  # noqa: E731
+    seeds, meas = [draw() for _ in range(n_seeds)], draw() + 0.05
+    own = [draw() for _ in range(n_seeds)]
+
+    def run(units):
+        as_dict = lambda v: dict(zip(keys, v * units))  # noqa: E731
+        sl = synthetic_likelihood([as_dict(v) for v in seeds], as_dict(meas))
+        g = gate(sl, n_draws=199, seed=3, fit_seed_features=[as_dict(v) for v in own])
+        return sl, g
+    ones = np.ones(K)
+    raw = np.r_[np.full(K // 2, 2e5), np.full(K // 2, 1e-4)]    # q in Pa, strains as fractions
+    sl1, g1 = run(ones)
+    sl2, g2 = run(raw)
+    assert sl2.mahalanobis() == pytest.approx(sl1.mahalanobis(), rel=1e-8)
+    assert sl2.loglik() == pytest.approx(sl1.loglik() - np.sum(np.log(raw)), rel=1e-8)
+    assert g2["p_value"] == g1["p_value"] and g2["null_mean"] == pytest.approx(g1["null_mean"], rel=1e-6)

@@ -305,22 +305,23 @@ def _compare_likelihoods(base_sl, sl, gate_after: dict, m: int, n: int) -> tuple
     candidate leaves divides I by the Birge ratio c = max(1, d2_k / E0[d2_k]) (its simulated null
     mean). p = 1 - Phi((I / c - m) / se); delta_bic = -I / c + m ln n. The size of this test at
     few seeds is not derived; benchmarks/gate_error_rates.py does not measure it."""
-    from .likelihood import _predictive, ledoit_wolf
+    from .likelihood import _predictive, ledoit_wolf, scaled_cholesky
     S = sl.n_seeds
     pooled = 0.5 * (base_sl.sigma + sl.sigma)
     C = _predictive(pooled, S, sl.spec, sl.measurement)
-    L = linalg.cholesky(C, lower=True)
+    d = sl.scale                                        # everything below in z = x / scale (scaled_cholesky)
+    L = scaled_cholesky(C, d)
 
     def d2(r):
-        w = linalg.solve_triangular(L, r, lower=True)
+        w = linalg.solve_triangular(L, r / d, lower=True)
         return float(w @ w)
     r0, rk = base_sl.residual, sl.residual
     imp = d2(r0) - d2(rk)
     diff = sl.seeds - base_sl.seeds                      # (S, K): paired over the same fresh seeds
     sc = np.sqrt(np.diag(pooled))
     V, _ = ledoit_wolf((diff - diff.mean(axis=0)) / sc) if S > 1 else (np.zeros((sc.size, sc.size)), 0)
-    V = V * (S / max(S - 1, 1)) * np.outer(sc, sc) / S
-    w = linalg.cho_solve((L, True), rk)
+    V = V * (S / max(S - 1, 1)) * np.outer(sc / d, sc / d) / S
+    w = linalg.cho_solve((L, True), rk / d)
     se = math.sqrt(max(4.0 * float(w @ V @ w), 0.0) + 2.0 * m)
     c = max(1.0, gate_after["statistic"] / gate_after["null_mean"]) if gate_after["null_mean"] > 0 else 1.0
     p = float(stats.norm.sf((imp / c - m) / se)) if se > 0 else float(imp / c <= m)

@@ -131,12 +131,15 @@ class SyntheticLikelihood:
 
     @property
     def logdet(self) -> float:
-        return float(np.linalg.slogdet(self.cov)[1])
+        """log det C (raw units), computed as log det of D^-1 C D^-1 plus 2 sum log d (`scaled_cholesky`)."""
+        return float(2.0 * np.sum(np.log(np.diag(scaled_cholesky(self.cov, self.scale))))
+                     + 2.0 * np.sum(np.log(self.scale)))
 
     def whitened(self, r: np.ndarray | None = None) -> np.ndarray:
-        """L^-1 r with C = L L^T (r default: the residual); its squared norm is d2."""
+        """L^-1 (r / d) with D^-1 C D^-1 = L L^T, D = diag(scale) (r default: the residual); its
+        squared norm is d2 = r^T C^-1 r."""
         r = self.residual if r is None else np.asarray(r, dtype=float)
-        return linalg.solve_triangular(linalg.cholesky(self.cov, lower=True), r, lower=True)
+        return linalg.solve_triangular(scaled_cholesky(self.cov, self.scale), r / self.scale, lower=True)
 
     def mahalanobis(self, r: np.ndarray | None = None) -> float:
         """d2 = r^T C^-1 r (r default: the residual mean - measured)."""
@@ -152,6 +155,17 @@ class SyntheticLikelihood:
         nu = self.nu
         return float(gammaln(0.5 * (nu + K)) - gammaln(0.5 * nu) - 0.5 * K * math.log(nu * math.pi)
                      - 0.5 * self.logdet - 0.5 * (nu + K) * math.log1p(d2 / nu))
+
+
+def scaled_cholesky(C: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of D^-1 C D^-1, D = diag(scale) (K,): C (K, K) in raw units.
+
+    The residual keys mix stresses (variances ~1e10 Pa^2) and strains (~1e-8): in raw units C's
+    eigenvalues span some 18 orders, beyond float64, so a raw factorisation turns the strain keys'
+    variances into rounding noise (negative eigenvalues, d2 of 1e8 for a residual of a few sigma).
+    Every factorisation, solve and draw of this module and of the candidates' comparison
+    (`liquefy.calibrate.diagnose`) works on the standardised covariance instead."""
+    return linalg.cholesky(C / np.outer(scale, scale), lower=True)
 
 
 def _pooled_scale(X: np.ndarray, scale: np.ndarray, groups: np.ndarray, floor: np.ndarray) -> np.ndarray:
@@ -253,22 +267,27 @@ def _fit_projection(jac: np.ndarray | None, weights: np.ndarray) -> np.ndarray:
 
 def _draws(like: SyntheticLikelihood, H: np.ndarray, n_fit: int, n_fresh: int, n_draws: int, rng,
            refit: bool, shift: np.ndarray | None = None) -> np.ndarray:
-    """d2 of ``n_draws`` replays of fit + fresh evaluation under N(shift, Sigma) (module doc)."""
+    """d2 of ``n_draws`` replays of fit + fresh evaluation under N(shift, Sigma) (module doc), drawn
+    in standardised units z = x / scale (`scaled_cholesky`; d2 does not depend on the units)."""
     K = len(like.keys)
-    jitter = 1e-12 * float(np.trace(like.sigma)) / K
-    L = linalg.cholesky(like.sigma_null + jitter * np.eye(K), lower=True)
+    d = like.scale
+    sn = like.sigma_null / np.outer(d, d)
+    jitter = 1e-12 * float(np.trace(sn)) / K
+    L = linalg.cholesky(sn + jitter * np.eye(K), lower=True)
+    m = like.measurement / d
+    Hz = H * d[None, :] / d[:, None]          # the same projection acting on z
     Xf = rng.standard_normal((n_draws, n_fresh, K)) @ L.T
-    ey = (rng.standard_normal((n_draws, K)) @ L.T) * like.spec + rng.standard_normal((n_draws, K)) * like.measurement
+    ey = (rng.standard_normal((n_draws, K)) @ L.T) * like.spec + rng.standard_normal((n_draws, K)) * m
     if shift is not None:
-        ey = ey - shift          # the data sit at mean - shift: the model misses them by ``shift``
+        ey = ey - shift / d      # the data sit at mean - shift: the model misses them by ``shift``
     if refit:
         e_fit = rng.standard_normal((n_draws, n_fit, K)) @ L.T
-        e = Xf.mean(axis=1) - ey - (e_fit.mean(axis=1) - ey) @ H.T
+        e = Xf.mean(axis=1) - ey - (e_fit.mean(axis=1) - ey) @ Hz.T
     else:
         e0 = Xf.mean(axis=1) - ey
-        e = e0 - e0 @ H.T
-    sig, _ = _seed_sigma(Xf, like.scale, like.groups, like.rel_floor)
-    C = _predictive(sig, n_fresh, like.spec, like.measurement)
+        e = e0 - e0 @ Hz.T
+    sig, _ = _seed_sigma(Xf, np.ones(K), like.groups, like.rel_floor)
+    C = _predictive(sig, n_fresh, like.spec, m)
     w = np.linalg.solve(np.linalg.cholesky(C), e[..., None])[..., 0]
     return np.sum(w**2, axis=-1)
 

@@ -1,12 +1,13 @@
-"""The compare / diagnose / calibrate loop on DEM data with a hidden effect (issue 9's proof).
+"""The compare / diagnose / calibrate loop on DEM data with a hidden effect.
 
 Data: liquefy's own drained biaxial tests (2D, 100 discs) with an effect switched on, on a packing
-(seed 101) that the model under test never uses (its seeds are 1 and 2). The model lacks the
-effect and fits its friction angle only. Diagnose must rank the hidden effect first; calibrate
---add must cut the calibration error by at least half and lower the validation error. The negative
-control (data from the model itself at another friction, on the other packing) must give
-"missing": "none" with an adequate fit; the second (data prepared looser than the file says, a
-cause outside every candidate) must name no effect. Every registered candidate competes.
+(seed 101) that the model under test never uses (its seeds are 1-4, the fewest at which the
+simulated gate's false-alarm rate was measured). The model lacks the effect and fits its friction
+angle only. Diagnose must name the hidden effect (rolling resistance, cohesive bonds); calibrate
+--add must lower the calibration error (for bonds: by at least half, and the validation error
+too). The negative controls: data from the model itself at another friction, on the other packing,
+must be called adequate; data prepared looser than the file says (a cause outside every candidate)
+must be called inadequate with no effect named. Every registered candidate competes.
 """
 from __future__ import annotations
 
@@ -23,6 +24,9 @@ from liquefy.calibrate.measurements import read_model
 from liquefy.calibrate.synthetic import write_measurements
 
 N, DATA_SEED = 100, 101
+#: the model's packings: the fewest at which the simulated gate's false-alarm rate was measured
+#: (liquefy.calibrate.likelihood.MIN_GATE_SEEDS, docs/loop_error_rates.md)
+SEEDS = [1, 2, 3, 4]
 LOADING = {"inertial_number": 3e-3, "max_strain": 0.05}
 TESTS = [{"name": "s50", "kind": "drained_biaxial", "sigma3": 50e3, "compaction_friction_deg": 10.0},
          {"name": "s200", "kind": "drained_biaxial", "sigma3": 200e3, "compaction_friction_deg": 10.0},
@@ -39,7 +43,7 @@ friction_deg = 30.0
 friction_deg = [10.0, 60.0]
 [sample]
 n = {n}
-seeds = [1, 2]
+seeds = {seeds}
 [engine]
 damping = 0.2
 threads = 1
@@ -47,7 +51,6 @@ threads = 1
 inertial_number = {inertial}
 max_strain = {max_strain}
 """
-REASON_2_SEEDS = "the loop's DEM proof at 100 discs and seeds [1, 2] (the pre-statistics layout): with two seeds the gate falls back to the chi-square/F test (the simulated gate needs 3), whose false-alarm rate at 2 seeds is 18 % on the stand-in (docs/loop_error_rates.md); with the kernels compiled without fastmath these draws fall on the wrong side"
 
 FAST = {"workers": 2, "progress": False, "fit_iterations": 10, "refit_iterations": 8}
 
@@ -55,7 +58,7 @@ FAST = {"workers": 2, "progress": False, "fit_iterations": 10, "refit_iterations
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
     d = tmp_path_factory.mktemp("loop")
-    (d / "MODEL.toml").write_text(MODEL_TOML.format(n=N, inertial=LOADING["inertial_number"],
+    (d / "MODEL.toml").write_text(MODEL_TOML.format(n=N, seeds=SEEDS, inertial=LOADING["inertial_number"],
                                                      max_strain=LOADING["max_strain"]))
     return d
 
@@ -73,11 +76,13 @@ def _hidden(work: Path, name: str, model: dict, effect: str):
     return d, c
 
 
-def _check_calibration(work: Path, name: str, c: dict, effect: str):
+def _check_calibration(work: Path, name: str, c: dict, effect: str, halves: bool = True):
     v0, v1 = c["versions"]
     assert v0["added"] is None and v1["added"] == effect
-    assert v1["error_total"] <= 0.5 * v0["error_total"], c["versions"]
-    assert v1["validation_error"] < v0["validation_error"], c["versions"]
+    assert v1["error_total"] < v0["error_total"], c["versions"]
+    if halves:
+        assert v1["error_total"] <= 0.5 * v0["error_total"], c["versions"]
+        assert v1["validation_error"] < v0["validation_error"], c["versions"]
     for v in (v0, v1):      # each version is also judged against its own seed scatter
         assert v["adequacy_own_noise"]["dof"] > 0 and 0 <= v["adequacy_own_noise"]["p_value"] <= 1
         # ... and says how well the data pin each fitted parameter
@@ -93,17 +98,18 @@ def _check_calibration(work: Path, name: str, c: dict, effect: str):
     assert tomllib.loads((out / "model.toml").read_text())["model"]["params"]  # ... as plain TOML
 
 
+ROLLING = {"normal": "linear", "rolling": "rolling",
+           "params": {"friction_deg": 25.0, "rolling_stiffness": 0.5, "rolling_coefficient": 0.3}}
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=REASON_2_SEEDS + '; ' + 'measured: the ranking puts bond first')
-def test_hidden_rolling_resistance_is_named_and_its_addition_halves_the_error(work):
-    hidden = {"normal": "linear", "rolling": "rolling",
-              "params": {"friction_deg": 25.0, "rolling_stiffness": 0.5, "rolling_coefficient": 0.3}}
-    d, c = _hidden(work, "rolling", hidden, "rolling")
+def test_hidden_rolling_resistance_is_named_and_its_addition_lowers_the_error(work):
+    d, c = _hidden(work, "rolling", ROLLING, "rolling")
     assert d["ranking"][0]["effect"] == "rolling", d["ranking"]
     assert d["missing"] == "rolling" and not d["adequate"]
     assert d["verdict"].startswith("missing: rolling (delta BIC"), d["verdict"]
     assert all(e["confirmed"] for e in d["ranking"] if e["effect"] not in d["screened_out"]), d["ranking"]
-    _check_calibration(work, "rolling", c, "rolling")
+    _check_calibration(work, "rolling", c, "rolling", halves=False)
     summary = json.loads((work / "rolling_diagnose" / "summary.json").read_text())
     assert {"adequate", "missing", "error_total", "ranking"} <= set(summary)
     assert {"effect", "params", "predicted_error", "achieved_error", "delta_bic", "fixes"} <= set(summary["ranking"][0])
@@ -114,11 +120,19 @@ def test_hidden_rolling_resistance_is_named_and_its_addition_halves_the_error(wo
     assert a["diagnoses"][0]["missing"] == "rolling"
     confirmed = a["diagnoses"][0]["ranking"][0]
     assert confirmed["effect"] == "rolling" and confirmed["confirmed"]
-    assert a["versions"][1]["error_total"] <= min(confirmed["achieved_error"], 0.5 * a["versions"][0]["error_total"])
+    assert a["versions"][1]["error_total"] <= min(confirmed["achieved_error"], a["versions"][0]["error_total"])
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=REASON_2_SEEDS + '; ' + 'measured: bond is named, but calibrate --add bond ends at 186 against the 138 asked for')
+@pytest.mark.xfail(strict=False, reason="measured at 100 discs and 4 seeds: calibrate --add rolling lowers error_total "
+                   "102.9 -> 83.2 (not half: the seed noise alone is worth ~41 over 41 keys) and the validation "
+                   "error rises 52.3 -> 108.8 (the rolling stiffness's interval [0.01, 0.24] misses the truth 0.5)")
+def test_adding_the_hidden_rolling_resistance_halves_the_error_and_lowers_the_validation_error(work):
+    _, c = _hidden(work, "rolling", ROLLING, "rolling")    # cached runs of the test above
+    _check_calibration(work, "rolling", c, "rolling")
+
+
+@pytest.mark.slow
 def test_hidden_cohesion_bonds_are_named_and_their_addition_halves_the_error(work):
     hidden = {"normal": "linear", "cohesion": "bond",
               "params": {"friction_deg": 30.0, "normal_cohesion": 1e6, "shear_cohesion": 1e6}}
@@ -129,7 +143,6 @@ def test_hidden_cohesion_bonds_are_named_and_their_addition_halves_the_error(wor
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=REASON_2_SEEDS + '; ' + 'measured: the fitted model is called inadequate (F test, p = 4e-13)')
 def test_data_from_the_model_itself_give_missing_none(work):
     meas = _data(work, "none", {"normal": "linear", "params": {"friction_deg": 36.0}})
     d = loop.diagnose(work / "MODEL.toml", meas, work / "none_diagnose", cache=work / "cache", **FAST)
@@ -138,6 +151,7 @@ def test_data_from_the_model_itself_give_missing_none(work):
     assert d["verdict"] == "adequate" or d["verdict"].startswith("these data cannot decide"), d["verdict"]
 
 
+@pytest.mark.slow
 def test_a_preparation_shift_no_candidate_explains_names_no_effect(work):
     """Negative control: the data's samples are prepared looser (compaction friction 30 deg) than the
     model's (10 deg, what the file says): a cause outside every candidate. No effect may be named."""
@@ -149,12 +163,8 @@ def test_a_preparation_shift_no_candidate_explains_names_no_effect(work):
     meas.write_text(text.replace("compaction_friction_deg = 30.0", "compaction_friction_deg = 10.0"))
     d = loop.diagnose(work / "MODEL.toml", meas, work / "prep_diagnose", cache=work / "cache", **FAST)
     assert d["missing"] == "none", (d["verdict"], d["ranking"])
-    assert not d["verdict"].startswith("missing"), d["verdict"]
-    # at 100 discs and two seeds this shift is within the noise (error_total 57 over 45 keys): the base
-    # is not always inadequate here; the analytic stand-in's negative control (test_calibrate_likelihood)
-    # has one that is, and there no effect is named either
-    if not d["adequate"]:
-        assert d["verdict"].startswith(("inadequate, and no candidate explains it", "these data cannot decide"))
+    assert not d["adequate"], d["adequacy"]      # measured at 4 seeds: p = 4e-89
+    assert d["verdict"].startswith("inadequate, and no candidate explains it"), d["verdict"]
 
 
 @pytest.mark.slow
@@ -209,9 +219,8 @@ def test_a_candidate_whose_runs_fail_does_not_stop_the_diagnosis(work, monkeypat
                                            "params": {"friction_deg": 25.0, "rolling_stiffness": 0.5,
                                                       "rolling_coefficient": 0.3}},
                               [dict(TESTS[0])], n=N, seed=DATA_SEED, engine={"threads": 1}, loading=LOADING)
-    (d / "MODEL.toml").write_text(MODEL_TOML.format(n=N, inertial=LOADING["inertial_number"],
-                                                    max_strain=LOADING["max_strain"])
-                                  .replace("seeds = [1, 2]", "seeds = [1]"))
+    (d / "MODEL.toml").write_text(MODEL_TOML.format(n=N, seeds=[1], inertial=LOADING["inertial_number"],
+                                                    max_strain=LOADING["max_strain"]))
     real = dem.run_test
 
     def viscous_fails(model, *a, **k):

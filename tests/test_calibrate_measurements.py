@@ -6,6 +6,7 @@ import pytest
 
 from liquefy.calibrate import measurements as M
 from liquefy.calibrate.measurements import MeasurementError, read_measurements, read_model
+from tiny_loop import LINEAR_MODEL, MEASUREMENTS_TEMPLATE
 
 CSV = """# dense sample, drained, 100 kPa
 axial_strain,q_kPa,volumetric_strain
@@ -21,23 +22,7 @@ axial_strain,q_kPa,volumetric_strain
 8.0,145.0,-3.5
 """
 
-GOOD = """
-title = "dense, drained"
-[material]
-density = 2660.0
-gsd = "kfs"
-scale = 10.0
-[[tests]]
-name = "s100"
-kind = "drained_triaxial"
-sigma3 = 100e3
-e0 = 0.7613
-curve = "data/plain_100.csv"
-columns = { axial_strain = "axial_strain", q = "q_kPa", volumetric_strain = "volumetric_strain" }
-units = { q = "kPa", axial_strain = "%", volumetric_strain = "%" }
-role = "calibration"
-noise = { q_peak = 5e3 }
-"""
+GOOD = MEASUREMENTS_TEMPLATE.format(curve="data/plain_100.csv") + "noise = { q_peak = 5e3 }\n"
 
 
 def write(tmp_path, text, csv=CSV, name="MEASUREMENTS.toml"):
@@ -183,14 +168,7 @@ def test_kfs_shorthand_default_reader_reads_src3d_kfs(tmp_path):
     assert t.conditions["e0"] == pytest.approx(kfs.test_programme()["TMD17"].e0)
 
 
-MODEL = """
-[model]
-normal = "linear"
-[model.params]
-young = 5e8
-stiffness_ratio = 0.1
-friction_deg = 30.0
-[free]
+MODEL = LINEAR_MODEL + """[free]
 friction_deg = [10.0, 50.0]
 young = { bounds = [1e8, 5e9], scale = "log" }
 [sample]

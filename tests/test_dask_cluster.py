@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tiny_loop import ROOT, end_session, live_in_session, liquefy, start, wait_until, write_problem
+from tiny_loop import (ROOT, STUDY_BASE_TEMPLATE, end_session, live_in_session, liquefy, start, wait_until,
+                       write_problem)
 
 HERE = Path(__file__).resolve().parent
 DASK = Path(sys.executable).parent / "dask"   # the `dask` command of this interpreter's environment
@@ -88,25 +89,8 @@ def test_compare_on_the_cluster_writes_the_local_pools_summary_byte_for_byte(clu
     assert pool == dask
 
 
-STUDY = """
-[study]
-design = "oat"
-seeds = [1]
-[base.test]
-kind = "drained_biaxial"
-[base.sample]
-n = 60
-compaction_friction_deg = 5.0
-[base.model.params]
-friction_deg = 25.0
-[base.loading]
-sigma3 = 1e5
-max_strain = 0.01
-inertial_number = 1e-2
-snapshot_every = 0.0
-[parameters]
-friction_deg = [35.0]
-"""
+STUDY = ('[study]\ndesign = "oat"\nseeds = [1]\n' + STUDY_BASE_TEMPLATE.format(max_strain=0.01)
+         + "[parameters]\nfriction_deg = [35.0]\n")
 
 
 def test_a_study_on_the_cluster_gives_the_local_pools_features(cluster, tmp_path):

@@ -12,6 +12,7 @@ import pytest
 from liquefy import cli, io
 from liquefy.laws import ContactModel
 from liquefy.sample import make_sample, prepare_sample
+from tiny_loop import MEASUREMENTS_TEMPLATE
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -28,21 +29,6 @@ max_cycles = 0.25
 record_every = 50
 """
 
-MEASUREMENTS = """title = "dense, drained"
-[material]
-density = 2660.0
-gsd = "kfs"
-scale = 10.0
-[[tests]]
-name = "s100"
-kind = "drained_triaxial"
-sigma3 = 100e3
-e0 = 0.7613
-curve = "{curve}"
-columns = {{ axial_strain = "axial_strain", q = "q_kPa", volumetric_strain = "volumetric_strain" }}
-units = {{ q = "kPa", axial_strain = "%", volumetric_strain = "%" }}
-role = "calibration"
-"""
 # a full record (the reader refuses fewer than 9 rows): q rising to 150 kPa, then dilation
 CSV = ("axial_strain,q_kPa,volumetric_strain\n0.0,0.0,0.0\n0.25,50.0,0.05\n0.5,80.0,0.1\n0.75,105.0,0.0\n"
        "1.0,120.0,-0.2\n1.25,130.0,-0.4\n1.5,140.0,-0.6\n1.75,146.0,-0.8\n2.0,150.0,-1.0\n")
@@ -154,7 +140,7 @@ def loop_files(tmp_path):
     (tmp_path / "data").mkdir()
     (tmp_path / "data" / "c.csv").write_text(CSV)
     meas = tmp_path / "M.toml"
-    meas.write_text(MEASUREMENTS.format(curve="data/c.csv"))
+    meas.write_text(MEASUREMENTS_TEMPLATE.format(curve="data/c.csv"))
     return tmp_path, meas
 
 
@@ -301,10 +287,10 @@ def test_readers_name_the_file_and_never_echo_its_contents(loop_files, tmp_path,
     secret = tmp_path / "secret.txt"
     secret.write_text("s3cr3t:x:0:0:s3cr3t:/home:/bin/bash\nline two\n")
     cases = [
-        (MEASUREMENTS.format(curve=str(secret)), ["is not in secret.txt", "are not column names"]),
-        (MEASUREMENTS.format(curve="data"), [str(d / "data"), "is a folder, not a curve file"]),
-        (MEASUREMENTS.format(curve="data/latin1.csv"), [str(d / "data" / "latin1.csv"), "not UTF-8 text (byte"]),
-        (MEASUREMENTS.format(curve="data/text.csv"), ["column 'q_kPa' of text.csv is not numeric (data row 3)"]),
+        (MEASUREMENTS_TEMPLATE.format(curve=str(secret)), ["is not in secret.txt", "are not column names"]),
+        (MEASUREMENTS_TEMPLATE.format(curve="data"), [str(d / "data"), "is a folder, not a curve file"]),
+        (MEASUREMENTS_TEMPLATE.format(curve="data/latin1.csv"), [str(d / "data" / "latin1.csv"), "not UTF-8 text (byte"]),
+        (MEASUREMENTS_TEMPLATE.format(curve="data/text.csv"), ["column 'q_kPa' of text.csv is not numeric (data row 3)"]),
     ]
     (d / "data" / "latin1.csv").write_bytes(CSV.replace("q_kPa", "q_kPa_\u00e9").encode("latin-1"))
     (d / "data" / "text.csv").write_text(CSV.replace("80.0", "s3cr3t:x:0:0"))
@@ -340,7 +326,7 @@ def test_the_yade_reader_names_the_file_and_not_its_contents(tmp_path):
 
 def test_a_huge_measurements_title_is_refused(loop_files, capsys):
     d, meas = loop_files
-    meas.write_text(MEASUREMENTS.format(curve="data/c.csv").replace('"dense, drained"', '"' + "t" * 100_000 + '"'))
+    meas.write_text(MEASUREMENTS_TEMPLATE.format(curve="data/c.csv").replace('"dense, drained"', '"' + "t" * 100_000 + '"'))
     msg = _refused(capsys, [str(meas), "title", "at most 1000 characters, got 100000"], "compare", str(_model(d)),
                    str(meas), "--out", str(d / "out"), prefix="liquefy: error: ")
     assert "tttt" not in msg

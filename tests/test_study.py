@@ -10,21 +10,9 @@ import pytest
 from liquefy.study import StudyError, read_study, run_study
 from liquefy.study import design as dsg
 from liquefy.study import resistance, sensitivity
+from tiny_loop import STUDY_BASE_TEMPLATE
 
-BASE_BIAXIAL = """
-[base.test]
-kind = "drained_biaxial"
-[base.sample]
-n = 60
-compaction_friction_deg = 5.0
-[base.model.params]
-friction_deg = 25.0
-[base.loading]
-sigma3 = 1e5
-max_strain = 0.05
-inertial_number = 1e-2
-snapshot_every = 0.0
-"""
+BASE_BIAXIAL = STUDY_BASE_TEMPLATE.format(max_strain=0.05)
 
 
 def study_file(tmp_path, study: str, params: str, base: str = BASE_BIAXIAL, name="s.toml") -> Path:

@@ -4,6 +4,9 @@ start `liquefy` commands and Dask processes (tests/test_workers_stop.py, tests/t
 One drained biaxial test (2D, 100 discs, 2 % axial strain) made by liquefy itself at a friction
 the model does not have, on a packing (seed 101) the model never uses; the model's seeds are 1
 and 2, so `compare` is 2 sample preparations and 2 runs, and `diagnose` many more.
+
+It also holds the TOML texts that several test files write (the loop's model, a lab's measurements,
+a study's base test), so that a change of the file format is made in one place.
 """
 from __future__ import annotations
 
@@ -20,26 +23,58 @@ from liquefy.calibrate.synthetic import write_measurements
 
 ROOT = Path(__file__).resolve().parents[1]
 LOADING = {"inertial_number": 3e-3, "max_strain": 0.02}
-MODEL_TOML = """
-[model]
+#: the model under test of the loop's problems: linear + Coulomb 30 deg (MODEL.toml's [model] sections)
+LINEAR_MODEL = """[model]
 normal = "linear"
 [model.params]
 young = 5e8
 stiffness_ratio = 0.1
 friction_deg = 30.0
-[free]
+"""
+#: MODEL.toml of the loop's problems, its friction free; placeholders n, inertial, max_strain
+MODEL_TEMPLATE = LINEAR_MODEL + """[free]
 friction_deg = [10.0, 60.0]
 [sample]
-n = 100
+n = {n}
 seeds = [1, 2]
 [engine]
 damping = 0.2
 threads = 1
 [loading]
-inertial_number = 3e-3
-max_strain = 0.02
-[diagnose]
-candidates = ["rolling", "viscous"]
+inertial_number = {inertial}
+max_strain = {max_strain}
+"""
+MODEL_TOML = (MODEL_TEMPLATE.format(n=100, inertial=LOADING["inertial_number"], max_strain=LOADING["max_strain"])
+              + '[diagnose]\ncandidates = ["rolling", "viscous"]\n')
+#: MEASUREMENTS.toml of one drained triaxial lab test at 100 kPa; placeholder curve (its CSV file)
+MEASUREMENTS_TEMPLATE = """title = "dense, drained"
+[material]
+density = 2660.0
+gsd = "kfs"
+scale = 10.0
+[[tests]]
+name = "s100"
+kind = "drained_triaxial"
+sigma3 = 100e3
+e0 = 0.7613
+curve = "{curve}"
+columns = {{ axial_strain = "axial_strain", q = "q_kPa", volumetric_strain = "volumetric_strain" }}
+units = {{ q = "kPa", axial_strain = "%", volumetric_strain = "%" }}
+role = "calibration"
+"""
+#: a study's [base] test: a 60-disc drained biaxial test; placeholder max_strain
+STUDY_BASE_TEMPLATE = """[base.test]
+kind = "drained_biaxial"
+[base.sample]
+n = 60
+compaction_friction_deg = 5.0
+[base.model.params]
+friction_deg = 25.0
+[base.loading]
+sigma3 = 1e5
+max_strain = {max_strain}
+inertial_number = 1e-2
+snapshot_every = 0.0
 """
 
 

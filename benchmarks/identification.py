@@ -33,6 +33,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.append(str(ROOT / "tests"))  # the loop's model text is the tests' (tests/tiny_loop.py)
+
+from tiny_loop import LINEAR_MODEL  # noqa: E402
 
 MODEL_N, DATA_N = 150, 200
 LOADING = {"inertial_number": 3e-3, "max_strain": 0.05}
@@ -56,8 +59,8 @@ EFFECT_OF = {"none": None, "rolling": "rolling", "bond": "bond", "viscous": "vis
 
 
 def model_toml(seeds) -> str:
-    return (f"[model]\nnormal = \"linear\"\n[model.params]\nyoung = 5e8\nstiffness_ratio = 0.1\nfriction_deg = 30.0\n"
-            f"[free]\nfriction_deg = [10.0, 60.0]\n[sample]\nn = {MODEL_N}\nseeds = {json.dumps(list(seeds))}\n"
+    return (LINEAR_MODEL
+            + f"[free]\nfriction_deg = [10.0, 60.0]\n[sample]\nn = {MODEL_N}\nseeds = {json.dumps(list(seeds))}\n"
             f"[engine]\ndamping = 0.2\nthreads = 1\n[loading]\ninertial_number = {LOADING['inertial_number']}\n"
             f"max_strain = {LOADING['max_strain']}\n")
 

@@ -31,17 +31,15 @@ import sys
 import time
 from pathlib import Path
 
-from liquefy import plainfile
-from liquefy.calibrate import loop
-from liquefy.calibrate.synthetic import write_measurements
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.append(str(ROOT / "tests"))  # the loop's model text is the tests' (tests/tiny_loop.py)
 
-MODEL = """[model]
-normal = "linear"
-[model.params]
-young = 5e8
-stiffness_ratio = 0.1
-friction_deg = 30.0
-[free]
+from liquefy import plainfile  # noqa: E402
+from liquefy.calibrate import loop  # noqa: E402
+from liquefy.calibrate.synthetic import write_measurements  # noqa: E402
+from tiny_loop import LINEAR_MODEL  # noqa: E402
+
+MODEL = LINEAR_MODEL + """[free]
 friction_deg = [10.0, 60.0]
 young = {{ bounds = [1e8, 5e9], scale = "log" }}
 [sample]

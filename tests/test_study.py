@@ -234,7 +234,7 @@ def test_hypercube_and_morris_studies_write_the_sensitivity_table(tmp_path, desi
     assert "q_peak" in {r["feature"] for r in rows}
     key = "S1" if design == "lhs" else "mu_star"
     assert all(math.isfinite(float(r[key])) for r in rows)
-    assert f"| q_peak |" in (tmp_path / "out" / "sensitivity.md").read_text()
+    assert "| q_peak |" in (tmp_path / "out" / "sensitivity.md").read_text()
 
 
 # --- sensitivity -----------------------------------------------------------------------------------

@@ -265,7 +265,16 @@ def _simplex_moment(rel, vol):
     return m * (vol / ((d + 1) * (d + 2)))[:, None, None]
 
 
-def _accumulate(n, owner, vol, first_moment, moment):
+def _accumulate(n, owners, vols, firsts, moms, walls):
+    """Sum the simplices' pieces per owning particle, from the lists each side of a face collected.
+
+    owners: arrays of owner ids (M_k,); vols: signed measures (M_k,); firsts: first moments (M_k, d);
+    moms: second moments (M_k, d, d); walls: the wall measure of each piece (M_k,). Returns owner
+    (M,), the concatenated ids, and per particle (n,) V, (n, d) C (first moment), (n, d, d) M and
+    (n,) the wall measure.
+    """
+    owner = np.concatenate(owners)
+    vol, first_moment, moment = np.concatenate(vols), np.concatenate(firsts), np.concatenate(moms)
     d = first_moment.shape[1]
     V = np.bincount(owner, weights=vol, minlength=n)
     C = np.stack([np.bincount(owner, weights=first_moment[:, k], minlength=n) for k in range(d)], 1)
@@ -274,7 +283,7 @@ def _accumulate(n, owner, vol, first_moment, moment):
         for b in range(a, d):
             M[:, a, b] = np.bincount(owner, weights=moment[:, a, b], minlength=n)
             M[:, b, a] = M[:, a, b]
-    return V, C, M
+    return owner, V, C, M, np.bincount(owner, weights=np.concatenate(walls), minlength=n)
 
 
 def _edge_rows(simp, n, combos):
@@ -315,10 +324,7 @@ def _cells_2d(X, simp, V, n):
         firsts.append(area[:, None] * (uu + vv) / 3.0)
         moms.append(_simplex_moment(rel, area))
         walls.append(np.where(q >= n, length[m], 0.0))
-    owner = np.concatenate(owners)
-    vol, C, M = _accumulate(n, owner, np.concatenate(vols), np.concatenate(firsts),
-                            np.concatenate(moms))
-    wall = np.bincount(owner, weights=np.concatenate(walls), minlength=n)
+    owner, vol, C, M, wall = _accumulate(n, owners, vols, firsts, moms, walls)
     real_pair = eb < n
     pairs = np.column_stack([ea[real_pair], eb[real_pair]]).astype(np.int64)
     vowner = np.concatenate([owner, owner])
@@ -365,10 +371,7 @@ def _cells_3d(X, simp, V, n):
         firsts.append(vol[:, None] * (aa + bb + cc) / 4.0)
         moms.append(_simplex_moment(np.stack([aa, bb, cc], axis=1), vol))
         walls.append(np.where(oth[fg][m] >= n, tri_area[m], 0.0))
-    owner = np.concatenate(owners)
-    vol, C, M = _accumulate(n, owner, np.concatenate(vols), np.concatenate(firsts),
-                            np.concatenate(moms))
-    wall = np.bincount(owner, weights=np.concatenate(walls), minlength=n)
+    owner, vol, C, M, wall = _accumulate(n, owners, vols, firsts, moms, walls)
     real_pair = eb < n
     pairs = np.column_stack([ea[real_pair], eb[real_pair]]).astype(np.int64)
     rows_face = g  # vertices of every face, recorded for both real owners

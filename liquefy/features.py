@@ -73,6 +73,14 @@ def _same_length(**arrays):
                          + ", ".join(f"{k}: {n}" for k, n in sizes.items()))
 
 
+def _curve_pair(x, y, x_name, y_name, min_points=3):
+    """The curve y(x) as two checked 1-D float arrays of equal length (ValueError naming them)."""
+    xa = _curve_array(x, x_name, min_points)
+    ya = _curve_array(y, y_name, min_points)
+    _same_length(**{x_name: xa, y_name: ya})
+    return xa, ya
+
+
 def _number(value, name):
     try:
         return float(value)
@@ -116,9 +124,7 @@ def running_mean(x, y, width: float):
     x must be sorted (e.g. axial strain [-]); width in the unit of x, >= 0; 0 returns y
     unchanged. Used to take peaks of noisy DEM curves.
     """
-    x = _curve_array(x, "x", 1)
-    y = _curve_array(y, "y", 1)
-    _same_length(x=x, y=y)
+    x, y = _curve_pair(x, y, "x", "y", 1)
     w = _positive(width, "width", allow_zero=True)
     if np.any(np.diff(x) < 0):
         raise ValueError("x must be sorted in increasing order")
@@ -161,9 +167,7 @@ def dilatancy_rate(eps_a, eps_v, window: float = 0.01, step: float | None = None
     """
     w = _positive(window, "window")
     h = w / 10.0 if step is None else _positive(step, "step")
-    x = _curve_array(eps_a, "eps_a")
-    y = _curve_array(eps_v, "eps_v")
-    _same_length(eps_a=x, eps_v=y)
+    x, y = _curve_pair(eps_a, eps_v, "eps_a", "eps_v")
     x, y = _sorted(x, y)
     lo, hi = x[0] + 0.5 * w, x[-1] - 0.5 * w
     if hi < lo:
@@ -299,12 +303,8 @@ def curve_nrmse(x_model, y_model, x_meas, y_meas) -> dict:
     Returns dict: nrmse [-] (NaN if the measured y is constant there), x_range (lo, hi),
     n_compared (measured points in the common range).
     """
-    xm = _curve_array(x_model, "x_model", 2)
-    ym = _curve_array(y_model, "y_model", 2)
-    _same_length(x_model=xm, y_model=ym)
-    xl = _curve_array(x_meas, "x_meas", 2)
-    yl = _curve_array(y_meas, "y_meas", 2)
-    _same_length(x_meas=xl, y_meas=yl)
+    xm, ym = _curve_pair(x_model, y_model, "x_model", "y_model", 2)
+    xl, yl = _curve_pair(x_meas, y_meas, "x_meas", "y_meas", 2)
     xm, ym = _sorted(xm, ym)
     xl, yl = _sorted(xl, yl)
     lo, hi = max(xm[0], xl[0]), min(xm[-1], xl[-1])
@@ -605,12 +605,8 @@ def stress_path_nrmse(p_model, q_model, p_meas, q_meas) -> dict:
     Returns dict: nrmse [-]; meas_to_model, model_to_meas [-]: the RMS of each direction on the
     same scale; n_compared (measured points).
     """
-    pm = _curve_array(p_model, "p_model", 2)
-    qm = _curve_array(q_model, "q_model", 2)
-    _same_length(p_model=pm, q_model=qm)
-    pl = _curve_array(p_meas, "p_meas", 2)
-    ql = _curve_array(q_meas, "q_meas", 2)
-    _same_length(p_meas=pl, q_meas=ql)
+    pm, qm = _curve_pair(p_model, q_model, "p_model", "q_model", 2)
+    pl, ql = _curve_pair(p_meas, q_meas, "p_meas", "q_meas", 2)
     size = math.hypot(float(np.ptp(pl)), float(np.ptp(ql)))
     if size <= 0:
         nan = float("nan")

@@ -19,10 +19,21 @@ def candidates(names=CANDIDATES, label=lambda n: n):
     return [Candidate(label(n), S.EFFECT_PARAMS[n], S.Model((n,)), nested=n != "hertz") for n in names]
 
 
+def base_fit(meas):
+    """The noise of the model's seeds and the fit of the model without an effect to ``meas``."""
+    nz = estimate_noise([S.seed_features(START, s) for s in S.MODEL_SEEDS], meas)
+    return nz, fit(S.Model(), S.BASE_FREE, meas, nz.sigma, start=START)
+
+
+def rolling_base():
+    """Data with rolling resistance hidden (k_r = 0.6), and the base fit to them: (meas, nz, base)."""
+    meas = S.data({"friction_deg": 25.0, "young": 1e9, "k_r": 0.6}, ("rolling",))
+    return (meas, *base_fit(meas))
+
+
 def run(truth, effects=(), data_seed=1001, names=CANDIDATES, label=lambda n: n):
     meas = S.data(truth, effects, data_seed)
-    nz = estimate_noise([S.seed_features(START, s) for s in S.MODEL_SEEDS], meas)
-    base = fit(S.Model(), S.BASE_FREE, meas, nz.sigma, start=START)
+    nz, base = base_fit(meas)
     return meas, nz, base, diagnose(base, meas, nz.sigma, candidates(names, label), noise_dof=nz.dof)
 
 
@@ -102,8 +113,7 @@ def _lab_shift(meas, feature, factors):
 
 
 def _diagnose(meas):
-    nz = estimate_noise([S.seed_features(START, s) for s in S.MODEL_SEEDS], meas)
-    base = fit(S.Model(), S.BASE_FREE, meas, nz.sigma, start=START)
+    nz, base = base_fit(meas)
     return diagnose(base, meas, nz.sigma, candidates(), noise_dof=nz.dof)
 
 
@@ -126,10 +136,7 @@ def test_hidden_effect_is_found_through_an_unexplained_shift(data_seed):
 
 
 def test_screening_of_all_candidates_goes_out_as_one_batch():
-    truth = {"friction_deg": 25.0, "young": 1e9, "k_r": 0.6}
-    meas = S.data(truth, ("rolling",))
-    nz = estimate_noise([S.seed_features(START, s) for s in S.MODEL_SEEDS], meas)
-    base = fit(S.Model(), S.BASE_FREE, meas, nz.sigma, start=START)
+    meas, nz, base = rolling_base()
     cands = candidates()
     by_name = {c.name: c for c in cands}
     calls = []
@@ -156,10 +163,7 @@ def _failing(model, when, message):
 
 
 def test_a_candidate_whose_runs_fail_is_dropped_with_a_note_and_the_rest_is_ranked():
-    truth = {"friction_deg": 25.0, "young": 1e9, "k_r": 0.6}
-    meas = S.data(truth, ("rolling",))
-    nz = estimate_noise([S.seed_features(START, s) for s in S.MODEL_SEEDS], meas)
-    base = fit(S.Model(), S.BASE_FREE, meas, nz.sigma, start=START)
+    meas, nz, base = rolling_base()
     cands = candidates()
     cands[1] = Candidate("cohesion", S.EFFECT_PARAMS["cohesion"],      # every cohesion run fails
                          _failing(S.Model(("cohesion",)), lambda p: True, "start overlap 0.111 R > 0.1 R"))
@@ -171,10 +175,7 @@ def test_a_candidate_whose_runs_fail_is_dropped_with_a_note_and_the_rest_is_rank
 
 
 def test_a_failed_sensitivity_step_drops_that_direction_only():
-    truth = {"friction_deg": 25.0, "young": 1e9, "k_r": 0.6}
-    meas = S.data(truth, ("rolling",))
-    nz = estimate_noise([S.seed_features(START, s) for s in S.MODEL_SEEDS], meas)
-    base = fit(S.Model(), S.BASE_FREE, meas, nz.sigma, start=START)
+    meas, nz, base = rolling_base()
     on = 0.5 * (S.EFFECT_PARAMS["rolling"][0].low + S.EFFECT_PARAMS["rolling"][0].high)
     cands = candidates()
     # the rolling sensitivity step (k_r above its on value) fails; its re-fit stays below it

@@ -317,23 +317,30 @@ def main(argv=None):
             drained["seeds"].append({"seed": s, "q_peak_sim": m["q_peak_sim"], "q_peak_lab": m["q_peak_lab"],
                                      "phi_peak_sim": m["phi_peak_deg_sim"], "phi_peak_lab": m["phi_peak_deg_lab"],
                                      "nrmse_q": m["nrmse_q"], "e0": r["sample"]["e0"], "test_wall_s": r["test_wall_s"]})
+
+    def run_again(name, mdl, inertial, key_tail, what, where=""):
+        """Test ``name`` once more on its first seed, with model ``mdl`` at inertial number ``inertial``
+        (cached under the test's key + ``key_tail``): (test, density class, seed, run)."""
+        spec = meas.test(name)
+        t, c = name.rsplit("_", 1)
+        s = seeds_of(t)[0]
+        top = float(np.max(np.abs(spec.curve["axial_strain"])))
+        loading = {"inertial_number": inertial, "max_strain": top * float(u["strain_margin"])}
+        print(f"{what} {name} seed {s}{where} ...", flush=True)
+        inputs = {"model": mdl, "cond": dict(spec.conditions), "material": material, "n": n, "seed": s,
+                  "engine": keyed, "loading": loading}
+        return t, c, s, run_cached(out / "runs", f"{name}_s{s}{key_tail}", inputs, lambda: one_run(
+            mdl, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir))
+
     rate = None
     if u.get("rate_check"):
         # the same samples sheared ten times slower: is the missing contraction an inertial effect?
         rc = u["rate_check"]
         rate = []
+        inertial = float(rc["inertial_number"])
         for name in rc["tests"]:
-            spec = meas.test(name)
-            t, c = name.rsplit("_", 1)
-            s = seeds_of(t)[0]
-            top = float(np.max(np.abs(spec.curve["axial_strain"])))
-            loading = {"inertial_number": float(rc["inertial_number"]), "max_strain": top * float(u["strain_margin"])}
-            print(f"rate check {name} seed {s} at I = {loading['inertial_number']:g} ...", flush=True)
-            inputs = {"model": model, "cond": dict(spec.conditions), "material": material, "n": n, "seed": s,
-                      "engine": keyed, "loading": loading}
-            r = run_cached(out / "runs", f"{name}_s{s}_I{loading['inertial_number']:g}", inputs, lambda: one_run(
-                model, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir))
-            rate.append({"test": name, "seed": s, "I": loading["inertial_number"], "run": r,
+            t, c, s, r = run_again(name, model, inertial, f"_I{inertial:g}", "rate check", f" at I = {inertial:g}")
+            rate.append({"test": name, "seed": s, "I": inertial, "run": r,
                          "slow": compare_undrained(r["curves"], labs[t]), "fast": metrics[t][c][0]})
     variant = None
     if u.get("variant"):
@@ -347,16 +354,7 @@ def main(argv=None):
         vmodel = vm.to_dict()
         variant = {"label": va["label"], "model": vmodel, "rows": []}
         for name in va["tests"]:
-            spec = meas.test(name)
-            t, c = name.rsplit("_", 1)
-            s = seeds_of(t)[0]
-            top = float(np.max(np.abs(spec.curve["axial_strain"])))
-            loading = {"inertial_number": float(u["inertial_number"]), "max_strain": top * float(u["strain_margin"])}
-            print(f"variant ({va['label']}) {name} seed {s} ...", flush=True)
-            inputs = {"model": vmodel, "cond": dict(spec.conditions), "material": material, "n": n, "seed": s,
-                      "engine": keyed, "loading": loading}
-            r = run_cached(out / "runs", f"{name}_s{s}_variant", inputs, lambda: one_run(
-                vmodel, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir))
+            t, c, s, r = run_again(name, vmodel, float(u["inertial_number"]), "_variant", f"variant ({va['label']})")
             variant["rows"].append({"test": name, "seed": s, "run": r, "base": metrics[t][c][0],
                                     "metrics": compare_undrained(r["curves"], labs[t]), "base_run": runs[t][c][0]})
     total = time.perf_counter() - t_start

@@ -33,16 +33,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.append(str(ROOT / "tests"))  # the loop's model text is the tests' (tests/tiny_loop.py)
+sys.path.append(str(ROOT / "tests"))  # the loop proof's tests, loading and model text are the tests' (tiny_loop.py)
 
+from tiny_loop import BIAXIAL_LOADING as LOADING  # noqa: E402
+from tiny_loop import BIAXIAL_TESTS as TESTS  # noqa: E402
 from tiny_loop import LINEAR_MODEL  # noqa: E402
 
 MODEL_N, DATA_N = 150, 200
-LOADING = {"inertial_number": 3e-3, "max_strain": 0.05}
-TESTS = [{"name": "s50", "kind": "drained_biaxial", "sigma3": 50e3, "compaction_friction_deg": 10.0},
-         {"name": "s200", "kind": "drained_biaxial", "sigma3": 200e3, "compaction_friction_deg": 10.0},
-         {"name": "s100", "kind": "drained_biaxial", "sigma3": 100e3, "compaction_friction_deg": 10.0,
-          "role": "validation"}]
 HIDDEN = {
     "none": {"normal": "linear", "params": {"friction_deg": 30.0}},
     "rolling": {"normal": "linear", "rolling": "rolling",

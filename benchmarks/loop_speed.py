@@ -37,18 +37,12 @@ sys.path.append(str(ROOT / "tests"))  # the loop's model text is the tests' (tes
 from liquefy import plainfile  # noqa: E402
 from liquefy.calibrate import loop  # noqa: E402
 from liquefy.calibrate.synthetic import write_measurements  # noqa: E402
-from tiny_loop import LINEAR_MODEL  # noqa: E402
+from tiny_loop import LINEAR_MODEL, SAMPLE_AND_ENGINE  # noqa: E402
 
 MODEL = LINEAR_MODEL + """[free]
 friction_deg = [10.0, 60.0]
 young = {{ bounds = [1e8, 5e9], scale = "log" }}
-[sample]
-n = {n}
-seeds = [1, 2]
-[engine]
-damping = 0.2
-threads = 1
-{rule_line}[loading]
+""" + SAMPLE_AND_ENGINE + """{rule_line}[loading]
 inertial_number = 1e-3
 max_strain = 0.15
 [diagnose]

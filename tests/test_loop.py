@@ -21,14 +21,12 @@ import pytest
 from liquefy.calibrate import loop
 from liquefy.calibrate.measurements import read_model
 from liquefy.calibrate.synthetic import write_measurements
+from tiny_loop import BIAXIAL_LOADING as LOADING
+from tiny_loop import BIAXIAL_TESTS as TESTS
 from tiny_loop import MODEL_TEMPLATE as MODEL_TOML
+from tiny_loop import SAMPLE_AND_ENGINE
 
 N, DATA_SEED = 100, 101
-LOADING = {"inertial_number": 3e-3, "max_strain": 0.05}
-TESTS = [{"name": "s50", "kind": "drained_biaxial", "sigma3": 50e3, "compaction_friction_deg": 10.0},
-         {"name": "s200", "kind": "drained_biaxial", "sigma3": 200e3, "compaction_friction_deg": 10.0},
-         {"name": "s100", "kind": "drained_biaxial", "sigma3": 100e3, "compaction_friction_deg": 10.0,
-          "role": "validation"}]
 REASON_2_SEEDS = "the loop's DEM proof at 100 discs and seeds [1, 2] (the pre-statistics layout): with two seeds the gate falls back to the chi-square/F test (the simulated gate needs 3), whose false-alarm rate at 2 seeds is 18 % on the stand-in (docs/loop_error_rates.md); with the kernels compiled without fastmath these draws fall on the wrong side"
 
 FAST = {"workers": 2, "progress": False, "fit_iterations": 10, "refit_iterations": 8}
@@ -231,13 +229,7 @@ stiffness_ratio = 0.1
 friction_deg = 30.0
 [free]
 young = {{ bounds = [1e8, 3e10], scale = "log" }}
-[sample]
-n = {n}
-seeds = [1, 2]
-[engine]
-damping = 0.2
-threads = 1
-"""
+""" + SAMPLE_AND_ENGINE
 
 
 @pytest.mark.slow

@@ -31,19 +31,24 @@ young = 5e8
 stiffness_ratio = 0.1
 friction_deg = 30.0
 """
-#: MODEL.toml of the loop's problems, its friction free; placeholders n, inertial, max_strain
-MODEL_TEMPLATE = LINEAR_MODEL + """[free]
-friction_deg = [10.0, 60.0]
-[sample]
+#: MODEL.toml's [sample] and [engine] of the loop's problems: seeds 1 and 2, one thread; placeholder n
+SAMPLE_AND_ENGINE = """[sample]
 n = {n}
 seeds = [1, 2]
 [engine]
 damping = 0.2
 threads = 1
-[loading]
-inertial_number = {inertial}
-max_strain = {max_strain}
 """
+#: MODEL.toml of the loop's problems, its friction free; placeholders n, inertial, max_strain
+MODEL_TEMPLATE = (LINEAR_MODEL + "[free]\nfriction_deg = [10.0, 60.0]\n" + SAMPLE_AND_ENGINE
+                  + "[loading]\ninertial_number = {inertial}\nmax_strain = {max_strain}\n")
+#: the drained biaxial tests of the loop's proof (tests/test_loop.py, benchmarks/identification.py):
+#: calibration at 50 and 200 kPa, validation at 100 kPa, and their loading
+BIAXIAL_LOADING = {"inertial_number": 3e-3, "max_strain": 0.05}
+BIAXIAL_TESTS = [{"name": "s50", "kind": "drained_biaxial", "sigma3": 50e3, "compaction_friction_deg": 10.0},
+                 {"name": "s200", "kind": "drained_biaxial", "sigma3": 200e3, "compaction_friction_deg": 10.0},
+                 {"name": "s100", "kind": "drained_biaxial", "sigma3": 100e3, "compaction_friction_deg": 10.0,
+                  "role": "validation"}]
 MODEL_TOML = (MODEL_TEMPLATE.format(n=100, inertial=LOADING["inertial_number"], max_strain=LOADING["max_strain"])
               + '[diagnose]\ncandidates = ["rolling", "viscous"]\n')
 #: MEASUREMENTS.toml of one drained triaxial lab test at 100 kPa; placeholder curve (its CSV file)

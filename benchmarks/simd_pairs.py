@@ -84,7 +84,11 @@ def split_gather(pj, istart, pos, vel, angvel, radius, hist, near, apart, count,
 @numba.njit(**KERNEL, inline="always")
 def law(ri, rj, dx, dy, dz, vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz, wjx, wjy, wjz, x, y, z, young, ratio, mu,
         dt):
-    """Linear + Coulomb on one contact, in the order of the effects' operations (forces on i, torques)."""
+    """Linear + Coulomb on one contact, in the order of the effects' operations (forces on i, torques).
+
+    A deliberate copy of geometry.contact and the effects (module docstring), on scalar arguments instead
+    of (N, 3) arrays read through the pair indices: what lets LLVM vectorise the gathered pass.
+    """
     d2 = dx * dx + dy * dy + dz * dz
     rs = ri + rj
     dist = math.sqrt(d2)

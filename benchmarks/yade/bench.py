@@ -21,6 +21,9 @@ walls stay frictionless) and SETTLE (default 500) steps run. Then it runs WARMUP
 steps (default 2000) with the same engines (the servo stays on). YADE_BENCH_COMPACT_FRICTION=30 gives the
 old recipe (compaction at 30 deg).
 
+Its imports and engines stand again in tests/yade_scripts/isotropic.py on purpose: both scripts run in
+YADE's interpreter, which cannot import a helper shared from this checkout (nor liquefy).
+
 It prints ONE JSON line:
   {"code": "yade", "dim": 3, "n": ..., "contacts_per_particle": ..., "steps": ..., "seconds": ...,
    "particle_steps_per_s": ..., ...}

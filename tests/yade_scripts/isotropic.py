@@ -1,7 +1,9 @@
 # -*- coding: utf-8 -*-
 """Isotropic compression of a sphere packing in YADE: the reference for liquefy's cross-check.
 
-Run it BY YADE (plain YADE Python: it does not import liquefy):
+Run it BY YADE (plain YADE Python: it does not import liquefy). Its imports and engines stand again in
+benchmarks/yade/bench.py, and its DEFAULTS in make_cloud.py, on purpose: it runs in YADE's interpreter,
+which cannot import a helper shared with them.
 
     yade -n -x -j1 tests/yade_scripts/isotropic.py PARAMS.json [SPHERES.txt]
 

@@ -94,6 +94,8 @@ def main():
         "output": os.path.abspath(os.path.join(a.out, "yade_result.json")),
         "box_lo": lo,
         "box_hi": hi,
+        # the contact law written out (isotropic.py's DEFAULTS), so that the file alone says what both codes
+        # run: isotropic.py runs in YADE's interpreter, and importing it here would need YADE and run it
         "young": 5e8,
         "poisson": 0.1,
         "friction_deg": 30.0,

@@ -52,16 +52,26 @@ def _cell_of(x, lo, nc, cell, dim):
     return c
 
 
+@numba.njit(**KERNEL, inline="always")
+def _cells_around(x, lo, nc, cell, dim):
+    """The cell of the point x (3,) and its neighbours, clipped to the grid: the inclusive index ranges
+    x0..x1, y0..y1, z0..z1 (z0 = z1 = 0 in 2D)."""
+    cx = min(max(int((x[0] - lo[0]) / cell), 0), nc[0] - 1)
+    cy = min(max(int((x[1] - lo[1]) / cell), 0), nc[1] - 1)
+    z0 = z1 = 0
+    if dim == 3:
+        cz = min(max(int((x[2] - lo[2]) / cell), 0), nc[2] - 1)
+        z0, z1 = max(cz - 1, 0), min(cz + 1, nc[2] - 1)
+    return max(cx - 1, 0), min(cx + 1, nc[0] - 1), max(cy - 1, 0), min(cy + 1, nc[1] - 1), z0, z1
+
+
 @numba.njit(**KERNEL)
 def _overlaps(x, rx, pos, rex, head, nxt, lo, nc, cell, dim, skip):
     """True if a particle at x (3,) of exclusion radius rx overlaps any particle in the grid."""
-    c0 = np.zeros(3, dtype=np.int64)
-    for a in range(dim):
-        c0[a] = min(max(int((x[a] - lo[a]) / cell), 0), nc[a] - 1)
-    zlo, zhi = (c0[2] - 1, c0[2] + 1) if dim == 3 else (0, 0)
-    for cz in range(max(zlo, 0), min(zhi, nc[2] - 1) + 1):
-        for cy in range(max(c0[1] - 1, 0), min(c0[1] + 1, nc[1] - 1) + 1):
-            for cx in range(max(c0[0] - 1, 0), min(c0[0] + 1, nc[0] - 1) + 1):
+    x0, x1, y0, y1, z0, z1 = _cells_around(x, lo, nc, cell, dim)
+    for cz in range(z0, z1 + 1):
+        for cy in range(y0, y1 + 1):
+            for cx in range(x0, x1 + 1):
                 j = head[cx + nc[0] * (cy + nc[1] * cz)]
                 while j >= 0:
                     if j != skip:
@@ -118,14 +128,11 @@ def _relax_sweep(pos, rex, vol, lo, hi, dim, cell, nc, move):
         nxt[i] = head[c]
         head[c] = i
     worst = 0.0
-    c0 = np.zeros(3, dtype=np.int64)
     for i in range(n):
-        for a in range(dim):
-            c0[a] = min(max(int((pos[i, a] - lo[a]) / cell), 0), nc[a] - 1)
-        zlo, zhi = (c0[2] - 1, c0[2] + 1) if dim == 3 else (0, 0)
-        for cz in range(max(zlo, 0), min(zhi, nc[2] - 1) + 1):
-            for cy in range(max(c0[1] - 1, 0), min(c0[1] + 1, nc[1] - 1) + 1):
-                for cx in range(max(c0[0] - 1, 0), min(c0[0] + 1, nc[0] - 1) + 1):
+        x0, x1, y0, y1, z0, z1 = _cells_around(pos[i], lo, nc, cell, dim)
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                for cx in range(x0, x1 + 1):
                     j = head[cx + nc[0] * (cy + nc[1] * cz)]
                     while j >= 0:
                         if j > i:

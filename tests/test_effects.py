@@ -73,12 +73,14 @@ def test_register_rejects_incomplete_modules(tmp_path):
         effects.register(module)
 
 
+# Each text below is a whole user's file, as a user writes one: its declarations and kernels are written
+# out (like the built-ins' in liquefy/effects/), because what is tested is that such a file works alone.
 USER_EFFECT = '''
 """A user's effect: a constant-coefficient viscous rolling damper, M = -c (w_j - w_i)_bend."""
 import numba
 
 from liquefy.effects import Param
-from liquefy.effects.base import Case
+from liquefy.effects.base import R1, R2, Case
 from liquefy.numba_options import KERNEL
 
 SLOT = "rolling"
@@ -89,7 +91,6 @@ PARAMS = (Param("rolling_viscosity", 1e-9, 0.0, 1.0, "N m s", "c", (1e-12, 1e-6)
 HISTORY = 3
 HISTORY_KIND = "pseudovector"
 COEFFICIENTS = ("c",)
-R1, R2 = 1e-3, 0.8e-3
 
 
 def coefficients(params, dim, names):
@@ -132,7 +133,7 @@ USER_SLOT = '''
 import numba
 
 from liquefy.effects import Param, Slot
-from liquefy.effects.base import Case
+from liquefy.effects.base import Case, case_kn
 from liquefy.numba_options import KERNEL
 
 ROW = Slot("adhesion", "a constant pull between touching grains (test slot)", "normal",
@@ -144,7 +145,6 @@ SOURCE = "tests/test_effects.py"
 PARAMS = (Param("pull_force", 1e-3, 0.0, 10.0, "N", "pull F_a", (1e-6, 1e-2), "log", off=0.0),)
 HISTORY = 0
 COEFFICIENTS = ("pull",)
-R1, R2 = 1e-3, 0.8e-3
 
 
 def coefficients(params, dim, names):
@@ -156,13 +156,9 @@ def force(lp, o, delta, ri, rj):
     return -lp[o] * {factor}  # compression > 0: a pull
 
 
-def _kn(dim):
-    return 2 * 5e8 * R1 * R2 / (R1 + R2) if dim == 3 else 2 * 5e8 * min(R1, R2) / (R1 + R2)
-
-
 REFERENCE_CASES = tuple(
-    Case(f"pull at {{d:g}} m", dim, {{"pull_force": 0.01}}, delta=d, fn=_kn(dim) * d, fntot=_kn(dim) * d - 0.01,
-         force=(0.01 - _kn(dim) * d, 0.0, 0.0))
+    Case(f"pull at {{d:g}} m", dim, {{"pull_force": 0.01}}, delta=d, fn=case_kn(dim) * d,
+         fntot=case_kn(dim) * d - 0.01, force=(0.01 - case_kn(dim) * d, 0.0, 0.0))
     for dim in (2, 3) for d in (1e-7, 1e-6))
 '''
 
@@ -172,7 +168,7 @@ SPRING = '''
 import numba
 
 from liquefy.effects import Param
-from liquefy.effects.base import Case
+from liquefy.effects.base import R1, R2, Case
 from liquefy.effects.geometry import onto_plane
 from liquefy.numba_options import KERNEL
 
@@ -184,7 +180,6 @@ PARAMS = (Param("spring_kr", 1e-4, 0.0, 1.0, "N m/rad", "k", (1e-6, 1e-2), "log"
 HISTORY = 3
 HISTORY_KIND = "{kind}"
 COEFFICIENTS = ("k",)
-R1, R2 = 1e-3, 0.8e-3
 
 
 def coefficients(params, dim, names):

@@ -364,6 +364,14 @@ INF = math.inf
 #: scalar along the normal (the twisting moment M_t, for M_t n on j) and a flag stay
 EXCHANGE_SIGN = {"vector": -1.0, "pseudovector": -1.0, "pseudoscalar": 1.0, "flag": 1.0}
 
+R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases' pair [m] (Case.radii), for the hand formulas
+
+
+def case_kn(dim, young=5e8):
+    """Linear kn [N/m] of the reference cases' pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2)
+    (2D: discs of unit thickness); young [Pa]."""
+    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
+
 
 @dataclass(frozen=True)
 class Case:
@@ -387,7 +395,7 @@ class Case:
     params: dict = field(default_factory=dict)
     delta: float = 1e-7
     normal: tuple = (1.0, 0.0, 0.0)
-    radii: tuple = (1e-3, 0.8e-3)
+    radii: tuple = (R1, R2)
     v_rel: tuple = (0.0, 0.0, 0.0)
     w_i: tuple = (0.0, 0.0, 0.0)
     w_j: tuple = (0.0, 0.0, 0.0)

@@ -11,7 +11,7 @@ History column 0: 1.0 while bonded, 0.0 otherwise.
 import numba
 
 from ..numba_options import KERNEL
-from .base import INF, Case, Param
+from .base import INF, R1, R2, Case, Param, case_kn
 
 SLOT = "cohesion"
 NAME = "bond"
@@ -65,27 +65,19 @@ def after_consolidation(sim):
     return sim.bond_contacts()
 
 
-R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
-
-
-def _kn(dim, young=5e8):
-    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
-    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
-
-
 def _area(dim):
     return min(R1, R2) ** 2 if dim == 3 else 2 * min(R1, R2)
 
 
 def _held(gap, dim):
-    kn = _kn(dim)
+    kn = case_kn(dim)
     return Case(f"held {gap:g} m apart", dim, {"normal_cohesion": 1e5, "shear_cohesion": 1e5}, delta=-gap,
                 history=(1.0,), fn=-kn * gap, fntot=-kn * gap, force=(kn * gap, 0.0, 0.0), touching=True,
                 history_after=(1.0,), note="the stretched linear spring pulls i towards j: F = kn gap along +n")
 
 
 def _broken(dim):
-    gap = 2 * 1e5 * _area(dim) / _kn(dim)  # twice the tensile strength
+    gap = 2 * 1e5 * _area(dim) / case_kn(dim)  # twice the tensile strength
     return Case("pulled beyond its strength", dim, {"normal_cohesion": 1e5, "shear_cohesion": 1e5}, delta=-gap,
                 history=(1.0,), force=(0.0, 0.0, 0.0), touching=False, history_after=(0.0,),
                 note="tension kn gap = 2 x normal_cohesion x A: the bond breaks for good, no force")

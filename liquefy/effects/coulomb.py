@@ -13,7 +13,7 @@ import math
 import numba
 
 from ..numba_options import KERNEL
-from .base import Case, Param
+from .base import R1, R2, Case, Param, case_kn
 from .geometry import onto_plane, turn_about_normal
 
 SLOT = "tangential"
@@ -87,18 +87,10 @@ def energy(lp, o, dim, ri, rj, delta, fn, kt, hist, k, h):
     return 0.5 * (hist[k, h] ** 2 + hist[k, h + 1] ** 2 + hist[k, h + 2] ** 2) / kt
 
 
-R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
-
-
-def _kn(dim, young=5e8):
-    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
-    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
-
-
 def _case(v, dim, delta=1e-7, dt=1e-7, phi=30.0):
     """One step of shear at velocity v of j along +y: the spring kt v' dt (v' = (R1 + R2)/distance
     v, YADE avoidGranularRatcheting), capped at tan(phi) Fn; torques a n x Ft, a = R - delta/2."""
-    kn = _kn(dim)
+    kn = case_kn(dim)
     ft = 0.1 * kn * v * (R1 + R2) / (R1 + R2 - delta) * dt
     cap = math.tan(math.radians(phi)) * kn * delta
     sliding = ft > cap

@@ -5,13 +5,15 @@ tangent stiffness dFn/ddelta = 2 E* sqrt(R* delta); tangential stiffness kt = 8 
 1/G* = 2 (2 - nu)/G, G = E/(2 (1 + nu)) (Johnson 1985, Contact Mechanics, ch. 4 and 7; the pair
 LAMMPS granular "hertz/material" + "mindlin"). Against a flat wall R* = R. Energy 2/5 Fn delta.
 2D discs have no Hertz power law: use ``linear`` in 2D.
+Its stiffness/energy kernels read like linear's: kept apart on purpose, each normal law's stateless
+kernels are inlined into the pair kernel as the slot's one choice (generate.py).
 """
 import math
 
 import numba
 
 from ..numba_options import KERNEL
-from .base import INF, Case, Param
+from .base import INF, R1, R2, Case, Param
 
 SLOT = "normal"
 NAME = "hertz"
@@ -62,9 +64,6 @@ def wall_force(lp, o, dim, delta, r):
 def wall_energy(lp, o, dim, delta, r):
     fe, ksec = wall_force(lp, o, dim, delta, r)
     return 0.4 * fe * delta
-
-
-R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
 
 
 def _fn(delta, young=5e8, nu=0.25):

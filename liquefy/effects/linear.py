@@ -9,11 +9,13 @@ Tangential stiffness ks = nu_c kn (YADE's FrictMat ``poisson`` is this ratio, no
 Walls act as a flat body: kn = E_c R in 3D (YADE takes the sphere radius for both bodies,
 2 E R R/(R + R)), kn = E_c x 1 m in 2D (the wall acts as an equal disc).
 Energy 1/2 kn delta^2 = 1/2 Fn delta.
+Its stiffness/energy kernels read like hertz's: kept apart on purpose, each normal law's stateless
+kernels are inlined into the pair kernel as the slot's one choice (generate.py).
 """
 import numba
 
 from ..numba_options import KERNEL
-from .base import INF, Case, Param
+from .base import INF, Case, Param, case_kn
 
 SLOT = "normal"
 NAME = "linear"
@@ -69,17 +71,9 @@ def wall_energy(lp, o, dim, delta, r):
     return 0.5 * fe * delta
 
 
-R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
-
-
-def _kn(dim, young=5e8):
-    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
-    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
-
-
 #: overlaps of 1e-8 to 1e-6 m in 2D and 3D: Fn = kn delta along -n on i, U = kn delta^2/2
 REFERENCE_CASES = tuple(
-    Case(f"overlap {d:g} m", dim, {"young": 5e8}, delta=d, fn=_kn(dim) * d, fntot=_kn(dim) * d,
-         force=(-_kn(dim) * d, 0.0, 0.0), torque_i=(0.0, 0.0, 0.0), energy=0.5 * _kn(dim) * d * d, touching=True,
+    Case(f"overlap {d:g} m", dim, {"young": 5e8}, delta=d, fn=case_kn(dim) * d, fntot=case_kn(dim) * d,
+         force=(-case_kn(dim) * d, 0.0, 0.0), torque_i=(0.0, 0.0, 0.0), energy=0.5 * case_kn(dim) * d * d, touching=True,
          sliding=False, note="Fn = kn delta; U = kn delta^2 / 2")
     for dim in (2, 3) for d in (1e-8, 1e-7, 1e-6))

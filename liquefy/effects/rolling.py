@@ -7,13 +7,15 @@ etaRoll2 R2), RollMax = maxRollPl |Fn|), w_bend the part of w2 - w1 normal to n;
 always_use_moment_law=True). rotate() carries M into the new tangent plane (length kept). An
 Iwashita & Oda (1998) type rolling resistance; YADE's default total form does not make the plastic
 cap irreversible, this one does. Energy 1/2 |M|^2/kr.
+Its kernels read like twisting's (an incremental spring under a cap): kept apart on purpose, each
+effect's stateless kernels are inlined into the pair kernel one slot at a time (generate.py).
 """
 import math
 
 import numba
 
 from ..numba_options import KERNEL
-from .base import Case, Param
+from .base import R1, R2, Case, Param, case_kn
 from .geometry import onto_plane
 
 SLOT = "rolling"
@@ -69,18 +71,10 @@ def energy(lp, o, dim, ri, rj, delta, fn, kt, hist, k, h):
     return 0.5 * (hist[k, h] ** 2 + hist[k, h + 1] ** 2 + hist[k, h + 2] ** 2) / kr
 
 
-R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
-
-
-def _kn(dim, young=5e8):
-    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
-    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
-
-
 def _case(w, dim, alpha=0.15, eta=0.5, delta=1e-7, dt=1e-7):
     """j spins at w about z and i at -R2/R1 w (no slip at the contact): one step bends the pair by
     (1 + R2/R1) w dt, M = -kr that on j, kr = alpha 0.1 kn R1 R2, capped at eta min(R) Fn."""
-    kn = _kn(dim)
+    kn = case_kn(dim)
     m = -alpha * 0.1 * kn * R1 * R2 * (1 + R2 / R1) * w * dt
     m = max(m, -eta * min(R1, R2) * kn * delta)
     return Case(f"bending at {w:g} rad/s", dim, {"rolling_stiffness": alpha, "rolling_coefficient": eta},

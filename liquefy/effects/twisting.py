@@ -13,13 +13,15 @@ Differences: the moment is kept as its component along n (YADE rotates the vecto
 which to first order is the same), and the limit uses max(Fn, 0) as the rolling law here does (YADE
 |Fn|: they differ only for bonded contacts in tension). In 2D n lies in the plane and the spins are
 normal to it, so there is no twist and the effect is inert. Energy 1/2 M_t^2/k_tw.
+Its kernels read like rolling's: kept apart on purpose, each effect's stateless kernels are inlined
+into the pair kernel one slot at a time (generate.py).
 """
 import math
 
 import numba
 
 from ..numba_options import KERNEL
-from .base import INF, Case, Param
+from .base import INF, R1, R2, Case, Param
 
 SLOT = "twisting"
 NAME = "twisting"
@@ -67,9 +69,6 @@ def energy(lp, o, dim, ri, rj, delta, fn, kt, hist, k, h):
     if ktw <= 0.0:
         return 0.0
     return 0.5 * hist[k, h] ** 2 / ktw
-
-
-R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
 
 
 def _case(w, eta=INF, alpha=2.0, delta=1e-7, dt=1e-7):

@@ -15,7 +15,7 @@ import numba
 
 from ..errors import check_range
 from ..numba_options import KERNEL
-from .base import Case, Param
+from .base import R1, R2, Case, Param, case_kn
 
 SLOT = "damping"
 NAME = "viscous"
@@ -80,18 +80,10 @@ def force(lp, o, mstar, ksec, vn):
     return -lp[o] * math.sqrt(mstar * ksec) * vn
 
 
-R1, R2 = 1e-3, 0.8e-3  # the radii of the reference cases [m]
-
-
-def _kn(dim, young=5e8):
-    """Linear kn of the case pair, by hand: 2 E R1 R2/(R1 + R2) (3D), 2 E min(R)/(R1 + R2) (2D)."""
-    return 2 * young * R1 * R2 / (R1 + R2) if dim == 3 else 2 * young * min(R1, R2) / (R1 + R2)
-
-
 def _case(vn, dim, e=0.5, delta=1e-7):
     """Spring and dashpot by hand: the kernel's normal velocity is (R1 + R2)/distance times j's
     velocity (YADE avoidGranularRatcheting); m* = m1 m2/(m1 + m2) of 2660 kg/m^3 grains."""
-    kn = _kn(dim)
+    kn = case_kn(dim)
     vol = (4 / 3 * math.pi * R1**3, 4 / 3 * math.pi * R2**3) if dim == 3 else (math.pi * R1**2, math.pi * R2**2)
     m1, m2 = 2660.0 * vol[0], 2660.0 * vol[1]
     le = math.log(e)

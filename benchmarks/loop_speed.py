@@ -31,26 +31,18 @@ import sys
 import time
 from pathlib import Path
 
-from liquefy import plainfile
-from liquefy.calibrate import loop
-from liquefy.calibrate.synthetic import write_measurements
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.append(str(ROOT / "tests"))  # the loop's model text is the tests' (tests/tiny_loop.py)
 
-MODEL = """[model]
-normal = "linear"
-[model.params]
-young = 5e8
-stiffness_ratio = 0.1
-friction_deg = 30.0
-[free]
+from liquefy import plainfile  # noqa: E402
+from liquefy.calibrate import loop  # noqa: E402
+from liquefy.calibrate.synthetic import write_measurements  # noqa: E402
+from tiny_loop import LINEAR_MODEL, SAMPLE_AND_ENGINE  # noqa: E402
+
+MODEL = LINEAR_MODEL + """[free]
 friction_deg = [10.0, 60.0]
 young = {{ bounds = [1e8, 5e9], scale = "log" }}
-[sample]
-n = {n}
-seeds = [1, 2]
-[engine]
-damping = 0.2
-threads = 1
-{rule_line}[loading]
+""" + SAMPLE_AND_ENGINE + """{rule_line}[loading]
 inertial_number = 1e-3
 max_strain = 0.15
 [diagnose]
@@ -125,7 +117,7 @@ def main() -> None:
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
     rule_line = f'timestep_rule = "{a.rule}"\n' if a.rule else ""
-    (out / "MODEL.toml").write_text(MODEL.format(n=a.n, rule_line=rule_line))
+    (out / "MODEL.toml").write_text(MODEL.format(n=a.n, seeds=[1, 2], rule_line=rule_line))
     tests = [{"name": f"s{p}", "kind": "drained_triaxial", "sigma3": p * 1e3, "compaction_friction_deg": 10.0}
              for p in (100, 200, 300)]
     t = time.perf_counter()

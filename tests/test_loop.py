@@ -22,35 +22,15 @@ import pytest
 from liquefy.calibrate import loop
 from liquefy.calibrate.measurements import read_model
 from liquefy.calibrate.synthetic import write_measurements
+from tiny_loop import BIAXIAL_LOADING as LOADING
+from tiny_loop import BIAXIAL_TESTS as TESTS
+from tiny_loop import MODEL_TEMPLATE as MODEL_TOML
+from tiny_loop import SAMPLE_AND_ENGINE
 
 N, DATA_SEED = 100, 101
 #: the model's packings: the fewest at which the simulated gate's false-alarm rate was measured
 #: (liquefy.calibrate.likelihood.MIN_GATE_SEEDS, docs/loop_error_rates.md)
 SEEDS = [1, 2, 3, 4]
-LOADING = {"inertial_number": 3e-3, "max_strain": 0.05}
-TESTS = [{"name": "s50", "kind": "drained_biaxial", "sigma3": 50e3, "compaction_friction_deg": 10.0},
-         {"name": "s200", "kind": "drained_biaxial", "sigma3": 200e3, "compaction_friction_deg": 10.0},
-         {"name": "s100", "kind": "drained_biaxial", "sigma3": 100e3, "compaction_friction_deg": 10.0,
-          "role": "validation"}]
-MODEL_TOML = """
-[model]
-normal = "linear"
-[model.params]
-young = 5e8
-stiffness_ratio = 0.1
-friction_deg = 30.0
-[free]
-friction_deg = [10.0, 60.0]
-[sample]
-n = {n}
-seeds = {seeds}
-[engine]
-damping = 0.2
-threads = 1
-[loading]
-inertial_number = {inertial}
-max_strain = {max_strain}
-"""
 
 FAST = {"workers": 2, "progress": False, "fit_iterations": 10, "refit_iterations": 8}
 
@@ -258,13 +238,7 @@ stiffness_ratio = 0.1
 friction_deg = 30.0
 [free]
 young = {{ bounds = [1e8, 3e10], scale = "log" }}
-[sample]
-n = {n}
-seeds = [1, 2]
-[engine]
-damping = 0.2
-threads = 1
-"""
+""" + SAMPLE_AND_ENGINE
 
 
 @pytest.mark.slow
@@ -280,7 +254,7 @@ def test_hidden_hertz_contacts_are_named_from_isotropic_compression_over_a_decad
               "pressures": [float(p) for p in np.geomspace(50e3, 2.5e6, 6)[1:]], "role": "validation"}]
     d = work / "hertz"
     d.mkdir()
-    (d / "MODEL.toml").write_text(HERTZ_MODEL_TOML.format(n=n))
+    (d / "MODEL.toml").write_text(HERTZ_MODEL_TOML.format(n=n, seeds=[1, 2]))
     meas = write_measurements(d / "data", {"normal": "hertz", "params": {"young": 3e10, "poisson": 0.25}}, tests,
                               n=n, seed=DATA_SEED, engine={"threads": 1}, title="hidden hertz")
     kw = {**FAST, "fit_iterations": 8, "refit_iterations": 6, "cache": d / "cache"}

@@ -100,7 +100,9 @@ def test_hidden_rolling_resistance_is_named_and_its_addition_lowers_the_error(wo
     assert a["diagnoses"][0]["missing"] == "rolling"
     confirmed = a["diagnoses"][0]["ranking"][0]
     assert confirmed["effect"] == "rolling" and confirmed["confirmed"]
-    assert a["versions"][1]["error_total"] <= min(confirmed["achieved_error"], a["versions"][0]["error_total"])
+    # the confirming re-fit's achieved_error is measured on the fresh seeds, the calibration's on the fit's
+    # own: the two are different draws, so only the fall below the base is asserted
+    assert a["versions"][1]["error_total"] < a["versions"][0]["error_total"], a["versions"]
 
 
 @pytest.mark.slow

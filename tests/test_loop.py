@@ -108,7 +108,8 @@ def test_hidden_rolling_resistance_is_named_and_its_addition_lowers_the_error(wo
 @pytest.mark.slow
 @pytest.mark.xfail(strict=False, reason="measured at 100 discs and 4 seeds: calibrate --add rolling lowers error_total "
                    "102.9 -> 83.2 (not half: the seed noise alone is worth ~41 over 41 keys) and the validation "
-                   "error rises 52.3 -> 108.8 (the rolling stiffness's interval [0.01, 0.24] misses the truth 0.5)")
+                   "error rises 52.3 -> 108.8; the fit ends at rolling stiffness 0.03 and coefficient 0.12 (hidden: 0.5, 0.3), "
+                   "both reported not pinned")
 def test_adding_the_hidden_rolling_resistance_halves_the_error_and_lowers_the_validation_error(work):
     _, c = _hidden(work, "rolling", ROLLING, "rolling")    # cached runs of the test above
     _check_calibration(work, "rolling", c, "rolling")

@@ -99,7 +99,7 @@ def main():
         w.pos[:] += w.vel * sim.dt
         c3 = clock()
         if d2max > half_skin2:
-            (sim.pi, sim.pj, sim.istart, sim.history) = kern.rebuild(
+            (sim.pi, sim.pj, sim.istart, sim.history) = kern.rebuild_threads(
                 p.pos, p.radius, dim, sim.skin, sim.pi, sim.pj, sim.istart, sim.history, lt)
             m = sim.pi.size
             sim.touch, sim.slide, sim.fnk = np.zeros(m, np.int8), np.zeros(m, np.int8), np.zeros(m)

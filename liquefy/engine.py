@@ -22,7 +22,8 @@ OK, BLOWUP_OVERLAP, BLOWUP_NONFINITE = 0, 1, 2
 
 #: the engine loops and their extra numba options, in the order the generator writes them
 LOOPS = {"_chunk": {"inline": "always"}, "_move": {"inline": "always"}, "_step": {"parallel": True},
-         "_pairs": {"parallel": True}, "_particles": {"parallel": True}, "rebuild": {}, "advance": {}}
+         "_pairs": {"parallel": True}, "_particles": {"parallel": True}, "_keep_held": {}, "rebuild": {},
+         "rebuild_threads": {}, "_relisted": {}, "_walls_follow": {}, "advance": {}, "advance_threads": {}}
 
 
 def kernels():
@@ -265,23 +266,62 @@ def _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force
     return wf.sum(axis=0), wk.sum(axis=0), wn.sum(axis=0), dmax.max(), first_bad
 
 
-def rebuild(pos, radius, dim, skin, pi, pj, istart, hist, li):
-    """New neighbour list with the history (M, H) of surviving pairs. A pair that a cohesion effect
-    holds (``pair_held``) stays in it however far apart its grains are (``keep_pairs``)."""
-    npi, npj, nistart = build_pairs(pos, radius, dim, skin)
-    nhist = carry_history(npi, npj, pj, istart, hist)
+def _keep_held(npi, npj, nistart, nhist, pi, pj, istart, hist, li):
+    """The new list (npi, npj, nistart, nhist) with the pairs of the old one (pi, pj, istart, hist)
+    that a cohesion effect holds (``pair_held``) put back, however far apart their grains are
+    (``keep_pairs``)."""
     held = np.zeros(pi.shape[0], dtype=np.bool_)
     for k in range(pi.shape[0]):
         held[k] = pair_held(k, hist, li)
     return keep_pairs(npi, npj, nistart, nhist, pi, pj, istart, hist, held)
 
 
+def rebuild(pos, radius, dim, skin, pi, pj, istart, hist, li):
+    """New neighbour list with the history (M, H) of surviving pairs, on one thread; the pairs a
+    cohesion effect holds stay in it (:func:`_keep_held`)."""
+    npi, npj, nistart = build_pairs_serial(pos, radius, dim, skin)
+    nhist = carry_history_serial(npi, npj, pj, istart, hist)
+    return _keep_held(npi, npj, nistart, nhist, pi, pj, istart, hist, li)
+
+
+def rebuild_threads(pos, radius, dim, skin, pi, pj, istart, hist, li):
+    """:func:`rebuild` on numba's threads: the same list."""
+    npi, npj, nistart = build_pairs(pos, radius, dim, skin)
+    nhist = carry_history(npi, npj, pj, istart, hist)
+    return _keep_held(npi, npj, nistart, nhist, pi, pj, istart, hist, li)
+
+
+def _relisted(m, pos, pos_ref):
+    """After a rebuild to M pairs: their touch, slide (M,) int8, fnk (M,), fck (M, 4) zeroed and
+    near, apart (M,) int32 scratch of :func:`_chunk`; pos_ref (N, 3) set to pos (displacements
+    count from this build)."""
+    # element by element: an array assignment would compile a shape check with its error message
+    for i in range(pos.shape[0]):
+        for a in range(3):
+            pos_ref[i, a] = pos[i, a]
+    return (np.zeros(m, dtype=np.int8), np.zeros(m, dtype=np.int8), np.zeros(m), np.zeros((m, 4)),
+            np.empty(m, dtype=np.int32), np.empty(m, dtype=np.int32))
+
+
+def _walls_follow(f, k, c, wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, wncont, dim, dt,
+                  wall_damping):
+    """The step's wall forces f, stiffness sums k and contact counts c (2 dim,) recorded into wforce,
+    wstiff, wncont, the servo's new wall velocities, and the walls moved by one step."""
+    for w in range(2 * dim):  # element by element: see _relisted
+        wforce[w] = f[w]
+        wstiff[w] = k[w]
+        wncont[w] = c[w]
+    servo(wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, dim, dt, wall_damping)
+    for w in range(2 * dim):
+        wpos[w] += wvel[w] * dt
+
+
 def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, pos_ref,
             pi, pj, istart, hist, touch, slide, fnk, fck,
             wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, wncont, wall_damping,
-            dim, lp, li, gravity, damping, dt, skin, must_rebuild, overlap_limit, nthreads):
-    """Run up to ``nsteps`` steps. Array arguments are updated in place, except the neighbour
-    list and history, which are returned because a rebuild replaces them.
+            dim, lp, li, gravity, damping, dt, skin, must_rebuild, overlap_limit):
+    """Run up to ``nsteps`` steps on one thread. Array arguments are updated in place, except the
+    neighbour list and history, which are returned because a rebuild replaces them.
 
     Returns (steps done, status, offending particle or pair, max overlap ratio, rebuild count,
     pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild); touch, slide, fnk, fck are those of
@@ -289,21 +329,18 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     last step moved a particle more than half the skin, so the next call must rebuild first (a
     flag dropped here would let particles pass through each other in a loop of run(1) calls).
     status: OK, BLOWUP_OVERLAP (pair index returned), BLOWUP_NONFINITE (particle index returned).
-    nthreads: numba threads in use (passed in: reading it inside would stop numba caching this function).
+
+    Each step is one :func:`_step`, a rebuild :func:`rebuild`. :func:`advance_threads` is the same
+    loop on two or more threads; they are two functions rather than one with a branch on the thread
+    count so that a run on one thread (every system below ``Simulation.parallel_min_particles``)
+    compiles only its own loops: the threaded pair and particle loops and the parallel neighbour
+    build took more than half of a first run's compilation.
     """
     n = radius.shape[0]
-    # the particle loop is cut finer than the pair loop: it has no buffers, and finer chunks
-    # balance the threads when one of them is slowed down by another process
-    nchunk = 8 * nthreads
-    nbuf = nthreads if nthreads > 1 else 0  # one thread sums into force, torque (_step)
-    fbuf = np.zeros((nbuf, n, 3))
-    tbuf = np.zeros((nbuf, n, 3))
     half_skin2 = 0.25 * skin * skin
     lt = id_tuple(li)  # sub-model ids and history offsets as constants of the loops below
     rebuilds = 0
     worst = 0.0
-    ovc = np.zeros(max(nbuf, 1))
-    kvc = np.zeros(max(nbuf, 1), dtype=np.int64)
     near = np.empty(pi.shape[0], dtype=np.int32)
     apart = np.empty(pi.shape[0], dtype=np.int32)
     count = np.empty(n, dtype=np.int64)
@@ -315,39 +352,68 @@ def advance(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torqu
     for step in range(nsteps):
         if must_rebuild:
             pi, pj, istart, hist = rebuild(pos, radius, dim, skin, pi, pj, istart, hist, lt)
-            touch = np.zeros(pi.shape[0], dtype=np.int8)
-            slide = np.zeros(pi.shape[0], dtype=np.int8)
-            fnk = np.zeros(pi.shape[0])
-            fck = np.zeros((pi.shape[0], 4))
-            near = np.empty(pi.shape[0], dtype=np.int32)
-            apart = np.empty(pi.shape[0], dtype=np.int32)
-            pos_ref[:, :] = pos
+            touch, slide, fnk, fck, near, apart = _relisted(pi.shape[0], pos, pos_ref)
             must_rebuild = False
             rebuilds += 1
         record = step == nsteps - 1
-        if nthreads == 1:
-            _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, lt, hist, dt,
-                  touch, slide, fnk, fck, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit,
-                  f, k, c, out, iout)
-            omax, kmax, d2max, bad = out[0], iout[0], out[1], iout[1]
-        else:
-            omax, kmax = _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
-                                touch, slide, fnk, fck, record, near, apart, count, ovc, kvc)
+        _step(pj, pi, istart, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, lp, lt, hist, dt,
+              touch, slide, fnk, fck, record, near, apart, count, wpos, dim, gravity, damping, pos_ref, overlap_limit,
+              f, k, c, out, iout)
+        omax, kmax, d2max, bad = out[0], iout[0], out[1], iout[1]
         if omax > worst:
             worst = omax
         if omax > overlap_limit:
             return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild
-        if nthreads > 1:
-            f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
-                                             wpos, dim, lp, lt, gravity, damping, dt, pos_ref, nchunk)
         if bad >= 0:
             return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild
-        wforce[:] = f
-        wstiff[:] = k
-        wncont[:] = c
-        servo(wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, dim, dt, wall_damping)
-        for w in range(2 * dim):
-            wpos[w] += wvel[w] * dt
+        _walls_follow(f, k, c, wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, wncont, dim, dt,
+                      wall_damping)
+        if d2max > half_skin2:
+            must_rebuild = True
+    return nsteps, OK, -1, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild
+
+
+def advance_threads(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, pos_ref,
+                    pi, pj, istart, hist, touch, slide, fnk, fck,
+                    wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, wncont, wall_damping,
+                    dim, lp, li, gravity, damping, dt, skin, must_rebuild, overlap_limit, nthreads):
+    """:func:`advance` on nthreads > 1 numba threads (passed in: reading it inside would stop numba
+    caching this function): each step is :func:`_pairs` then :func:`_particles`. Same arguments and
+    returns; the result differs from one thread's only by the order of the force sums."""
+    n = radius.shape[0]
+    # the particle loop is cut finer than the pair loop: it has no buffers, and finer chunks
+    # balance the threads when one of them is slowed down by another process
+    nchunk = 8 * nthreads
+    fbuf = np.zeros((nthreads, n, 3))
+    tbuf = np.zeros((nthreads, n, 3))
+    half_skin2 = 0.25 * skin * skin
+    lt = id_tuple(li)
+    rebuilds = 0
+    worst = 0.0
+    ovc = np.zeros(nthreads)
+    kvc = np.zeros(nthreads, dtype=np.int64)
+    near = np.empty(pi.shape[0], dtype=np.int32)
+    apart = np.empty(pi.shape[0], dtype=np.int32)
+    count = np.empty(n, dtype=np.int64)
+    for step in range(nsteps):
+        if must_rebuild:
+            pi, pj, istart, hist = rebuild_threads(pos, radius, dim, skin, pi, pj, istart, hist, lt)
+            touch, slide, fnk, fck, near, apart = _relisted(pi.shape[0], pos, pos_ref)
+            must_rebuild = False
+            rebuilds += 1
+        record = step == nsteps - 1
+        omax, kmax = _pairs(pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, lt, hist, dt, fbuf, tbuf,
+                            touch, slide, fnk, fck, record, near, apart, count, ovc, kvc)
+        if omax > worst:
+            worst = omax
+        if omax > overlap_limit:
+            return step, BLOWUP_OVERLAP, kmax, omax, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild
+        f, k, c, d2max, bad = _particles(fbuf, tbuf, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
+                                         wpos, dim, lp, lt, gravity, damping, dt, pos_ref, nchunk)
+        if bad >= 0:
+            return step, BLOWUP_NONFINITE, bad, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild
+        _walls_follow(f, k, c, wpos, wvel, wmode, wtarget, wmaxvel, wshift, wfeed, wforce, wstiff, wncont, dim, dt,
+                      wall_damping)
         if d2max > half_skin2:
             must_rebuild = True
     return nsteps, OK, -1, worst, rebuilds, pi, pj, istart, hist, touch, slide, fnk, fck, must_rebuild

@@ -110,13 +110,9 @@ def _visit(i, pos, radius, skin, dim, nc, cid, start, members, out, base):
     return cnt
 
 
-@numba.njit(**KERNEL, parallel=True)
-def build_pairs(pos, radius, dim, skin):
-    """Pairs (i < j) closer than skin, sorted by (i, j).
-
-    pos: (N, 3) [m]; radius: (N,) [m]; skin [m].
-    Returns pi (M,) int32, pj (M,) int32, istart (N+1,) int64 (pairs of i are istart[i]:istart[i+1]).
-    """
+@numba.njit(**KERNEL, inline="always")
+def _pair_list(pos, radius, dim, skin):
+    """The body of :func:`build_pairs` and :func:`build_pairs_serial` (prange is range in the latter)."""
     n = radius.shape[0]
     rmax = 0.0
     for i in range(n):
@@ -150,6 +146,24 @@ def build_pairs(pos, radius, dim, skin):
     return pi, pj, istart
 
 
+@numba.njit(**KERNEL, parallel=True)
+def build_pairs(pos, radius, dim, skin):
+    """Pairs (i < j) closer than skin, sorted by (i, j), built on numba's threads.
+
+    pos: (N, 3) [m]; radius: (N,) [m]; skin [m].
+    Returns pi (M,) int32, pj (M,) int32, istart (N+1,) int64 (pairs of i are istart[i]:istart[i+1]).
+    """
+    return _pair_list(pos, radius, dim, skin)
+
+
+@numba.njit(**KERNEL)
+def build_pairs_serial(pos, radius, dim, skin):
+    """:func:`build_pairs` on one thread: the same pairs. Its own function (not the parallel one on
+    one thread) because a parallel function takes several times longer to compile, and a run on one
+    thread should not wait for it."""
+    return _pair_list(pos, radius, dim, skin)
+
+
 @numba.njit(**KERNEL, inline="always")
 def _find(pj, istart, i, j):
     """Index of the pair (i, j) in a list sorted by (i, j), or -1 (binary search in the row of i)."""
@@ -164,6 +178,14 @@ def _find(pj, istart, i, j):
     if a < istart[i + 1] and pj[a] == j:
         return a
     return -1
+
+
+@numba.njit(**KERNEL, inline="always")
+def _copy_row(dst, q, src, k, nh):
+    """dst[q, :nh] = src[k, :nh], element by element: a row assignment between arrays makes numba
+    compile a shape check with its error message, seconds of a first run for nothing."""
+    for c in range(nh):
+        dst[q, c] = src[k, c]
 
 
 @numba.njit(**KERNEL)
@@ -185,7 +207,8 @@ def keep_pairs(pi, pj, istart, hist, opi, opj, oistart, ohist, held):
     m = nistart[n]
     npi = np.empty(m, dtype=np.int32)
     npj = np.empty(m, dtype=np.int32)
-    nhist = np.empty((m, hist.shape[1]))
+    nh = hist.shape[1]
+    nhist = np.empty((m, nh))
     for i in range(n):
         # merge the new row of i with its missing held pairs (both sorted by j)
         a = istart[i]
@@ -195,28 +218,24 @@ def keep_pairs(pi, pj, istart, hist, opi, opj, oistart, ohist, held):
                 continue
             while a < istart[i + 1] and pj[a] < opj[k]:
                 npj[q] = pj[a]
-                nhist[q] = hist[a]
+                _copy_row(nhist, q, hist, a, nh)
                 a += 1
                 q += 1
             npj[q] = opj[k]
-            nhist[q] = ohist[k]
+            _copy_row(nhist, q, ohist, k, nh)
             q += 1
         for b in range(a, istart[i + 1]):
             npj[q] = pj[b]
-            nhist[q] = hist[b]
+            _copy_row(nhist, q, hist, b, nh)
             q += 1
-        npi[nistart[i]:nistart[i + 1]] = i
+        for b in range(nistart[i], nistart[i + 1]):
+            npi[b] = i
     return npi, npj, nistart, nhist
 
 
-@numba.njit(**KERNEL, parallel=True)
-def carry_history(pi, pj, opj, oistart, ohist):
-    """History of the new pairs (pi, pj) taken from the old list (sorted by (i, j)).
-
-    opj: (M_old,) second particle of old pairs; oistart: (N+1,) old CSR by i;
-    ohist: (M_old, H). Returns hist (M, H) for the new pairs; pairs not present before start
-    with zero history.
-    """
+@numba.njit(**KERNEL, inline="always")
+def _carried(pi, pj, opj, oistart, ohist):
+    """The body of :func:`carry_history` and :func:`carry_history_serial`."""
     m = pi.shape[0]
     nh = ohist.shape[1]
     hist = np.zeros((m, nh))
@@ -226,3 +245,20 @@ def carry_history(pi, pj, opj, oistart, ohist):
             for c in range(nh):
                 hist[k, c] = ohist[a, c]
     return hist
+
+
+@numba.njit(**KERNEL, parallel=True)
+def carry_history(pi, pj, opj, oistart, ohist):
+    """History of the new pairs (pi, pj) taken from the old list (sorted by (i, j)), on numba's threads.
+
+    opj: (M_old,) second particle of old pairs; oistart: (N+1,) old CSR by i;
+    ohist: (M_old, H). Returns hist (M, H) for the new pairs; pairs not present before start
+    with zero history.
+    """
+    return _carried(pi, pj, opj, oistart, ohist)
+
+
+@numba.njit(**KERNEL)
+def carry_history_serial(pi, pj, opj, oistart, ohist):
+    """:func:`carry_history` on one thread (see :func:`build_pairs_serial`)."""
+    return _carried(pi, pj, opj, oistart, ohist)

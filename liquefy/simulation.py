@@ -194,12 +194,16 @@ class Simulation:
         self._finish(res)
 
     def _advance(self, nsteps, p, w):
-        return engine.kernels().advance(
-            nsteps, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia, p.fixed, self.force, self.torque,
-            self._pos_ref, self.pi, self.pj, self.istart, self.history,
-            self.touch, self.slide, self.fnk, self.fck, w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift, w.feed,
-            w.force, w.stiffness, w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity, self.damping,
-            self.dt, self.skin, self._must_rebuild, self.overlap_limit, numba.get_num_threads())
+        args = (nsteps, p.pos, p.vel, p.angvel, p.radius, p.mass, p.inertia, p.fixed, self.force, self.torque,
+                self._pos_ref, self.pi, self.pj, self.istart, self.history,
+                self.touch, self.slide, self.fnk, self.fck, w.pos, w.vel, w.mode, w.target, w.max_vel, w.shift,
+                w.feed, w.force, w.stiffness, w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity,
+                self.damping, self.dt, self.skin, self._must_rebuild, self.overlap_limit)
+        threads = numba.get_num_threads()
+        # two loops, so that a run on one thread never compiles the threaded one (engine.advance)
+        if threads == 1:
+            return engine.kernels().advance(*args)
+        return engine.kernels().advance_threads(*args, threads)
 
     def _finish(self, res):
         done, status, who, worst, rebuilds = res[:5]

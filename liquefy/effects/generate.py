@@ -11,8 +11,9 @@ Why a generated file rather than closures or function tuples: numba's ``cache=Tr
 cache by the source file of a function, and it cannot cache closures over dispatchers. The file
 is named by a hash of the registry and of the sources of every module compiled into it, so a new
 effect or an edited one gives a new file (and a fresh compilation) while an unchanged registry
-loads yesterday's machine code. Files go to ``$LIQUEFY_KERNEL_DIR``, else to ``__generated__``
-next to this module when that is writable, else to ``~/.cache/liquefy/kernels``. Before a file is
+loads yesterday's machine code. Files go to ``$LIQUEFY_KERNEL_DIR``, else to ``kernels`` in the
+user's cache folder (:func:`liquefy.cache_folder.user_cache`, e.g. ``~/.cache/liquefy/kernels``),
+where they and numba's cache of them survive a reinstall. Before a file is
 imported its content is checked against the source it must hold (SHA-256); one that differs is
 written anew with a message, so an edited or planted file never runs.
 """
@@ -26,6 +27,7 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+from ..cache_folder import user_cache
 from . import coefficient_offsets, ids, li_hist, li_id, n_li, registry
 from .base import SLOT_TABLE, SLOTS, Slot
 
@@ -142,7 +144,7 @@ def kernel_source() -> str:
     w("from liquefy.numba_options import KERNEL")
     w("from liquefy.effects.geometry import contact, reduced_mass, separation")
     w("from liquefy.integrate import damped")
-    w("from liquefy.neighbours import build_pairs, carry_history, keep_pairs")
+    w("from liquefy.neighbours import build_pairs, build_pairs_serial, carry_history, carry_history_serial, keep_pairs")
     w("from liquefy.walls import servo")
     for slot, models in reg.items():
         for name, e in models.items():
@@ -338,16 +340,7 @@ def registry_hash(source: str | None = None) -> str:
 
 def _kernel_dir() -> Path:
     env = os.environ.get("LIQUEFY_KERNEL_DIR")
-    if env:
-        return Path(env)
-    here = Path(__file__).parent / "__generated__"
-    try:
-        here.mkdir(exist_ok=True)
-        if os.access(here, os.W_OK):
-            return here
-    except OSError:
-        pass
-    return Path.home() / ".cache" / "liquefy" / "kernels"
+    return Path(env) if env else user_cache() / "kernels"
 
 
 def _write(path: Path, source: str) -> None:
@@ -366,9 +359,9 @@ def _checked(path: Path, source: str) -> None:
     """Make ``path`` hold exactly ``source`` before anything imports it.
 
     The file is named by a hash of the registry, but a name proves nothing about the content: a
-    file edited, truncated or planted in ``__generated__``, ``$LIQUEFY_KERNEL_DIR`` or the user's
-    cache would otherwise run at import. Its SHA-256 is compared with that of the source the
-    generator gives for this registry; a mismatch is written anew with a message, never imported.
+    file edited, truncated or planted in ``$LIQUEFY_KERNEL_DIR`` or the user's cache would otherwise
+    run at import. Its SHA-256 is compared with that of the source the generator gives for this
+    registry; a mismatch is written anew with a message, never imported.
     """
     want = hashlib.sha256(source.encode()).hexdigest()
     try:

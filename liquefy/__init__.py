@@ -25,7 +25,11 @@ test each with only these entry points. The config keys of every test kind: ``li
 Every test runs on one driver (:mod:`liquefy.driver`); the engine package imports no protocol
 package: :mod:`liquefy.protocols` imports the module of a kind when the kind is asked for.
 """
-import numba as _numba
+from .cache_folder import use_user_cache as _use_user_cache
+
+_use_user_cache()  # before any kernel is defined: numba picks a function's cache folder then
+
+import numba as _numba  # noqa: E402
 
 # The engine calls short parallel kernels thousands of times per second from inside a compiled
 # loop. OpenMP handles that in microseconds; TBB (picked by default when the tbb wheel is

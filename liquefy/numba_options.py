@@ -1,6 +1,8 @@
 """Compilation options shared by every numba kernel.
 
-cache: compiled code is stored next to the sources, so a second run compiles nothing.
+cache: compiled code is stored in the user's cache folder (``~/.cache/liquefy/numba`` unless
+NUMBA_CACHE_DIR is set: :mod:`liquefy.cache_folder`), so a second run, and the first after a
+reinstall, compiles nothing.
 error_model='numpy': a division by zero gives inf/nan instead of raising, which removes a branch
 from every division in the hot loops (non-finite results are caught by the blow-up check).
 

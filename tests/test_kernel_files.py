@@ -1,6 +1,6 @@
 """A generated kernel file is imported only when it holds exactly the source it is named for.
 
-The files live in folders others can write to (``__generated__``, ``$LIQUEFY_KERNEL_DIR``,
+The files live in folders others can write to (``$LIQUEFY_KERNEL_DIR``, the user's cache
 ``~/.cache/liquefy/kernels``); an edited, truncated or planted one is written anew with a message,
 and its code never runs. Importing the kernel module compiles nothing (numba compiles at the first
 call), so these tests are quick.

@@ -7,7 +7,9 @@ function; so the messages appear exactly when the cache is cold (first run, a ne
 edited kernel) and never on a warm run. While a compilation runs, a live line says what is being
 compiled and for how long (refreshed every :data:`TICK` seconds on a terminal, a new line every
 :data:`TICK_LOG` seconds otherwise), so the screen is never silent for long. :func:`seconds` is the
-wall clock spent compiling so far, :func:`per_function` the same per compiled function.
+wall clock spent compiling so far, :func:`per_function` the same per compiled function, and
+:func:`compilations` every compilation with the ones it started inside it (what a kernel's time is
+made of).
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ TICK = 1.0
 TICK_LOG = 5.0
 
 _STATE = {"listener": None, "depth": 0, "t0": 0.0, "seconds": 0.0, "count": 0, "said": False, "say": None,
-          "status": None, "stack": [], "per": {}, "ticker": None}
+          "status": None, "stack": [], "per": {}, "log": [], "ticker": None}
 _LOCK = threading.Lock()
 
 
@@ -88,7 +90,7 @@ def _tick() -> None:
                 _STATE["ticker"] = None
                 _STATE["status"](None)
                 return
-            name, t_start = _STATE["stack"][-1]
+            name, t_start, _ = _STATE["stack"][-1]
             now = time.perf_counter()
             total = _STATE["seconds"] + now - _STATE["t0"]
             _STATE["status"](status_line(name, now - t_start, total, _STATE["count"]))
@@ -120,13 +122,16 @@ def watch(say=None, status=None) -> None:
                         _STATE["ticker"] = threading.Thread(target=_tick, daemon=True, name="liquefy-compiling")
                         _STATE["ticker"].start()
                 _STATE["count"] += 1
-                _STATE["stack"].append((_name(ev), now))
+                name = _name(ev)
+                _STATE["log"].append([_STATE["depth"], name, 0.0])
+                _STATE["stack"].append((name, now, len(_STATE["log"]) - 1))
                 _STATE["depth"] += 1
 
         def on_end(self, ev):
             with _LOCK:
                 now = time.perf_counter()
-                name, t_start = _STATE["stack"].pop()
+                name, t_start, at = _STATE["stack"].pop()
+                _STATE["log"][at][2] = now - t_start
                 _STATE["depth"] -= 1
                 if not _STATE["stack"]:  # time of the outermost compilation (it includes the ones it starts)
                     _STATE["per"][name] = _STATE["per"].get(name, 0.0) + now - t_start
@@ -146,3 +151,10 @@ def per_function() -> dict[str, float]:
     """{function: wall clock [s] of its compilations since :func:`watch`} (outermost ones: a kernel's
     time includes the functions it compiles on the way)."""
     return dict(_STATE["per"])
+
+
+def compilations() -> list[tuple[int, str, float]]:
+    """Every compilation since the first :func:`watch`, in the order they started: (depth, function,
+    wall clock [s]). Depth 0 is an outermost one (:func:`per_function` sums those); one of depth
+    d + 1 ran inside the depth d one listed before it, and its time is part of that one's."""
+    return [tuple(r) for r in _STATE["log"]]

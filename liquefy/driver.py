@@ -287,7 +287,9 @@ def _run(sim, protocol, outdir, progress, meta, save_final_state, interrupt, on_
         apply(first)
         if progress:
             from tqdm import tqdm
-            bar = tqdm(total=protocol.bar_total, unit=protocol.bar_unit, mininterval=1.0,
+            # miniters=0: redrawn at every update a second or more after the last one; tqdm's default
+            # (miniters from the rate so far) waited 25-30 s when the cycles slowed after liquefaction
+            bar = tqdm(total=protocol.bar_total, unit=protocol.bar_unit, mininterval=1.0, miniters=0,
                        bar_format=protocol.bar_format)
         while stopped is None:
             if _STOP["signal"] is not None:

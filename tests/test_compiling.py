@@ -35,6 +35,26 @@ def test_the_live_line_names_what_compiles_while_it_compiles(monkeypatch):
     assert compiling.per_function()[f"{__name__}.{advance.__qualname__}"] > 0
 
 
+def test_a_compilation_inside_another_is_listed_under_it():
+    compiling.watch(lambda m: None, status=lambda s: None)
+
+    def outer():
+        pass
+
+    def inner():
+        pass
+
+    listener = compiling._STATE["listener"]
+    listener.on_start(_event(outer))
+    listener.on_start(_event(inner))
+    time.sleep(0.01)
+    listener.on_end(_event(inner))
+    listener.on_end(_event(outer))
+    (d0, n0, s0), (d1, n1, s1) = compiling.compilations()[-2:]
+    assert (n0, n1) == (f"{__name__}.{outer.__qualname__}", f"{__name__}.{inner.__qualname__}")
+    assert d1 == d0 + 1 and s0 >= s1 >= 0.01
+
+
 def test_a_real_compilation_is_timed_by_function():
     compiling.watch(lambda m: None, status=lambda s: None)
 

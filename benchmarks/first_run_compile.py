@@ -13,7 +13,8 @@ second run costs.
 
 ``--main-job`` instead runs the README's main command, ``liquefy run experiments/cyclic_stress.toml``
 (into a temporary ``--out``), on empty caches as on a fresh clone, and prints its split: compilation,
-sample preparation, the test, the whole, and the longest time the screen stayed silent.
+sample preparation, the test, the whole, its CPU time (about the wall clock of an idle machine, whatever
+else runs) and the longest time the screen stayed silent.
 
 Say what else ran on the machine when you quote the figures (the script prints the load average).
 """
@@ -23,6 +24,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -51,7 +53,8 @@ sim = Simulation(Particles.create(x, r), Walls.box(lo, hi), ContactModel(), damp
 sim.run(20)
 measure.stress_tensor(sim)
 measure.elastic_energy(sim)
-print(json.dumps({"import_s": t_import, "wall_s": time.perf_counter() - t0, "compile_s": compiling.seconds(),
+print(json.dumps({"import_s": t_import, "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time(),
+                  "compile_s": compiling.seconds(),
                   "per_function": compiling.per_function(), "compilations": compiling.compilations()}))
 '''
 
@@ -93,6 +96,10 @@ def main_job(env: dict) -> int:
             out += chunk
         rc = proc.wait()
         wall = time.perf_counter() - t0
+        # CPU time of the command (its only child here): about the wall clock of an idle machine, whatever
+        # else runs on this one
+        cpu = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = cpu.ru_utime + cpu.ru_stime
         load1 = os.getloadavg()[0]
     text = out.decode(errors="replace").replace("\r", "\n")
     if rc != 0:
@@ -107,6 +114,7 @@ def main_job(env: dict) -> int:
     print(f"  total {wall:.1f} s, of which numba compiling {got['compiled']} s; e_min / e_max {got['limits']} s and "
           f"the sample's preparation {got['prepared']} s (with what they compile), the test {got['test']} s "
           f"({got['steps']} steps)")
+    print(f"  CPU time of the command {cpu:.1f} s (about its wall clock on an idle machine)")
     print(f"  longest silence on screen: {silent:.1f} s")
     return 0
 
@@ -135,7 +143,7 @@ def main(argv=None) -> int:
             print(f"{'  ' * depth + fn:60s} {t:9.1f}")
     for label, r in (("cold cache", cold), ("warm cache", warm)):
         print(f"{label}: total {r['wall_s']:.1f} s, of which compiling {r['compile_s']:.1f} s, "
-              f"imports {r['import_s']:.1f} s")
+              f"imports {r['import_s']:.1f} s; CPU time {r['cpu_s']:.1f} s (about the wall clock of an idle machine)")
     return 0
 
 

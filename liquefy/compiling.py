@@ -1,5 +1,6 @@
-"""Say so while numba compiles: the first run compiles the kernels (about half a minute on two
-idle cores, minutes on a loaded machine), later runs load them from numba's cache and compile nothing.
+"""Say so while numba compiles: the first run compiles the kernels (about a minute of CPU time for
+the main job, several minutes on a loaded machine), later runs load them from numba's cache and
+compile nothing.
 
 :func:`watch` registers a listener on numba's compile events (``numba.core.event``, kind
 ``numba:compile``), which numba emits only when it really compiles, not when it loads a cached
@@ -17,9 +18,9 @@ import sys
 import threading
 import time
 
-#: measured with benchmarks/first_run_compile.py: 176 s of compilation for the main job at load 2-4 on two
-#: cores, 334 s at load 5 (the parallel pair loops of ``advance`` are most of it)
-NOTICE = ("compiling numba kernels (first run only: about 3 minutes on two idle cores, longer on a busy machine; "
+#: measured with benchmarks/first_run_compile.py: the engine loop of a one-thread run takes 56 s of CPU time
+#: to compile (its one-thread step ``_step`` three quarters of it), 174 s of wall clock at load 6-7
+NOTICE = ("compiling numba kernels (first run only: about a minute on an idle machine, longer on a busy one; "
           "later runs load them from the cache; what compiles is shown as it goes) ...")
 #: seconds between refreshes of the live line on a terminal, and between lines in a log
 TICK = 1.0

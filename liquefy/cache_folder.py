@@ -4,10 +4,11 @@ numba's ``cache=True`` writes its machine code into ``__pycache__`` beside each 
 that is writable: in a pip install that is site-packages, which the next ``pip install`` replaces,
 and the first run after it compiles everything again (minutes on a shared machine). With
 ``NUMBA_CACHE_DIR`` unset, :func:`use_user_cache` points it at ``<cache>/numba``, where
-``<cache>`` is the platform's user cache folder (``$XDG_CACHE_HOME/liquefy`` or ``~/.cache/liquefy`` on Linux, ``~/Library/Caches/liquefy`` on
-macOS, ``%LOCALAPPDATA%\\liquefy`` on Windows). numba keys its cache by the full path of each
-source file, so two clones or installs never share (or overwrite) each other's entries. The
-generated kernel files go to ``<cache>/kernels`` (:mod:`liquefy.effects.generate`).
+``<cache>`` is the platform's user cache folder (``$XDG_CACHE_HOME/liquefy`` or ``~/.cache/liquefy``
+on Linux, ``~/Library/Caches/liquefy`` on macOS, ``%LOCALAPPDATA%\\liquefy`` on Windows). numba
+keys its cache by the full path of each source file, so two clones or installs never share (or
+overwrite) each other's entries. The generated kernel files go to ``<cache>/kernels``
+(:mod:`liquefy.effects.generate`).
 """
 from __future__ import annotations
 

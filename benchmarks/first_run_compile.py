@@ -110,7 +110,8 @@ def main_job(env: dict) -> int:
         ("test", r"wall clock: test ([\d.]+) s"), ("compiled", r"numba compiled for (\d+) s"),
         ("steps", r"cycles, (\d+) steps"))}
     got = {k: (m.group(1) if m else "?") for k, m in found.items()}
-    print(f"the main job on a fresh clone (empty caches), {os.cpu_count()} cores; load average {load0:.1f} -> {load1:.1f}")
+    print(f"the main job on a fresh clone (empty caches), {os.cpu_count()} cores; "
+          f"load average {load0:.1f} -> {load1:.1f}")
     print(f"  total {wall:.1f} s, of which numba compiling {got['compiled']} s; e_min / e_max {got['limits']} s and "
           f"the sample's preparation {got['prepared']} s (with what they compile), the test {got['test']} s "
           f"({got['steps']} steps)")

@@ -1,5 +1,5 @@
-"""Say so while numba compiles: the first run compiles the kernels (about a minute of CPU time for
-the main job, several minutes on a loaded machine), later runs load them from numba's cache and
+"""Say so while numba compiles: the first run compiles the kernels (about a minute and a half for the
+main job, several minutes on a loaded machine), later runs load them from numba's cache and
 compile nothing.
 
 :func:`watch` registers a listener on numba's compile events (``numba.core.event``, kind
@@ -18,10 +18,10 @@ import sys
 import threading
 import time
 
-#: measured with benchmarks/first_run_compile.py: the engine loop of a one-thread run takes 56 s of CPU time
-#: to compile (its one-thread step ``_step`` three quarters of it), 174 s of wall clock at load 6-7
-NOTICE = ("compiling numba kernels (first run only: about a minute on an idle machine, longer on a busy one; "
-          "later runs load them from the cache; what compiles is shown as it goes) ...")
+#: measured with benchmarks/first_run_compile.py --main-job: 92 s of compilation for the main job on two cores at
+#: load 2-3 (the one-thread step ``_step`` of the engine loop most of it)
+NOTICE = ("compiling numba kernels (first run only: about a minute and a half on an idle machine, longer on a "
+          "busy one; later runs load them from the cache; what compiles is shown as it goes) ...")
 #: seconds between refreshes of the live line on a terminal, and between lines in a log
 TICK = 1.0
 TICK_LOG = 5.0

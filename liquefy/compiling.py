@@ -1,5 +1,6 @@
-"""Say so while numba compiles: the first run compiles the kernels (about half a minute on two
-idle cores, minutes on a loaded machine), later runs load them from numba's cache and compile nothing.
+"""Say so while numba compiles: the first run compiles the kernels (about a minute and a half for the
+main job, several minutes on a loaded machine), later runs load them from numba's cache and
+compile nothing.
 
 :func:`watch` registers a listener on numba's compile events (``numba.core.event``, kind
 ``numba:compile``), which numba emits only when it really compiles, not when it loads a cached
@@ -7,7 +8,9 @@ function; so the messages appear exactly when the cache is cold (first run, a ne
 edited kernel) and never on a warm run. While a compilation runs, a live line says what is being
 compiled and for how long (refreshed every :data:`TICK` seconds on a terminal, a new line every
 :data:`TICK_LOG` seconds otherwise), so the screen is never silent for long. :func:`seconds` is the
-wall clock spent compiling so far, :func:`per_function` the same per compiled function.
+wall clock spent compiling so far, :func:`per_function` the same per compiled function, and
+:func:`compilations` every compilation with the ones it started inside it (what a kernel's time is
+made of).
 """
 from __future__ import annotations
 
@@ -15,16 +18,16 @@ import sys
 import threading
 import time
 
-#: measured with benchmarks/first_run_compile.py: 176 s of compilation for the main job at load 2-4 on two
-#: cores, 334 s at load 5 (the parallel pair loops of ``advance`` are most of it)
-NOTICE = ("compiling numba kernels (first run only: about 3 minutes on two idle cores, longer on a busy machine; "
-          "later runs load them from the cache; what compiles is shown as it goes) ...")
+#: measured with benchmarks/first_run_compile.py --main-job: 92 s of compilation for the main job on two cores at
+#: load 2-3 (the one-thread step ``_step`` of the engine loop most of it)
+NOTICE = ("compiling numba kernels (first run only: about a minute and a half on an idle machine, longer on a "
+          "busy one; later runs load them from the cache; what compiles is shown as it goes) ...")
 #: seconds between refreshes of the live line on a terminal, and between lines in a log
 TICK = 1.0
 TICK_LOG = 5.0
 
 _STATE = {"listener": None, "depth": 0, "t0": 0.0, "seconds": 0.0, "count": 0, "said": False, "say": None,
-          "status": None, "stack": [], "per": {}, "ticker": None}
+          "status": None, "stack": [], "per": {}, "log": [], "ticker": None}
 _LOCK = threading.Lock()
 
 
@@ -88,7 +91,7 @@ def _tick() -> None:
                 _STATE["ticker"] = None
                 _STATE["status"](None)
                 return
-            name, t_start = _STATE["stack"][-1]
+            name, t_start, _ = _STATE["stack"][-1]
             now = time.perf_counter()
             total = _STATE["seconds"] + now - _STATE["t0"]
             _STATE["status"](status_line(name, now - t_start, total, _STATE["count"]))
@@ -120,13 +123,16 @@ def watch(say=None, status=None) -> None:
                         _STATE["ticker"] = threading.Thread(target=_tick, daemon=True, name="liquefy-compiling")
                         _STATE["ticker"].start()
                 _STATE["count"] += 1
-                _STATE["stack"].append((_name(ev), now))
+                name = _name(ev)
+                _STATE["log"].append([_STATE["depth"], name, 0.0])
+                _STATE["stack"].append((name, now, len(_STATE["log"]) - 1))
                 _STATE["depth"] += 1
 
         def on_end(self, ev):
             with _LOCK:
                 now = time.perf_counter()
-                name, t_start = _STATE["stack"].pop()
+                name, t_start, at = _STATE["stack"].pop()
+                _STATE["log"][at][2] = now - t_start
                 _STATE["depth"] -= 1
                 if not _STATE["stack"]:  # time of the outermost compilation (it includes the ones it starts)
                     _STATE["per"][name] = _STATE["per"].get(name, 0.0) + now - t_start
@@ -146,3 +152,10 @@ def per_function() -> dict[str, float]:
     """{function: wall clock [s] of its compilations since :func:`watch`} (outermost ones: a kernel's
     time includes the functions it compiles on the way)."""
     return dict(_STATE["per"])
+
+
+def compilations() -> list[tuple[int, str, float]]:
+    """Every compilation since the first :func:`watch`, in the order they started: (depth, function,
+    wall clock [s]). Depth 0 is an outermost one (:func:`per_function` sums those); one of depth
+    d + 1 ran inside the depth d one listed before it, and its time is part of that one's."""
+    return [tuple(r) for r in _STATE["log"]]

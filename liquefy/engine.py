@@ -379,7 +379,9 @@ def advance_threads(nsteps, pos, vel, angvel, radius, mass, inertia, fixed, forc
                     dim, lp, li, gravity, damping, dt, skin, must_rebuild, overlap_limit, nthreads):
     """:func:`advance` on nthreads > 1 numba threads (passed in: reading it inside would stop numba
     caching this function): each step is :func:`_pairs` then :func:`_particles`. Same arguments and
-    returns; the result differs from one thread's only by the order of the force sums."""
+    returns; the result differs from one thread's only by the order of the force sums. Its loop repeats
+    :func:`advance`'s checks around another step on purpose: two functions, so that a one-thread run
+    compiles no threaded code (half the first run's compilation, docs/first_run.md)."""
     n = radius.shape[0]
     # the particle loop is cut finer than the pair loop: it has no buffers, and finer chunks
     # balance the threads when one of them is slowed down by another process

@@ -248,6 +248,9 @@ class Simulation:
         grain (overlap 1 % of the radius for Hertz), so that a loose cloud still gets a step that
         stays stable once it is compressed; per axis that is 2 kn + 2 (dim - 1) kt and 4 kt r^2 + 2 dim k_rot
         ("bound": 2 dim kn and 2 dim (kt r^2 + k_rot)).
+        A contact dashpot (the damping slot's ``damping_ratio`` hook, :mod:`liquefy.effects.viscous`) shortens
+        the step by :func:`damped_step_factor`, sqrt(1 + zeta^2) - zeta: without it a strong dashpot
+        (restitution 0.1, zeta 0.59) keeps a packing vibrating at an unbalanced-force ratio near 1 forever.
         Why sqrt(2): leapfrog is stable for dt < 2 / omega_max, and by Gershgorin omega_max^2 is at
         most twice the largest m^-1 K of one particle on its own springs, so sqrt(2 m / K) is a
         stable step; the safety factor covers the off-diagonal (xy) terms the per-axis rule drops.
@@ -308,7 +311,7 @@ class Simulation:
         dtc = critical_timestep(p.mass[free], p.inertia[free], r[free], ksum[free], rsum[free])
         if not math.isfinite(dtc):
             raise ValueError("cannot estimate a time step: no free particle")
-        return safety * math.sqrt(2.0) * dtc
+        return safety * math.sqrt(2.0) * dtc * damped_step_factor(self.model, dim)
 
     # ------------------------------------------------------------------ geometry changes
     def set_radii(self, radius) -> None:
@@ -378,6 +381,29 @@ def using_timestep_rule(rule: str | None):
         yield
     finally:
         _RULE.reset(token)
+
+
+def damped_step_factor(model: ContactModel, dim: int) -> float:
+    """Factor [-] in (0, 1] on the critical step for the contact dashpot of ``model``: sqrt(1 + zeta^2) - zeta,
+    zeta the damping ratio its damping sub-model declares (``damping_ratio(params, dim, names)``; 1 for
+    none). The stability limit of the central-difference scheme for a damped oscillator, dt_crit =
+    (2 / omega) (sqrt(1 + zeta^2) - zeta) (Belytschko, Liu & Moran 2000, Nonlinear Finite Elements for
+    Continua and Structures, sec. 6.2; the form used by O'Sullivan & Bray 2004, Engineering
+    Computations 21:278, for DEM; neither text was checked here for its exact equation number)."""
+    hook = getattr(effects.get("damping", model.damping).module, "damping_ratio", None)
+    if hook is None:
+        return 1.0
+    zeta = float(hook(model.params, dim, model.names()))
+    return math.sqrt(1.0 + zeta * zeta) - zeta
+
+
+def damped_step_inputs(model: dict) -> dict:
+    """The dashpot's share of the time step as a cache key's inputs: {} for a model without a damping
+    ratio (its results were made with the same step before the factor existed, so they stay found),
+    {"damped_step": True} for one with (a result made before the factor ran at a longer step)."""
+    law = ContactModel.from_dict(model)
+    hook = getattr(effects.get("damping", law.damping).module, "damping_ratio", None)
+    return {"damped_step": True} if hook is not None else {}
 
 
 def timestep_rule_inputs(rule: str | None) -> dict:

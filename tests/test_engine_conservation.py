@@ -358,3 +358,39 @@ def test_many_short_runs_step_as_one_long_run(dim):
     assert one.rebuilds >= 3 and many.rebuilds == one.rebuilds
     for name in ("pos", "vel", "angvel"):
         assert np.array_equal(getattr(one.particles, name), getattr(many.particles, name)), name
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_strong_dashpot_shortens_the_time_step_so_that_a_packing_settles(dim, monkeypatch):
+    """A viscous dashpot of restitution 0.1 (damping ratio 0.59): at the step of the springs alone the
+    damped leapfrog is past its stability limit and the packing vibrates for ever (unbalanced-force
+    ratio near 1); the step shortened by sqrt(1 + zeta^2) - zeta = 0.57 settles it at the stress in
+    a few hundred steps. Checked both ways, so the test fails if the factor is lost."""
+    import liquefy.simulation as simulation
+    from liquefy.compression import isotropic_compression
+
+    n = 100 if dim == 2 else 80
+    r = np.random.default_rng(4).uniform(0.8e-3, 1.2e-3, n)
+    x, r, lo, hi = random_cloud(r, dim, seed=4)
+    base = Simulation(Particles.create(x, r), Walls.box(lo, hi), ContactModel(params={"friction_deg": 20.0}),
+                      damping=0.2)
+    assert isotropic_compression(base, 1e5, max_steps=300_000).converged
+    state = (base.particles.pos.copy(), base.walls.pos.copy())
+    strong = ContactModel(damping="viscous", params={"friction_deg": 20.0, "restitution": 0.1})
+    le = math.log(0.1)
+    zeta = -le / math.sqrt(math.pi**2 + le**2)
+    assert simulation.damped_step_factor(strong, dim) == pytest.approx(math.sqrt(1 + zeta**2) - zeta)
+    assert simulation.damped_step_factor(ContactModel(), dim) == 1.0
+
+    def settle():
+        base.particles.pos[:], base.walls.pos[:] = state
+        base.particles.vel[:] = 0.0
+        base.model = strong
+        base.dt = base.estimate_timestep()
+        return isotropic_compression(base, 2e5, max_steps=20_000)
+
+    res = settle()
+    assert res.converged and res.steps < 5_000, res
+    monkeypatch.setattr(simulation, "damped_step_factor", lambda model, dim: 1.0)
+    res = settle()
+    assert not res.converged and res.unbalanced > 0.1, res

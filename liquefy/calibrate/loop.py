@@ -44,7 +44,7 @@ from typing import Callable
 
 import numpy as np
 
-from liquefy.simulation import timestep_rule_inputs
+from liquefy.simulation import damped_step_inputs, timestep_rule_inputs
 
 from . import dem
 from .diagnose import Candidate, diagnose as rank_candidates
@@ -273,10 +273,11 @@ class Loop:
                 engine = {k: v for k, v in self.spec.engine.items() if k != "timestep_rule"}
                 kw = {"model": model, "kind": t.kind, "conditions": dict(t.conditions), "material": self._material(),
                       "n": n, "seed": int(s), "engine": engine, "loading": self._loading(t)}
-                # the job runs under the loop's rule; its key names the rule unless it is the old one,
-                # and for a drained test the lateral servo (its feed-forward is newer than any old cache)
+                # the job runs under the loop's rule; its key names the rule unless it is the old one, a
+                # dashpot's shorter step, and for a drained test the lateral servo (its feed-forward is newer
+                # than any old cache)
                 run = {**kw, "engine": {**engine, "timestep_rule": self.timestep_rule}}
-                key = {**kw, "engine": {**engine, **timestep_rule_inputs(self.timestep_rule)},
+                key = {**kw, "engine": {**engine, **timestep_rule_inputs(self.timestep_rule), **damped_step_inputs(model)},
                        "loading": {**kw["loading"], **dem.servo_inputs(t.kind)}}
                 out.append(Job(dem.run_job, kwargs={**run, "sample_dir": str(self.sample_dir)}, inputs=key))
         return out

@@ -35,6 +35,15 @@ def coefficients(params, dim, names):
     return (damping_coefficient(params["restitution"], exponent, names["normal"]),)
 
 
+def damping_ratio(params, dim, names) -> float:
+    """Damping ratio zeta [-] of the dashpot on a grain between two equal grains along an axis, the
+    per-particle estimate of :meth:`liquefy.Simulation.estimate_timestep`: c sqrt(m* k) against the critical
+    2 sqrt(m k) of the grain on its two springs (m* = m/2, stiffness 2 k) gives zeta = c/2 (for Hertz
+    c/2 of the secant stiffness, above the tangent one's: an upper bound). The time step is shortened by
+    sqrt(1 + zeta^2) - zeta for it (the damped central-difference limit; see estimate_timestep)."""
+    return 0.5 * coefficients(params, dim, names)[0]
+
+
 def damping_coefficient(restitution: float, exponent: float = 1.0, normal: str = "") -> float:
     """Dimensionless dashpot coefficient c giving restitution e for Fn ~ delta^exponent (1 or 1.5)."""
     e = check_range("restitution", restitution, 0.0, 1.0, low_open=True)

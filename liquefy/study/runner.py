@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from liquefy.calibrate.executor import Executor, Job
-from liquefy.simulation import resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
+from liquefy.simulation import damped_step_inputs, resolved_timestep_rule, timestep_rule_inputs, using_timestep_rule
 
 from . import design, plots, runs, sensitivity, tables
 from .spec import Study, read_study
@@ -187,7 +187,7 @@ def run_study(path, out, *, workers: int | None = None, scheduler=None, cache=No
         t_prep = time.perf_counter() - t_prep
         jobs = [Job(run_job, kwargs={"cfg": cfg, "plan": p, "sample_dir": str(sample_dir), "timestep_rule": rule},
                     inputs={"run": cfg, "sample": p, "version": runs.RUN_VERSION, **timestep_rule_inputs(rule),
-                            **runs.servo_key(cfg)})
+                            **runs.servo_key(cfg), **damped_step_inputs(check_model_table(cfg.get("model")))})
                 for cfg, p in zip(cfgs, plans)]
         t_runs = time.perf_counter()
         results = ex.run(jobs, on_result=on_result)

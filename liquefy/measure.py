@@ -24,17 +24,8 @@ def contact_table(sim) -> dict:
     adds to the normal or the tangential force, as LAMMPS GranularModel's Fntot and forces), so an
     added effect is in the stress and the snapshots without a change here.
     """
-    p = sim.particles
-    mask = sim.touching()
-    i = sim.pi[mask].astype(np.int64)
-    j = sim.pj[mask].astype(np.int64)
-    d = p.pos[j] - p.pos[i]
-    dist = np.linalg.norm(d, axis=1)
-    n = d / dist[:, None]
-    delta = p.radius[i] + p.radius[j] - dist
-    fn = sim.fck[mask, 0].copy()
-    ft_on_j = -sim.fck[mask, 1:4]
-    force = fn[:, None] * n + ft_on_j
+    mask, i, j, d, dist, n, fn, ft_on_j, force = _contact_forces(sim)
+    delta = sim.particles.radius[i] + sim.particles.radius[j] - dist
     dim = sim.dim
     return {
         "ids": np.stack([i, j], axis=1),
@@ -49,6 +40,23 @@ def contact_table(sim) -> dict:
         "overlap": delta,
         "bonded": sim.hb[mask].astype(bool),
     }
+
+
+def _contact_forces(sim):
+    """The touching pairs' mask, i, j (C,), branch d (C, 3) [m], distance (C,) [m], unit normal n (C, 3),
+    fn (C,) [N], tangential force on j (C, 3) [N] and total force by i on j (C, 3) [N]: the part of
+    :func:`contact_table` that :func:`unbalanced_force` needs every block (no history columns read)."""
+    p = sim.particles
+    mask = sim.touching()
+    i = sim.pi[mask].astype(np.int64)
+    j = sim.pj[mask].astype(np.int64)
+    d = p.pos[j] - p.pos[i]
+    dist = np.linalg.norm(d, axis=1)
+    n = d / dist[:, None]
+    fn = sim.fck[mask, 0].copy()
+    ft_on_j = -sim.fck[mask, 1:4]
+    force = fn[:, None] * n + ft_on_j
+    return mask, i, j, d, dist, n, fn, ft_on_j, force
 
 
 def wall_contact_forces(sim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -122,8 +130,7 @@ def unbalanced_force(sim) -> float:
     if not np.any(free):
         return 0.0
     fres = np.linalg.norm(sim.force[free], axis=1).mean()
-    c = contact_table(sim)
-    mags = [np.linalg.norm(c["force"], axis=1)]
+    mags = [np.linalg.norm(_contact_forces(sim)[-1][:, :sim.dim], axis=1)]
     _, _, fw = wall_contact_forces(sim)
     mags.append(np.linalg.norm(fw, axis=1))
     m = np.concatenate(mags)

@@ -127,11 +127,16 @@ def test_a_shift_no_candidate_explains_is_not_evidence(data_seed):
 
 
 @pytest.mark.parametrize("data_seed", range(4001, 4006))
-def test_hidden_effect_is_found_through_an_unexplained_shift(data_seed):
+def test_a_hidden_effect_behind_an_unexplained_shift_comes_closest_but_is_not_named(data_seed):
+    """Cohesion hidden and a lab shift on top: the model with cohesion fits better but still not within
+    the noise, which is also what a candidate that only takes up part of a shift looks like (the DEM
+    negative control of tests/test_loop.py). So the loop says cohesion comes closest and names nothing."""
     truth = {"friction_deg": 25.0, "young": 1e9, "cohesion": 1.0}
     meas = _lab_shift(S.data(truth, ("cohesion",), data_seed), "eps_peak", (1.1, 0.9, 1.1))
     d = _diagnose(meas)
-    assert d["missing"] == "cohesion"
+    assert d["missing"] == "none" and d["closest"] == "cohesion", d["verdict"]
+    assert d["verdict"].startswith("inadequate, and no candidate explains it"), d["verdict"]
+    assert "cohesion comes closest" in d["verdict"]
     assert any("still not consistent" in n for n in d["notes"])
 
 

@@ -47,8 +47,12 @@ cube), and candidates, each with its parameters (bounds, scale, "off" value) and
    dof_k) when c > 1) is corrected over the confirmed candidates by Holm's step-down (`holm`).
    Without ``per_seed`` (an analytic model) the fits' own chi2 take the place of the likelihoods:
    delta_bic = (chi2_k - chi2_base) / c_k + m_k ln n with c_k = max(1, chi2_k / dof_k).
-10. ``missing``: the confirmed candidate with the lowest delta_bic among those with delta_bic < 0
-   and a Holm-adjusted p < alpha, when the base is inadequate; otherwise "none".
+10. ``missing``: the confirmed candidate with the lowest delta_bic among those with delta_bic < 0,
+   a Holm-adjusted p < alpha and a model that passes the gate with it (``adequate_after``: on fresh
+   seeds where they were run), when the base is inadequate; otherwise "none". A candidate that
+   lowers the misfit significantly but leaves the model inadequate has taken up part of a
+   difference it does not explain (a preparation shift, another code's servo: the false
+   "viscous" of such data); it is said to come closest, never named.
 11. The verdict, exactly one sentence of four kinds: "adequate"; "missing: X (its evidence)";
    "inadequate, and no candidate explains it: <where the residual sits>" (`describe_residual`);
    "these data cannot decide: ..." when the gate's p is within a factor 2 above alpha (with the
@@ -328,9 +332,10 @@ def _compare_likelihoods(base_sl, sl, gate_after: dict, m: int, n: int) -> tuple
     return -imp / c + m * math.log(n), p, {"improvement": imp, "improvement_se": se, "birge": c}
 
 
-def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None) -> str:
+def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None, closest: dict | None = None) -> str:
     """Exactly one of: "adequate"; "missing: X (...)"; "inadequate, and no candidate explains it:
-    ..."; "these data cannot decide: ..." (module doc, step 11)."""
+    ..."; "these data cannot decide: ..." (module doc, step 11). closest: the ranking entry that
+    lowers the misfit significantly but leaves the model inadequate (said after the residual)."""
     p, alpha = adeq["p_value"], adeq["alpha"]
     if adeq["adequate"]:
         if p <= 2 * alpha and adeq.get("test") == "simulated":
@@ -347,7 +352,11 @@ def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None) ->
     if not adeq.get("size_ok", True) and p > alpha / 5:     # a clear rejection stands even with few seeds
         return (f"these data cannot decide: with {adeq['n_seeds']} seeds the gate's false-alarm rate is not shown "
                 f"to hold (p = {p:.3g}); about {MIN_GATE_SEEDS} seeds would")
-    return "inadequate, and no candidate explains it: " + describe_residual(keys, r0)
+    text = "inadequate, and no candidate explains it: " + describe_residual(keys, r0)
+    if closest is not None:
+        text += (f"; {closest['effect']} comes closest ({100 * closest['explained']:.0f} % of the misfit) "
+                 "but leaves the model inconsistent with the noise")
+    return text
 
 
 def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str, float],
@@ -574,9 +583,17 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
         e["p_holm"] = q
     ranking = sorted(entries, key=lambda e: (not e["confirmed"], e["delta_bic"] if e["confirmed"]
                                              else e["predicted_error"]))
-    missing = "none"
+    missing, closest = "none", None
     if not adeq["adequate"]:
-        ok = [e for e in ranking if e["confirmed"] and e["delta_bic"] < 0 and e["p_holm"] < alpha]
+        better = [e for e in ranking if e["confirmed"] and e["delta_bic"] < 0 and e["p_holm"] < alpha]
+        # a candidate explains the misfit only if the model with it passes the gate: one that removes part
+        # of a shift it does not explain (another preparation, another code) is the closest, not the missing
+        ok = [e for e in better if e["adequate_after"]]
+        if better and not ok:
+            closest = better[0]
+            notes.append(f"{closest['effect']} lowers the misfit most (delta BIC = {closest['delta_bic']:.1f}, "
+                         f"{100 * closest['explained']:.0f} % of error_total) but the model with it is still not "
+                         "consistent with the noise: it is not named, since it does not explain the difference")
         if ok:
             best = ok[0]
             missing = best["effect"]
@@ -586,18 +603,16 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
             if twins:
                 notes.append(f"{missing} is not identifiable from {', '.join(twins)} with these data: "
                              "either may be the missing effect")
-            if not best["adequate_after"]:
-                notes.append(f"with {missing} the model is still not consistent with the noise: the data "
-                             "differ in ways no candidate explains (packing, preparation, protocol details)")
-        else:
+        elif closest is None:
             notes.append("the model is not consistent with the noise, but no candidate improves it beyond the "
                          "noise: the shift is not evidence for the candidate that comes closest")
     n_more = None
     if base_sl is not None and adeq.get("weak") and missing == "none":
         J = base.jacobian * sig_vec[:, None]
         n_more = seeds_to_decide(base_sl, jacobian=J, weights=1.0 / sig_vec, alpha=alpha)
-    verdict = _verdict(adeq, missing, ranking, r0, keys, n_more)
+    verdict = _verdict(adeq, missing, ranking, r0, keys, n_more, closest)
     return {"verdict": verdict, "adequate": adeq["adequate"], "missing": missing, "error_total": e0,
+            "closest": None if closest is None else closest["effect"],
             "ranking": ranking, "adequacy": adeq, "identifiability": ident,
             "residual": dict(zip(keys, map(float, r0))), "evaluations": evaluations, "notes": notes,
             "dropped": dropped, "screened_out": screened_out, "seeds_to_decide": n_more, "likelihood": base_sl}

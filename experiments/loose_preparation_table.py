@@ -1,14 +1,17 @@
-"""e0 and fabric of moist-tamped samples against friction compaction (REFD's e_min / e_max) (docs/preparation.md).
+"""e0 and fabric of moist-tamped and air-pluviated samples against friction compaction (REFD's e_min / e_max)
+(docs/preparation.md).
 
 For each seed (its own cloud of the up-scaled KFS curve, 2D, 400 discs at p0 = 30 kPa, test law linear
 E_c 5e8 Pa, friction 30 deg) and each of two test laws (the report's cyclic law, without rolling resistance,
 and the same with the report's rolling resistance k_r = 0.15, eta = 0.5): compaction at 0 deg (e_min) and
 60 deg (e_max, the loosest friction compaction; the test law is then set without re-settling, as the
 cyclic test takes its sample, and once more settled at p0 with the test law) and moist tamping (liquefy.tamping) at the default tamping
-stress 0.1 p0 with cohesions of 10 (the default) and 30 times it. For every sample: e0, ID against e_min /
+stress 0.1 p0 with cohesions of 10 (the default) and 30 times it, and air pluviation (liquefy.pluviation)
+from drop heights 0, the default (the KFS terminal velocity, 4.3 cm) and 30 cm. For every sample: e0, ID against e_min /
 e_max of the same cloud and law, Z (contacts per particle), the rattler-free mechanical Z_m
 (fabric.coordination) and the bond-orientational order psi6 (global and local, fabric.order); for the tamped
-ones also e and Z as tamped, before saturation. Rows are cached in --cache (one JSON per sample).
+ones also e as tamped, before saturation, for the pluviated ones e as deposited under gravity (in the cell
+closed at the highest grain), before the compression to p0. Rows are cached in --cache (one JSON per sample).
 
     PYTHONPATH=. python experiments/loose_preparation_table.py [--seeds 1 2 3 4] [--n 400] [--write-docs]
 """
@@ -28,6 +31,7 @@ from fabric.order import psi
 from liquefy import measure
 from liquefy.docs_figures import write_block
 from liquefy.laws import ContactModel
+from liquefy.pluviation import DEFAULT_PLUVIATION_HEIGHT
 from liquefy.sample import prepare_sample
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,7 +44,10 @@ METHODS = (("compaction 0 deg (e_min)", {"compaction_friction_deg": 0.0}),
            ("compaction 60 deg (e_max)", {"compaction_friction_deg": 60.0}),
            ("compaction 60 deg, then settled at p0 with the test law", {"compaction_friction_deg": 60.0, "settle": True}),
            ("moist tamping, 3 kPa, cohesion 30 kPa (default)", {"preparation": "moist_tamping"}),
-           ("moist tamping, 3 kPa, cohesion 90 kPa", {"preparation": "moist_tamping", "tamping_cohesion": 90e3}))
+           ("moist tamping, 3 kPa, cohesion 90 kPa", {"preparation": "moist_tamping", "tamping_cohesion": 90e3}),
+           ("air pluviation, drop 0", {"preparation": "air_pluviation", "pluviation_height": 0.0}),
+           (f"air pluviation, drop {DEFAULT_PLUVIATION_HEIGHT * 100:g} cm (default)", {"preparation": "air_pluviation"}),
+           ("air pluviation, drop 30 cm", {"preparation": "air_pluviation", "pluviation_height": 0.3}))
 #: (label, test law)
 LAWS = (("no rolling resistance (the report's cyclic law)", ContactModel(params={"friction_deg": 30.0})),
         ("rolling resistance k_r 0.15, eta 0.5", ContactModel(rolling="rolling", params={
@@ -65,7 +72,7 @@ def row_of(n: int, seed: int, law, kw: dict, cache: Path) -> dict:
     t = time.perf_counter()
     kw = {"settle": False, **kw}  # as the cyclic test takes its sample: the test law set without re-settling
     sim, info = prepare_sample(2, n, P0, law, seed=seed, compaction_rolling=True, **kw)
-    row = {"e0": info.e0, **fabric_of(sim), "moist_e": info.get("moist_e", math.nan),
+    row = {"e0": info.e0, **fabric_of(sim), "moist_e": info.get("moist_e", info.get("deposit_e", math.nan)),
            "moist_Z": info.get("moist_Z", math.nan), "wallclock_s": time.perf_counter() - t}
     path.write_text(json.dumps(row))
     return row
@@ -97,16 +104,17 @@ def main(argv=None):
             e_min, e_max = group[0]["e0"], group[1]["e0"]
             for r in group:
                 r["ID"] = (e_max - r["e0"]) / (e_max - e_min)
-                print(f"{law_label}, seed {seed}, {r['method']}: e0 {r['e0']:.4f} (as tamped {r['moist_e']:.4f}), "
+                print(f"{law_label}, seed {seed}, {r['method']}: e0 {r['e0']:.4f} (as tamped / deposited "
+                      f"{r['moist_e']:.4f}), "
                       f"ID {r['ID']:.2f}, Z {r['Z']:.2f}, Z_m {r['Z_m']:.2f}, psi6 {r['psi6']:.3f} "
                       f"(local {r['psi6_local']:.3f})", flush=True)
             rows += group
-    lines = ["| test law | preparation | e0 | ID | looser than 60 deg | e as tamped | Z | Z_m | psi6 global | "
+    lines = ["| test law | preparation | e0 | ID | looser than 60 deg | e as tamped / deposited | Z | Z_m | psi6 global | "
              "psi6 local |", "|---|---|---|---|---|---|---|---|---|---|"]
     for law_label, _ in LAWS:
         for label, _ in METHODS:
             sel = [r for r in rows if r["method"] == label and r["law"] == law_label]
-            looser = sum(r["ID"] < 0 for r in sel) if "tamping" in label else None
+            looser = sum(r["ID"] < 0 for r in sel) if ("tamping" in label or "pluviation" in label) else None
             lines.append(f"| {law_label} | {label} | {_cell([r['e0'] for r in sel], 4)} | "
                          f"{_cell([r['ID'] for r in sel], 2)} | "
                          f"{'-' if looser is None else f'{looser} of {len(sel)}'} | "

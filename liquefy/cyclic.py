@@ -43,7 +43,7 @@ point and :func:`run_cyclic_config` the TOML runner; the kind is registered in
 
 TOML sections (SI units or strings with units; every key optional): [test] kind =
 "cyclic_biaxial", out, title; [sample] (:class:`CyclicSample`: n, seed, p0,
-compaction_friction_deg, preparation, tamping_pressure, tamping_cohesion, method, scale, by, density, e_min,
+compaction_friction_deg, preparation, tamping_pressure, tamping_cohesion, pluviation_height, method, scale, by, density, e_min,
 e_max, find_limits, cache); [model] (the contact
 law, ``liquefy.laws.describe_submodels()``); [engine] damping, threads; [loading]
 (:class:`CyclicBiaxial`). ``liquefy keys cyclic_biaxial`` lists every key with its type, unit,
@@ -71,6 +71,7 @@ from .options import CYCLIC_STRAIN, SOIL_STRESS, EngineSection, Options, option
 from .features import curve_grid, cyclic_features
 from .protocols import ProtocolSpec, register
 from .simulation import timestep_rule_inputs
+from .pluviation import pluviation_height_option
 from .tamping import preparation_option, tamping_cohesion_option, tamping_pressure_option
 
 COLUMNS = ("step", "time", "cycle", "direction", "gamma", "eps_h", "eps_v", "s_h", "s_v", "p", "q", "u", "ru",
@@ -126,6 +127,7 @@ class CyclicSample(Options):
     preparation: str = preparation_option()
     tamping_pressure: float | None = tamping_pressure_option()
     tamping_cohesion: float | None = tamping_cohesion_option()
+    pluviation_height: float | None = pluviation_height_option()
     find_limits: bool = option(False, doc="find e_min / e_max of this cloud at p0 (compaction friction 0 / 60 deg; "
                                           "cached in OUTDIR/limits_<hash>.json), so the run reports ID")
     cache: str | None = option(None, type=str, doc="prepared sample (.npz): loaded if it exists, else written "
@@ -368,7 +370,8 @@ def sample_of_config(sec: dict, outdir: Path):
     cache = Path(s.cache) if s.cache is not None else outdir / f"sample_{key}.npz"
     # the limits depend on the cloud, not on the compaction friction of the sample
     cloud = {k: v for k, v in shape.items()
-             if k not in ("compaction_friction_deg", "find_limits", "preparation", "tamping_pressure", "tamping_cohesion")}
+             if k not in ("compaction_friction_deg", "find_limits", "preparation", "tamping_pressure", "tamping_cohesion",
+                          "pluviation_height")}
     lkey = hashlib.sha1(json.dumps([cloud, model.to_dict(), eng.damping] + ([rule] if rule else []), sort_keys=True,
                                    default=str).encode()).hexdigest()[:12]
     return prepare_sample(2, s.n, s.p0, model, seed=s.seed, compaction_friction_deg=s.compaction_friction_deg,
@@ -376,7 +379,8 @@ def sample_of_config(sec: dict, outdir: Path):
                           cache=cache, compaction_rolling=True, settle=False, limits=limits, log=print,
                           find_limits=s.find_limits, limits_cache=cache.with_name(f"limits_{lkey}.json"),
                           preparation=s.preparation, tamping_pressure=s.tamping_pressure,
-                          tamping_cohesion=s.tamping_cohesion, own_cache=s.cache is None)
+                          tamping_cohesion=s.tamping_cohesion, pluviation_height=s.pluviation_height,
+                          own_cache=s.cache is None)
 
 
 def run_cyclic_config(cfg: dict, outdir, sec: dict) -> CyclicResult:

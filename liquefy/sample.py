@@ -2,7 +2,9 @@
 
 Density is set in one of three ways: the contact friction during compression (0 deg: densest), a
 target porosity, or a target relative density ID0 against e_min / e_max of the same cloud (both by
-the REFD friction lowering of :func:`liquefy.refd.compress_to_porosity`). The test law is set
+the REFD friction lowering of :func:`liquefy.refd.compress_to_porosity`); or the sample is made by
+another preparation (``preparation``): moist tamping (:mod:`liquefy.tamping`) or air pluviation
+(:mod:`liquefy.pluviation`). The test law is set
 afterwards. Prepared samples can be cached to a file and reloaded (the report's Omega.save /
 Omega.load), so a parametric study runs on one fabric.
 
@@ -29,6 +31,7 @@ from .refd import compress_to_porosity, preparation_inputs
 from .void_ratio import VoidRatioLimits
 from .simulation import Simulation, resolved_timestep_rule
 from .tamping import PREPARATIONS, TAMPING_PRESSURE_RATIO, moist_tamp
+from .pluviation import check_pluviation_height, pluviate, rain_simulation
 from .sizes import check_particles
 from .units import SOIL_STRESS, to_unit
 
@@ -78,7 +81,8 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                    limits_cache=None, progress=None, log=None, gsd: SieveCurve = KFS,
                    refd_schedule: str | None = None, find_limits: bool = False, preparation: str = "compaction",
                    tamping_pressure: float | None = None,
-                   tamping_cohesion: float | None = None, own_cache: bool = False) -> tuple[Simulation, dict]:
+                   tamping_cohesion: float | None = None, pluviation_height: float | None = None,
+                   own_cache: bool = False) -> tuple[Simulation, dict]:
     """``n`` particles (discs for dim 2, spheres for 3) of the sieve curve ``gsd`` (default KFS)
     up-scaled by ``scale``, at p0 [Pa] (or a string with its unit, "30 kPa"; density likewise).
 
@@ -94,7 +98,10 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     "moist_tamping", the loose, metastable analogue of :mod:`liquefy.tamping` (compression to
     ``tamping_pressure`` [Pa] with a temporary cohesion ``tamping_cohesion`` [Pa] and the test law's
     friction, then to p0 without it; defaults there; not with ``ID0`` or ``porosity``, and
-    ``compaction_friction_deg`` is not used). The compaction law
+    ``compaction_friction_deg`` is not used), or "air_pluviation", the dry deposition under gravity
+    of :mod:`liquefy.pluviation` (grains rained from ``pluviation_height`` [m], default there, with
+    the test law's friction, then compressed to p0 by servo walls; not with ``ID0`` or ``porosity``,
+    ``method`` must be 'servo'). The compaction law
     is ``model`` with that friction and, unless ``compaction_rolling``, no rolling resistance.
     method: 'servo' walls or 'growth' of the radii. settle: after compaction, set the test law and
     re-equilibrate at p0 (else only set it: the state is the compacted one). cache: .npz loaded if
@@ -124,6 +131,18 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                          "give neither ID0 nor porosity")
     if not tamped and (tamping_pressure is not None or tamping_cohesion is not None):
         raise ValueError(f"tamping_pressure / tamping_cohesion apply to preparation = 'moist_tamping' only "
+                         f"(preparation = {preparation!r})")
+    pluviated = preparation == "air_pluviation"
+    if pluviated:
+        if ID0 is not None or porosity is not None:
+            raise ValueError("preparation = 'air_pluviation' sets the density by pluviation_height: "
+                             "give neither ID0 nor porosity")
+        if method != "servo":
+            raise ValueError(f"preparation = 'air_pluviation' compresses the deposit by servo walls: method = "
+                             f"{method!r} must be 'servo'")
+        pluviation_height = check_pluviation_height(pluviation_height)
+    elif pluviation_height is not None:
+        raise ValueError(f"pluviation_height applies to preparation = 'air_pluviation' only "
                          f"(preparation = {preparation!r})")
     model = model or ContactModel()
     say = log or (lambda msg: None)
@@ -166,7 +185,8 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
                            compaction_friction_deg=compaction_friction_deg, friction_start_deg=friction_start_deg,
                            compaction_rolling=compaction_rolling, settle=settle, aspect=aspect, gsd=gsd,
                            refd_schedule=schedule if refd else None, preparation=preparation,
-                           tamping_pressure=tamping_pressure, tamping_cohesion=tamping_cohesion)
+                           tamping_pressure=tamping_pressure, tamping_cohesion=tamping_cohesion,
+                           pluviation_height=pluviation_height)
     sim, made = _cached_sample(cache, inputs, own_cache, say) if cache is not None and cache.exists() else (None, None)
     if sim is not None:
         sim.model = model
@@ -184,11 +204,19 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
     r = sample_radii(gsd, n, seed, scale=scale, by=by, dim=dim)
     t = time.perf_counter()
     start = friction_start_deg if (ID0 is not None or porosity is not None) else compaction_friction_deg
-    if tamped:
-        start = model.params["friction_deg"]  # moist grains keep their own friction
-    sim = cloud_simulation(r, dim, seed, compaction_model(model, start, compaction_rolling), damping=damping,
-                           density=density, aspect=aspect, for_growth=method == "growth")
-    if tamped:
+    if tamped or pluviated:
+        start = model.params["friction_deg"]  # moist or dry grains keep their own friction
+    if pluviated:
+        sim = rain_simulation(r, dim, seed, compaction_model(model, start, compaction_rolling), damping=damping,
+                              density=density, aspect=aspect)
+    else:
+        sim = cloud_simulation(r, dim, seed, compaction_model(model, start, compaction_rolling), damping=damping,
+                               density=density, aspect=aspect, for_growth=method == "growth")
+    if pluviated:
+        say(f"air pluviation of {n} particles from {pluviation_height:g} m, then to {p0 / 1e3:g} kPa ...")
+        laid, res = pluviate(sim, p0, compaction_model(model, start, compaction_rolling),
+                             pluviation_height=pluviation_height, limits=limits, progress=progress)
+    elif tamped:
         say(f"moist tamping {n} particles (to {(tamping_pressure or TAMPING_PRESSURE_RATIO * p0) / 1e3:g} kPa with "
             f"a temporary cohesion), then to {p0 / 1e3:g} kPa without it ...")
         moist, res = moist_tamp(sim, p0, compaction_model(model, start, compaction_rolling),
@@ -233,6 +261,8 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
         info["refd_schedule"] = schedule
     if tamped:  # the fabric as tamped, before saturation
         info.update(moist_e=moist.void_ratio, moist_Z=moist.coordination)
+    if pluviated:  # the deposit under gravity, before the compression to p0
+        info.update(deposit_e=laid.void_ratio, deposit_Z=laid.coordination)
     if cache is not None:
         io.save_state(sim, cache, made_of={"inputs": inputs, "compaction_friction_deg": friction_end})
     say(f"sample prepared in {info.prepare_wallclock_s:.1f} s: {info}; compaction friction {friction_end:.3g} deg, "
@@ -242,7 +272,8 @@ def prepare_sample(dim: int, n: int, p0: float, model: ContactModel | None = Non
 
 
 #: the modules whose code makes a sample: their source hash is the preparation's code version
-PREPARATION_MODULES = ("gsd", "packing", "void_ratio", "compression", "refd", "limits", "sample", "tamping")
+PREPARATION_MODULES = ("gsd", "packing", "void_ratio", "compression", "refd", "limits", "sample", "tamping",
+                       "pluviation")
 
 
 def preparation_code_version() -> str:
@@ -264,15 +295,18 @@ def sample_inputs(dim: int, n: int, p0: float, model: ContactModel, *, seed: int
                   density: float, damping: float, method: str, ID0, porosity, limits, compaction_friction_deg: float,
                   friction_start_deg: float, compaction_rolling: bool, settle: bool, aspect, gsd: SieveCurve,
                   refd_schedule: str | None, preparation: str = "compaction", tamping_pressure: float | None = None,
-                  tamping_cohesion: float | None = None) -> dict:
+                  tamping_cohesion: float | None = None, pluviation_height: float | None = None) -> dict:
     """What makes a prepared sample (plain JSON data; arguments as :func:`prepare_sample` takes them,
     SI units): grading (sieve curve, scale, by mass or number), n, seed, p0 [Pa], dimension, grain
     density and damping, the compaction law, the preparation method and its parameters (the
     compaction friction, or the REFD target, start friction and schedule, with the e_min / e_max it
-    aims by), the time-step rule and :func:`preparation_code_version`. Two samples with equal
+    aims by, or the pluviation height, None as its default), the time-step rule and
+    :func:`preparation_code_version`. Two samples with equal
     inputs are the same sample; :func:`prepare_sample` keeps them in its cache file."""
     if preparation == "moist_tamping":
         prep = {"density_by": "moist_tamping", "tamping_pressure": tamping_pressure, "tamping_cohesion": tamping_cohesion}
+    elif preparation == "air_pluviation":
+        prep = {"density_by": "air_pluviation", "pluviation_height": check_pluviation_height(pluviation_height)}
     elif ID0 is not None or porosity is not None:
         prep = {"density_by": "REFD", "ID0": ID0, "porosity": porosity, "friction_start_deg": friction_start_deg,
                 "refd_schedule": refd_schedule}

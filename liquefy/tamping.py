@@ -37,8 +37,9 @@ from .options import option
 from .compression import CompressionResult, IsotropicCompression, IsotropicCompressionTest, isotropic_compression
 
 #: the preparations :func:`liquefy.sample.prepare_sample` knows: "compaction" (isotropic compression at a
-#: friction, :mod:`liquefy.compression`, or by REFD, :mod:`liquefy.refd`) and "moist_tamping" (this module)
-PREPARATIONS = ("compaction", "moist_tamping")
+#: friction, :mod:`liquefy.compression`, or by REFD, :mod:`liquefy.refd`), "moist_tamping" (this module)
+#: and "air_pluviation" (:mod:`liquefy.pluviation`)
+PREPARATIONS = ("compaction", "moist_tamping", "air_pluviation")
 #: default tamping stress as a fraction of p0 [-] and cohesion as a multiple of the tamping stress [-]
 TAMPING_PRESSURE_RATIO = 0.1
 TAMPING_COHESION_RATIO = 10.0
@@ -49,7 +50,9 @@ TAMPING_COHESION_RATIO = 10.0
 def preparation_option():
     return option("compaction", choices=PREPARATIONS,
                   doc="compaction: isotropic compression at compaction_friction_deg (or REFD to ID0 / porosity); "
-                      "moist_tamping: the loose analogue of liquefy.tamping (a temporary cohesion, then p0 without it)")
+                      "moist_tamping: the loose analogue of liquefy.tamping (a temporary cohesion, then p0 without it); "
+                      "air_pluviation: dry grains rained under gravity from pluviation_height (liquefy.pluviation), "
+                      "then p0")
 
 
 def tamping_pressure_option():

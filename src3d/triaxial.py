@@ -104,6 +104,7 @@ from liquefy.options import SOIL_STRESS, EngineSection, Options, option
 from liquefy.compression import isotropic_compression
 from liquefy.void_ratio import VoidRatioLimits
 from liquefy import protocols
+from liquefy.pluviation import pluviation_height_option
 from liquefy.tamping import preparation_option, tamping_cohesion_option, tamping_pressure_option
 from liquefy.protocols import ProtocolSpec, register
 from liquefy.sample import prepare_sample
@@ -163,6 +164,7 @@ class TriaxialSample(Options):
     preparation: str = preparation_option()
     tamping_pressure: float | None = tamping_pressure_option()
     tamping_cohesion: float | None = tamping_cohesion_option()
+    pluviation_height: float | None = pluviation_height_option()
     cache: str | None = option(None, type=str, doc="prepared sample .npz (default OUTDIR/sample.npz)")
     limits_cache: str | None = option(None, type=str, doc="e_min/e_max JSON (default OUTDIR/limits.json)")
 
@@ -572,6 +574,7 @@ def prepare_from_section(s: TriaxialSample, eng: EngineSection, model: ContactMo
         friction_min_deg=s.friction_min_deg, friction_max_deg=s.friction_max_deg,
         compaction_rolling=s.compaction_rolling, cache=s.cache if s.cache is not None else outdir / "sample.npz",
         preparation=s.preparation, tamping_pressure=s.tamping_pressure, tamping_cohesion=s.tamping_cohesion,
+        pluviation_height=s.pluviation_height,
         limits_cache=s.limits_cache if s.limits_cache is not None else outdir / "limits.json",
         own_cache=s.cache is None)
     if abs(sim.damping - eng.damping) > 0:

@@ -108,7 +108,8 @@ def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damp
     it is prepared under (None: the default; :func:`liquefy.simulation.timestep_rule_inputs`)."""
     from liquefy.simulation import timestep_rule_inputs
     density_keys = {k: conditions[k] for k in ("e0", "ID0", "compaction_friction_deg", "preparation",
-                                               "tamping_pressure", "tamping_cohesion") if k in conditions}
+                                               "tamping_pressure", "tamping_cohesion", "pluviation_height")
+                    if k in conditions}
     if "ID0" in density_keys:  # REFD against e_min / e_max: its friction schedule too (e0: no limits, "factor")
         from liquefy.refd import preparation_inputs
         density_keys.update(preparation_inputs())
@@ -177,6 +178,8 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
                                          timestep_rule=timestep_rule)
     elif c.get("preparation") == "moist_tamping":
         kw.update({k: c[k] for k in ("preparation", "tamping_pressure", "tamping_cohesion") if k in c})
+    elif c.get("preparation") == "air_pluviation":
+        kw.update({k: c[k] for k in ("preparation", "pluviation_height") if k in c})
     else:
         kw["compaction_friction_deg"] = float(c.get("compaction_friction_deg", 0.0))
     scale = material.get("scale") if material.get("diameters") is None else 1.0

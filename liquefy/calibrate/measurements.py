@@ -73,8 +73,8 @@ class MeasurementError(ValueError):
     """A MEASUREMENTS.toml or MODEL.toml that cannot be used; the message names file, test, key."""
 
 
-#: how the sample is made, the [sample] keys of `liquefy run` (liquefy.tamping)
-_PREPARATION_KEYS = ("preparation", "tamping_pressure", "tamping_cohesion")
+#: how the sample is made, the [sample] keys of `liquefy run` (liquefy.tamping, liquefy.pluviation)
+_PREPARATION_KEYS = ("preparation", "tamping_pressure", "tamping_cohesion", "pluviation_height")
 _STRESS_COLUMNS = {"p", "q", "sigma1", "sigma3", "u", "pore_pressure", "axial_stress"}
 #: Keys every test may have (the consolidation stress and the kind's own conditions come from its adapter).
 _TEST_KEYS = {"name", "kind", "role", "curve", "columns", "units", "noise", "kfs", "kfs_density",
@@ -517,11 +517,23 @@ def _test(path: Path, i: int, d, kinds, names, kfs_reader) -> TestSpec:
             if cond.get("preparation") != "moist_tamping":
                 _fail(path, name, k, "applies to preparation = \"moist_tamping\" only")
             cond[k] = _number(path, name, k, _with_unit(path, name, k, d[k], "Pa"), 0.0)
+    if "pluviation_height" in d:
+        from liquefy.pluviation import MAX_PLUVIATION_HEIGHT
+        if cond.get("preparation") != "air_pluviation":
+            _fail(path, name, "pluviation_height", "applies to preparation = \"air_pluviation\" only")
+        cond["pluviation_height"] = _number(path, name, "pluviation_height",
+                                            _with_unit(path, name, "pluviation_height", d["pluviation_height"], "m"),
+                                            0.0, MAX_PLUVIATION_HEIGHT, open_=False)
     dens = [k for k in _DENSITY_KEYS if k in cond]
     if cond.get("preparation") == "moist_tamping":
         if dens:
             _fail(path, name, dens[0], "preparation = \"moist_tamping\" sets the density itself (tamping_pressure, "
                                        "tamping_cohesion): give no e0, ID0 or compaction_friction_deg")
+        dens = ["preparation"]
+    if cond.get("preparation") == "air_pluviation":
+        if dens:
+            _fail(path, name, dens[0], "preparation = \"air_pluviation\" sets the density itself (pluviation_height): "
+                                       "give no e0, ID0 or compaction_friction_deg")
         dens = ["preparation"]
     if len(dens) != 1:
         extra = "" if ad.kfs_has_density or "kfs" not in d else f" (the KFS {kind} files carry no void ratio)"

@@ -28,17 +28,17 @@ vertical axis is the last one, y in 2D, z in 3D; gravity points down it):
 
 ``pluviation_height`` is a free-fall height in vacuum (no air drag): the impact velocity is
 sqrt(2 g h), plus what the grain gains over the release gap and the roughness of the deposit surface
-(about one grain diameter: a zero height is a drop of about one diameter). Real fine sand falls at most
-at its terminal velocity in air; for the KFS median grain (0.137 mm quartz) that is 0.94 m/s
+(about one grain diameter: a zero height is a drop of about one diameter; a grain held above one
+that is still bouncing falls further). Real fine sand falls at most
+at its terminal velocity in air; for the KFS median grain (0.137 mm quartz) that is 0.92 m/s
 (:func:`terminal_velocity`, the Schiller-Naumann drag correlation, whose form is quoted from memory,
-not checked), the fall velocity of a free drop of 4.5 cm: a laboratory drop from any height above about
+not checked), the fall velocity of a free drop of 4.3 cm: a laboratory drop from any height above about
 10 cm reaches the plate at about that speed. That is the default :data:`DEFAULT_PLUVIATION_HEIGHT`
 (a lab pluviation of KFS from a usual height), derived from the drag, not tuned to a density.
 The up-scaled DEM grains (10 x KFS by default) fall at that velocity, not at their own terminal one.
-The softer-than-quartz contact law of the report makes impacts deep: with E_c = 5e8 Pa a 1.3 mm disc
-landing at 1 m/s overlaps by about a tenth of its radius; heights are allowed up to
-:data:`MAX_PLUVIATION_HEIGHT` (4.4 m/s, about half the radius), where that overlap stays within what
-the engine resolves.
+Impacts stay shallow: with the report's law (linear, E_c = 5e8 Pa) a 1.2 mm grain landing on an equal
+one at v overlaps by about v sqrt(m*/k_n) = 0.3 % of its radius per m/s (an estimate, not a measurement);
+heights are allowed up to :data:`MAX_PLUVIATION_HEIGHT` (4.4 m/s).
 
 The DEM deposition methods this follows are the gravity deposition of grains in layers used for dry
 samples (e.g. the layer-wise methods compared by Jiang et al. 2003, Computers and Geotechnics 30:579,
@@ -68,7 +68,7 @@ from .walls import Walls
 
 #: standard gravity [m/s^2]
 GRAVITY = 9.81
-#: largest pluviation_height [m]: v0 = 4.4 m/s (module docstring)
+#: largest pluviation_height [m]: v0 = 4.4 m/s, above the drop heights of laboratory pluviation (module docstring)
 MAX_PLUVIATION_HEIGHT = 1.0
 #: solid fraction of the held rain [-]: dilute, so that the grains of a released layer are apart
 RAIN_SOLID_FRACTION = {2: 0.25, 3: 0.15}
@@ -108,7 +108,7 @@ def terminal_velocity(diameter: float, density: float = QUARTZ_DENSITY, air_dens
 
 
 #: default pluviation_height [m]: the free drop whose velocity is the terminal velocity of the KFS
-#: median grain in air (0.94 m/s, 4.5 cm), at which a lab drop of KFS from a usual height lands
+#: median grain in air (0.92 m/s, 4.3 cm), at which a lab drop of KFS from a usual height lands
 DEFAULT_PLUVIATION_HEIGHT = round(terminal_velocity(KFS_D50) ** 2 / (2.0 * GRAVITY), 3)
 
 

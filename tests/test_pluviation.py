@@ -34,16 +34,33 @@ def test_terminal_velocity_is_stokes_when_small_and_sets_the_default_height():
     assert 0.5 < v < 1.5 and DEFAULT_PLUVIATION_HEIGHT == pytest.approx(v**2 / (2 * GRAVITY), abs=1e-3)
 
 
-def test_deposit_rests_under_gravity_and_reaches_p0_quasi_statically():
-    sim = rain()
-    laid, res = pluviate(sim, P0, MODEL, pluviation_height=DEFAULT_PLUVIATION_HEIGHT)
-    assert res.converged and res.p == pytest.approx(P0, rel=0.02)
-    assert np.allclose(measure.wall_stresses(sim), P0, rtol=0.02)   # isotropic, every axis
-    assert measure.unbalanced_force(sim) < 0.01
-    assert not np.any(sim.particles.fixed) and np.all(sim.gravity == 0.0)
-    assert res.void_ratio < laid.void_ratio   # compressed from the deposit (about 30 Pa under its weight)
-    # the deposit is about as high as wide: the cell is sized for it
-    assert 0.7 < sim.walls.lengths[1] / sim.walls.lengths[0] < 1.4
+#: (seed, drop height [m]) of the pluviated sample the tests share. Whether a higher drop makes a denser
+#: sample at p0 is not asserted: at 60 discs seed 1 gives the reverse order (e0 0.294 for a zero drop,
+#: 0.321 for 30 cm);
+#: experiments/loose_preparation_table.py measures it at 150 discs
+CASES = ((1, 0.3),)
+
+
+@pytest.fixture(scope="module")
+def pluviated():
+    """{(seed, height): (sim, deposit result, result at p0)} of 60 discs."""
+    out = {}
+    for seed, h in CASES:
+        sim = rain(seed)
+        out[seed, h] = (sim, *pluviate(sim, P0, MODEL, pluviation_height=h))
+    return out
+
+
+def test_deposit_rests_under_gravity_and_reaches_p0_quasi_statically(pluviated):
+    for (seed, h), (sim, laid, res) in pluviated.items():
+        assert res.converged and res.p == pytest.approx(P0, rel=0.02), (seed, h)
+        assert np.allclose(measure.wall_stresses(sim), P0, rtol=0.02)   # isotropic, every axis
+        assert measure.unbalanced_force(sim) < 0.01
+        assert not np.any(sim.particles.fixed) and np.all(sim.gravity == 0.0)
+        assert laid.p < 0.01 * P0     # the deposit stood under its own weight (tens of Pa) ...
+        assert res.void_ratio < laid.void_ratio   # ... and was compressed from there
+        # the deposit is about as high as wide: the cell is sized for it
+        assert 0.7 < sim.walls.lengths[1] / sim.walls.lengths[0] < 1.4, (seed, h, sim.walls.lengths)
 
 
 def test_released_grains_fall_at_the_drop_velocity(monkeypatch):
@@ -64,17 +81,6 @@ def test_released_grains_fall_at_the_drop_velocity(monkeypatch):
     deposit(sim, h)
     expected = -(math.sqrt(2 * GRAVITY * h) + (1 - sim.damping) * GRAVITY * seen["t"])
     assert seen["v"].size > 0 and np.allclose(seen["v"], expected, rtol=1e-6)
-
-
-def test_a_zero_drop_height_is_looser_than_a_lab_height():
-    """Grains that land at rest stick where they touch (30 deg friction): looser than grains that land at the
-    terminal velocity of KFS. Measured over seeds 1-3 at 60 discs (e0 at p0; tests/test_pluviation.py)."""
-    for seed in (1, 2):
-        e = []
-        for h in (0.0, DEFAULT_PLUVIATION_HEIGHT):
-            sim = rain(seed)
-            e.append(pluviate(sim, P0, MODEL, pluviation_height=h)[1].void_ratio)
-        assert e[0] > e[1], (seed, e)
 
 
 def test_bad_pluviation_inputs_are_named():

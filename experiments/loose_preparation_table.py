@@ -1,7 +1,7 @@
 """e0 and fabric of moist-tamped and air-pluviated samples against friction compaction (REFD's e_min / e_max)
 (docs/preparation.md).
 
-For each seed (its own cloud of the up-scaled KFS curve, 2D, 400 discs at p0 = 30 kPa, test law linear
+For each seed (its own cloud of the up-scaled KFS curve, 2D, 400 discs by default (docs: 150) at p0 = 30 kPa, test law linear
 E_c 5e8 Pa, friction 30 deg) and each of two test laws (the report's cyclic law, without rolling resistance,
 and the same with the report's rolling resistance k_r = 0.15, eta = 0.5): compaction at 0 deg (e_min) and
 60 deg (e_max, the loosest friction compaction; the test law is then set without re-settling, as the

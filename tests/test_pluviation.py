@@ -111,12 +111,13 @@ def test_cache_key_names_the_height(tmp_path):
     assert _inputs(pluviation_height=0.1) != _inputs(pluviation_height=0.2)
     assert _inputs() == _inputs(pluviation_height=DEFAULT_PLUVIATION_HEIGHT)   # None is the default height
     cache = tmp_path / "s.npz"
-    sim, info = prepare_sample(2, N, P0, MODEL, preparation="air_pluviation", pluviation_height=0.0, cache=cache)
+    # 30 discs dropped from 30 cm: the quickest deposit (a zero drop settles for longest)
+    sim, info = prepare_sample(2, 30, P0, MODEL, preparation="air_pluviation", pluviation_height=0.3, cache=cache)
     assert info.deposit_e > info.e0 and not info.loaded_from_cache
-    assert prepare_sample(2, N, P0, MODEL, preparation="air_pluviation", pluviation_height=0.0,
+    assert prepare_sample(2, 30, P0, MODEL, preparation="air_pluviation", pluviation_height=0.3,
                           cache=cache)[1].loaded_from_cache
     with pytest.raises(ValueError, match="pluviation_height"):   # a cached sample of another height is not reused
-        prepare_sample(2, N, P0, MODEL, preparation="air_pluviation", pluviation_height=0.1, cache=cache)
+        prepare_sample(2, 30, P0, MODEL, preparation="air_pluviation", pluviation_height=0.1, cache=cache)
 
 
 def test_run_configs_take_the_pluviation_keys(tmp_path):

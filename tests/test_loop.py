@@ -148,6 +148,8 @@ def test_a_preparation_shift_no_candidate_explains_names_no_effect(work):
     assert d["missing"] == "none", (d["verdict"], d["ranking"])
     assert not d["adequate"], d["adequacy"]      # measured at 4 seeds: p = 4e-89
     assert d["verdict"].startswith("inadequate, and no candidate explains it"), d["verdict"]
+    summary = json.loads((work / "prep_diagnose" / "summary.json").read_text())
+    assert summary["missing"] == "none" and summary["closest"] == d["closest"]
 
 
 @pytest.mark.slow

@@ -725,7 +725,7 @@ def _per_seed(loop: Loop, base: Version, exts: dict, tests):
 def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, refit_iterations: int = 8,
              **kw) -> dict:
     """Which effect is missing? Fits the model's free parameters, then ranks every candidate effect
-    (liquefy.calibrate.diagnose); writes summary.json {"adequate", "missing", "error_total", "ranking"}.
+    (liquefy.calibrate.diagnose); writes summary.json {"adequate", "missing", "closest", "error_total", "ranking"}.
     fit_iterations, refit_iterations: residual evaluations of the base fit and of each confirming
     re-fit (scipy least_squares max_nfev)."""
     from .report import plot_signatures, write_report, write_summary
@@ -744,7 +744,7 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
                         title="what the model must change (-residual) and what each candidate changes")
         figs.append("signatures.png")
     intervals = _intervals(loop, res, d.get("likelihood"))
-    summary = {"command": "diagnose", "verdict": d["verdict"], "adequate": d["adequate"], "missing": d["missing"],
+    summary = {"command": "diagnose", "verdict": d["verdict"], "adequate": d["adequate"], "missing": d["missing"], "closest": d["closest"],
                "error_total": d["error_total"], "ranking": d["ranking"], "fitted_model": fitted.model(),
                "fitted_parameters": intervals,
                "fit_history": res.history, "adequacy": d.get("adequacy"), "identifiability": d.get("identifiability"),

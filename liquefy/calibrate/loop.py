@@ -744,8 +744,8 @@ def diagnose(model_toml, measurements_toml, out, *, fit_iterations: int = 20, re
                         title="what the model must change (-residual) and what each candidate changes")
         figs.append("signatures.png")
     intervals = _intervals(loop, res, d.get("likelihood"))
-    summary = {"command": "diagnose", "verdict": d["verdict"], "adequate": d["adequate"], "missing": d["missing"], "closest": d["closest"],
-               "error_total": d["error_total"], "ranking": d["ranking"], "fitted_model": fitted.model(),
+    summary = {"command": "diagnose", "verdict": d["verdict"], "adequate": d["adequate"], "missing": d["missing"],
+               "closest": d["closest"], "error_total": d["error_total"], "ranking": d["ranking"], "fitted_model": fitted.model(),
                "fitted_parameters": intervals,
                "fit_history": res.history, "adequacy": d.get("adequacy"), "identifiability": d.get("identifiability"),
                "dropped": d.get("dropped", []), "screened_out": d.get("screened_out", []),

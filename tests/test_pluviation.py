@@ -2,13 +2,13 @@
 reaches p0 quasi-statically; the drop height sets the density; the keys work (and are refused where they do
 not apply) in prepare_sample, `liquefy run` configs and MEASUREMENTS.toml, and enter the cache key."""
 import math
-import textwrap
 
 import numpy as np
 import pytest
 
 from liquefy import measure
-from liquefy.calibrate.measurements import MeasurementError, read_measurements
+from liquefy.calibrate.measurements import MeasurementError
+from tiny_loop import read_cyclic_preparation
 from liquefy.gsd import KFS, sample_radii
 from liquefy.laws import ContactModel
 from liquefy.pluviation import (DEFAULT_PLUVIATION_HEIGHT, GRAVITY, MAX_PLUVIATION_HEIGHT, deposit, pluviate,
@@ -138,28 +138,8 @@ def test_run_configs_take_the_pluviation_keys(tmp_path):
         config.run(cfg, tmp_path / "bad")
 
 
-MEAS = """
-[material]
-gsd = "kfs"
-[[tests]]
-name = "ap"
-kind = "cyclic_biaxial"
-p0 = "30 kPa"
-q_amp = "10 kPa"
-mode = "stress"
-{prep}
-curve = "c.csv"
-columns = {{ cycle = "cycle", p = "p", q = "q", shear_strain = "gamma" }}
-units = {{ p = "Pa", q = "Pa" }}
-"""
-
-
 def _read(tmp_path, prep):
-    (tmp_path / "c.csv").write_text("cycle,p,q,gamma\n" + "\n".join(f"{c},{30e3 - 1e3 * c},{1e4 * (-1) ** c},{0.0}"
-                                                                    for c in range(12)))
-    p = tmp_path / "MEASUREMENTS.toml"
-    p.write_text(textwrap.dedent(MEAS.format(prep=prep)))
-    return read_measurements(p)
+    return read_cyclic_preparation(tmp_path, prep)
 
 
 def test_measurement_keys_are_the_config_keys(tmp_path):

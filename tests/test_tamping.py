@@ -1,11 +1,11 @@
 """Moist-tamping analogue (liquefy.tamping): the temporary cohesion holds a looser fabric, is gone before
 shearing, and the same keys work in `liquefy run` configs and MEASUREMENTS.toml."""
-import textwrap
 
 import numpy as np
 import pytest
 
-from liquefy.calibrate.measurements import MeasurementError, read_measurements
+from liquefy.calibrate.measurements import MeasurementError
+from tiny_loop import read_cyclic_preparation
 from liquefy.gsd import KFS, sample_radii
 from liquefy.laws import ContactModel
 from liquefy.compression import cloud_simulation, isotropic_compression
@@ -75,29 +75,8 @@ def test_cyclic_config_prepares_by_moist_tamping(tmp_path):
         config.run(cfg, tmp_path / "bad")
 
 
-MEAS = """
-[material]
-gsd = "kfs"
-[[tests]]
-name = "mt"
-kind = "cyclic_biaxial"
-p0 = "30 kPa"
-q_amp = "10 kPa"
-mode = "stress"
-preparation = "moist_tamping"
-tamping_pressure = "3 kPa"
-{extra}
-curve = "c.csv"
-columns = {{ cycle = "cycle", p = "p", q = "q", shear_strain = "gamma" }}
-units = {{ p = "Pa", q = "Pa" }}
-"""
-
-
 def _read(tmp_path, extra=""):
-    (tmp_path / "c.csv").write_text("cycle,p,q,gamma\n" + "\n".join(f"{c},{30e3 - 1e3 * c},{1e4 * (-1) ** c},{0.0}" for c in range(12)))
-    p = tmp_path / "MEASUREMENTS.toml"
-    p.write_text(textwrap.dedent(MEAS.format(extra=extra)))
-    return read_measurements(p)
+    return read_cyclic_preparation(tmp_path, 'preparation = "moist_tamping"\ntamping_pressure = "3 kPa"\n' + extra)
 
 
 def test_measurement_keys_are_the_config_keys(tmp_path):
@@ -105,8 +84,6 @@ def test_measurement_keys_are_the_config_keys(tmp_path):
     assert t.conditions["preparation"] == "moist_tamping" and t.conditions["tamping_pressure"] == 3e3
     with pytest.raises(MeasurementError, match="sets the density itself"):
         _read(tmp_path, "e0 = 0.3")
-    bad = MEAS.replace('preparation = "moist_tamping"', 'preparation = "pluviation"')
-    (tmp_path / "M2.toml").write_text(textwrap.dedent(bad.format(extra="")))
     with pytest.raises(MeasurementError, match="preparation"):
-        read_measurements(tmp_path / "M2.toml")
+        read_cyclic_preparation(tmp_path, 'preparation = "pluviation"')
     np.testing.assert_equal(len(_read(tmp_path, 'tamping_cohesion = "30 kPa"').tests), 1)

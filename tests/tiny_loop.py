@@ -144,3 +144,33 @@ def end_session(sid: int) -> None:
 
 def liquefy(*args) -> list[str]:
     return [sys.executable, "-m", "liquefy.cli", *map(str, args)]
+
+
+#: MEASUREMENTS.toml of one cyclic biaxial lab test on a stated preparation (tests/test_tamping.py,
+#: tests/test_pluviation.py); placeholder prep: its preparation keys, one per line
+CYCLIC_PREPARATION_MEASUREMENTS = """
+[material]
+gsd = "kfs"
+[[tests]]
+name = "cyc"
+kind = "cyclic_biaxial"
+p0 = "30 kPa"
+q_amp = "10 kPa"
+mode = "stress"
+{prep}
+curve = "c.csv"
+columns = {{ cycle = "cycle", p = "p", q = "q", shear_strain = "gamma" }}
+units = {{ p = "Pa", q = "Pa" }}
+"""
+
+
+def read_cyclic_preparation(tmp_path: Path, prep: str):
+    """The measurements of :data:`CYCLIC_PREPARATION_MEASUREMENTS` with the keys ``prep``, read as the loop reads
+    them (a 12-row decaying curve beside them)."""
+    from liquefy.calibrate.measurements import read_measurements
+
+    (tmp_path / "c.csv").write_text("cycle,p,q,gamma\n" + "\n".join(f"{c},{30e3 - 1e3 * c},{1e4 * (-1) ** c},{0.0}"
+                                                                    for c in range(12)))
+    p = tmp_path / "MEASUREMENTS.toml"
+    p.write_text(CYCLIC_PREPARATION_MEASUREMENTS.format(prep=prep))
+    return read_measurements(p)

@@ -58,7 +58,7 @@ def main():
                     help="memory order of the particles (cell: as the packing has it)")
     a = ap.parse_args()
     numba.set_num_threads(a.threads)
-    from liquefy import bench, engine
+    from liquefy import bench
     from liquefy.walls import servo
 
     sim = bench.dense_packing(a.dim, a.n, 1)
@@ -80,7 +80,7 @@ def main():
     half_skin2 = 0.25 * sim.skin ** 2
     t = {"pairs": 0.0, "particles": 0.0, "servo": 0.0, "rebuild": 0.0}
     rebuilds = 0
-    kern = engine.kernels()  # the loops compiled against the effect registry
+    kern = sim.kernels()  # the loops compiled against the effect registry
     lt = kern.id_tuple(sim._li)
     for _ in range(a.steps):
         c0 = clock()

@@ -212,12 +212,12 @@ def main():
     ap.add_argument("--rounds", type=int, default=3)
     a = ap.parse_args()
     numba.set_num_threads(1)
-    from liquefy import bench, engine
+    from liquefy import bench
 
     sim = bench.dense_packing(3, a.n, 1)
     sim.run(200)
     p, n, m = sim.particles, sim.particles.n, sim.pi.size
-    kern = engine.kernels()
+    kern = sim.kernels()
     lt = kern.id_tuple(sim._li)
     coef = (sim._lp[4], sim._lp[5], sim._lp[7], sim.dt)  # young, stiffness ratio, tan(phi) of the bench model
     near_e, apart_e, count_e = np.empty(m, np.int32), np.empty(m, np.int32), np.empty(n, np.int64)

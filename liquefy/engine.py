@@ -10,7 +10,7 @@ only through the summation order.
 The loops below are the source of the engine, not compiled here: they call ``pair_force`` and
 ``wall_contact``, which :mod:`liquefy.effects.generate` writes from the effect registry, and it
 compiles both together into one generated module (one file per registry, so numba's cache=True
-keys the compiled code by it). Use them as ``kernels()._pairs`` etc.
+keys the compiled code by it). Use them as ``kernels(model)._pairs`` etc.
 """
 from __future__ import annotations
 
@@ -26,11 +26,12 @@ LOOPS = {"_chunk": {"inline": "always"}, "_move": {"inline": "always"}, "_step":
          "rebuild_threads": {}, "_relisted": {}, "_walls_follow": {}, "advance": {}, "advance_threads": {}}
 
 
-def kernels():
-    """The compiled kernels of the current effect registry (a module with the loops below)."""
+def kernels(model=None):
+    """The compiled kernels of the current effect registry (a module with the loops below): of the
+    effects of ``model`` (a ContactModel) only, or of every registered effect (None)."""
     from .effects import kernels as _kernels
 
-    return _kernels()
+    return _kernels(None if model is None else model.names())
 
 
 def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque, touch,

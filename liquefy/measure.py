@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import engine
-
 
 def contact_table(sim) -> dict:
     """Particle-particle contacts after the last step, as plain arrays (keys of the snapshot format).
@@ -54,7 +52,7 @@ def contact_table(sim) -> dict:
 def wall_contact_forces(sim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Elastic particle-wall forces: (particle ids (K,), wall index (K,), force on particle (K, 3) [N])."""
     ids, walls, delta = sim.walls.overlaps(sim.particles.pos, sim.particles.radius)
-    fe, _, _ = engine.kernels().wall_forces(sim._lp, sim._li, delta, sim.particles.radius[ids])
+    fe, _, _ = sim.kernels().wall_forces(sim._lp, sim._li, delta, sim.particles.radius[ids])
     vec = np.zeros((ids.size, 3))
     axis = walls // 2
     vec[np.arange(ids.size), axis] = np.where(walls % 2 == 0, 1.0, -1.0) * fe
@@ -143,7 +141,7 @@ def elastic_energy(sim) -> float:
     particle contact (normal, tangential, rolling, twisting springs; ``energy`` of each module in
     ``liquefy/effects/``) plus the wall contacts."""
     p = sim.particles
-    k = engine.kernels()
+    k = sim.kernels()
     mask = sim.touching()
     i = sim.pi[mask].astype(np.int64)
     j = sim.pj[mask].astype(np.int64)

@@ -137,6 +137,11 @@ class Simulation:
                     out[:, h:h + n] = hist[:, h0:h0 + n]
         return out
 
+    def kernels(self):
+        """The compiled kernels of this model's effects (``engine.kernels(model)``): no branch for a
+        sub-model the model does not use is compiled into the loops."""
+        return engine.kernels(self._model)
+
     def history_of(self, slot: str) -> np.ndarray:
         """(M, n) view of the history columns of the model's sub-model in ``slot`` (n = 0 if none)."""
         h, n = self.model.history_layout()[slot]
@@ -202,8 +207,8 @@ class Simulation:
         threads = numba.get_num_threads()
         # two loops, so that a run on one thread never compiles the threaded one (engine.advance)
         if threads == 1:
-            return engine.kernels().advance(*args)
-        return engine.kernels().advance_threads(*args, threads)
+            return self.kernels().advance(*args)
+        return self.kernels().advance_threads(*args, threads)
 
     def _finish(self, res):
         done, status, who, worst, rebuilds = res[:5]
@@ -258,7 +263,7 @@ class Simulation:
         n = p.n
         dim = self.dim
         r = p.radius
-        k = engine.kernels()
+        k = self.kernels()
         kn_self, kt_self, kr_self = k.contact_stiffness(self._lp, self._li, r, r, 0.01 * r)
         if rule is not None and rule not in self.TIMESTEP_SAFETY:
             raise ValueError(f"rule = {rule!r} must be one of {list(self.TIMESTEP_SAFETY)}")

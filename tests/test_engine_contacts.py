@@ -339,3 +339,42 @@ def test_keep_pairs_puts_missing_held_pairs_back_in_order_with_their_history():
         np.testing.assert_array_equal(hist[got.index(pair)], h)
     same = keep_pairs(npi, npj, nistart, nhist, opi, opj, oistart, ohist, np.zeros(len(old), np.bool_))
     assert all(a is b for a, b in zip(same, (npi, npj, nistart, nhist)))
+
+
+def _shaken_box(model, use_all_effects):
+    """40 discs of a random cloud in a closed box, shot off at up to 1 m/s for 3000 steps: impacts,
+    sliding, rolling, wall contacts and neighbour rebuilds. use_all_effects: run on the kernels of
+    every registered effect instead of those of the model's own effects (what a Simulation uses)."""
+    from liquefy import engine
+    from liquefy.packing import random_cloud
+    from liquefy.walls import Walls
+
+    rng = np.random.default_rng(4)
+    x, r, lo, hi = random_cloud(rng.uniform(0.8 * R, 1.2 * R, 40), 2, seed=4)
+    p = Particles.create(x, r, RHO, velocities=rng.uniform(-1.0, 1.0, (40, 2)))
+    sim = Simulation(p, Walls.box(lo, hi), model=model, damping=0.0)
+    if use_all_effects:
+        sim.kernels = lambda: engine.kernels()
+    seen = {"wall contacts": 0, "sliding contacts": 0}
+    for _ in range(30):
+        sim.run(100)
+        seen["wall contacts"] += int(sim.walls.contacts.sum())
+        seen["sliding contacts"] += int(np.count_nonzero(sim.slide))
+    return sim, seen
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("slots", [{}, {"rolling": "rolling", "damping": "viscous"}])
+def test_the_kernels_of_a_models_own_effects_give_the_all_effects_kernels_bits(slots):
+    """A Simulation compiles only its model's effects (Simulation.kernels): the result must be the
+    registry-wide kernels' bit for bit (the same operations in the same order, only the branches of
+    other sub-models left out). The main job's law, and one with an optional slot's effect on."""
+    model = ContactModel(params={"young": E, "friction_deg": 30.0}, **slots)
+    (own, seen), (every, _) = _shaken_box(model, False), _shaken_box(model, True)
+    assert own.kernels() is not every.kernels()  # two modules ran
+    assert own.rebuilds > 1 and min(seen.values()) > 0, (own.rebuilds, seen)
+    for name in ("pos", "vel", "angvel"):
+        np.testing.assert_array_equal(getattr(own.particles, name), getattr(every.particles, name))
+    for name in ("force", "torque", "history", "pi", "pj", "fck", "touch", "slide"):
+        np.testing.assert_array_equal(getattr(own, name), getattr(every, name))
+    np.testing.assert_array_equal(own.walls.force, every.walls.force)

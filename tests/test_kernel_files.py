@@ -95,3 +95,32 @@ def test_a_damaged_file_that_cannot_be_rewritten_is_refused(kernel_dir, monkeypa
                                            r"\(Permission denied\); set LIQUEFY_KERNEL_DIR"):
         generate.kernels()
     assert not list(kernel_dir.glob("*.tmp"))
+
+
+def test_a_models_kernel_file_compiles_in_its_own_effects_only(kernel_dir):
+    """Simulation.kernels: the file of a model's effects imports no other effect module, has no
+    branch for another sub-model, and another effect set is another file (its hash names the set)."""
+    from liquefy import effects
+    from liquefy.laws import ContactModel
+
+    plain = ContactModel()
+    rolling = plain.with_effect("rolling", "rolling")
+    own = generate.kernel_source(generate.effect_set(plain.names()))
+    every = generate.kernel_source()
+    imported = {line.split()[1] for line in own.splitlines() if line.startswith("import liquefy.effects.")}
+    assert imported == {effects.get(slot, name).module.__name__ for slot, name in plain.names().items()
+                        if name != "none"}
+    assert "import liquefy.effects.rolling" in every and "import liquefy.effects.rolling" not in own
+    assert len(own) < len(every)
+    a, b, c = generate.kernels(plain.names()), generate.kernels(rolling.names()), generate.kernels()
+    assert len({a.__file__, b.__file__, c.__file__}) == 3
+    assert generate.kernels(plain.names()) is a
+    # a slot left out takes its row's default, as in ContactModel
+    assert generate.effect_set({"normal": "linear"}) == generate.effect_set(plain.names())
+
+
+def test_an_effect_set_with_an_unknown_slot_or_sub_model_is_refused():
+    with pytest.raises(ValueError, match=r"unknown slot\(s\) \['rollin'\]"):
+        generate.effect_set({"rollin": "rolling"})
+    with pytest.raises(ValueError, match="rolling = 'spin' is not a known sub-model"):
+        generate.effect_set({"rolling": "spin"})

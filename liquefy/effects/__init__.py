@@ -248,8 +248,10 @@ def compile_model(names: dict, params: dict, dim: int) -> tuple[np.ndarray, np.n
     return lp, li
 
 
-def kernels():
-    """The numba kernels generated for the current registry (a module; see generate.py)."""
+def kernels(names: dict | None = None):
+    """The numba kernels generated for the current registry (a module; see generate.py): of the
+    effects of a model (names {slot: sub-model}, ``ContactModel.names()``), or of every registered
+    one (None)."""
     from .generate import kernels as _kernels
 
-    return _kernels()
+    return _kernels(names)

@@ -162,7 +162,11 @@ class CyclicResult:
                              liquefaction_cycle=self.cycles_to_liquefaction)
 
 
-def _state(sim, l0, p0, cycle, direction):
+def _state(sim, l0, p0, cycle, direction, unbalanced=True):
+    """A history row of the test's columns at the current step. unbalanced: compute YADE's unbalanced
+    force (the contact table of every pair: a quarter of the test's time when done at every block);
+    False leaves it None, for a row that is only looked at (:func:`_with_unbalanced` adds it to one
+    that is recorded)."""
     s = measure.wall_stresses(sim)
     eps = (l0 - sim.walls.lengths) / l0
     p = 0.5 * (s[0] + s[1])
@@ -170,9 +174,16 @@ def _state(sim, l0, p0, cycle, direction):
         "step": sim.nstep, "time": sim.time, "cycle": cycle, "direction": direction,
         "gamma": eps[1] - eps[0], "eps_h": eps[0], "eps_v": eps[1], "s_h": s[0], "s_v": s[1],
         "p": p, "q": s[1] - s[0], "u": p0 - p, "ru": (p0 - p) / p0, "e": measure.void_ratio(sim),
-        "Z": measure.coordination(sim), "unbalanced": measure.unbalanced_force(sim),
+        "Z": measure.coordination(sim), "unbalanced": measure.unbalanced_force(sim) if unbalanced else None,
         "area": float(np.prod(sim.walls.lengths)),
     }
+
+
+def _with_unbalanced(st, sim):
+    """The row ``st`` of :func:`_state` with its unbalanced force (computed if it was left out)."""
+    if st["unbalanced"] is None:
+        st["unbalanced"] = measure.unbalanced_force(sim)
+    return st
 
 
 class CyclicBiaxialTest(Protocol):
@@ -247,7 +258,8 @@ class CyclicBiaxialTest(Protocol):
         c, amp = self.c, self.amp
         constant_volume.close_volume(sim.walls, 1, self.area0)  # the area exactly (rounding of the velocities)
         self.since_record += block
-        st = _state(sim, self.l0, self.p0, self.cycle, self.direction)
+        # no stopping rule reads the unbalanced force: it is computed only for a row that is recorded
+        st = _state(sim, self.l0, self.p0, self.cycle, self.direction, unbalanced=False)
         val = st[self.key]
         # rate of the controlled quantity per step, smoothed over blocks (noise at low p)
         r_now = max(self.direction * (val - self.last_val), 0.0) / block
@@ -283,13 +295,13 @@ class CyclicBiaxialTest(Protocol):
             self.since_record = c.record_every  # record every reversal point
         st["cycle"] = self.cycle
         if self.since_record >= c.record_every:
-            out.rows.append(st)
+            out.rows.append(_with_unbalanced(st, sim))
             self.since_record = 0
             out.progress = min(self.cycle, c.max_cycles)
             out.status = f"p={st['p'] / 1e3:.2f} kPa q={st['q'] / 1e3:.2f} kPa gamma={st['gamma']:.4f}"
         if self.liq_cycle is None and st["p"] <= c.liquefaction_ratio * self.p0:
             self.liq_cycle = self.cycle
-            out.rows.append(st)
+            out.rows.append(_with_unbalanced(st, sim))
             out.snapshots.append({"cycle": self.cycle, "p": st["p"], "q": st["q"], "liquefaction": True})
         if self.liq_cycle is not None and self.cycle >= self.liq_cycle + c.post_cycles:
             out.stop = "post_cycles"

@@ -1,6 +1,6 @@
-"""Say so while numba compiles: the first run compiles the kernels (about a minute and a half for the
-main job, several minutes on a loaded machine), later runs load them from numba's cache and
-compile nothing.
+"""Say so while numba compiles: the first run compiles the kernels (about half a minute for the
+main job, longer on a loaded machine), later runs load them from numba's cache and compile
+nothing.
 
 :func:`watch` registers a listener on numba's compile events (``numba.core.event``, kind
 ``numba:compile``), which numba emits only when it really compiles, not when it loads a cached
@@ -10,7 +10,7 @@ compiled and for how long (refreshed every :data:`TICK` seconds on a terminal, a
 :data:`TICK_LOG` seconds otherwise), so the screen is never silent for long. :func:`seconds` is the
 wall clock spent compiling so far, :func:`per_function` the same per compiled function, and
 :func:`compilations` every compilation with the ones it started inside it (what a kernel's time is
-made of).
+made of). :func:`on_fresh_stack` runs a call that compiles on a thread of its own (why: its docstring).
 """
 from __future__ import annotations
 
@@ -18,9 +18,9 @@ import sys
 import threading
 import time
 
-#: measured with benchmarks/first_run_compile.py --main-job: 92 s of compilation for the main job on two cores at
-#: load 2-3 (the one-thread step ``_step`` of the engine loop most of it)
-NOTICE = ("compiling numba kernels (first run only: about a minute and a half on an idle machine, longer on a "
+#: measured with benchmarks/first_run_compile.py --main-job: 34 s of compilation for the main job on two cores at
+#: load 2.9-3.0 (the one-thread step ``_step`` of the engine loop most of it)
+NOTICE = ("compiling numba kernels (first run only: about half a minute on an idle machine, longer on a "
           "busy one; later runs load them from the cache; what compiles is shown as it goes) ...")
 #: seconds between refreshes of the live line on a terminal, and between lines in a log
 TICK = 1.0
@@ -141,6 +141,33 @@ def watch(say=None, status=None) -> None:
 
     _STATE["listener"] = _Listener()
     event.register("numba:compile", _STATE["listener"])
+
+
+def on_fresh_stack(fn, *args):
+    """``fn(*args)`` in a new thread, waited for: its result, or its exception raised here.
+
+    For a call that compiles. CPython 3.11 keeps its frames in 16 KiB chunks, maps a new chunk
+    when a call crosses the end of the last one and unmaps it as soon as the calls return below
+    it; numba's compiler recurses deeply (``copy.deepcopy`` of its IR at every inlining), and at
+    the depth ``liquefy run`` reaches the engine loop its recursion crossed one such boundary back
+    and forth: 528 000 mmap/munmap pairs of 16 KiB in a short run (``strace``), 620 000 page faults
+    while ``_step`` compiled (``getrusage``) against about 90 000 on a fresh stack, and 23.4-29.1 s
+    of CPU time for it instead of 17.4-19.4 s (the same kernel and signature). A new thread starts
+    its own frame stack, at the depth of a bare script's call."""
+    out = {}
+
+    def call():
+        try:
+            out["value"] = fn(*args)
+        except BaseException as exc:  # raised again in the caller's thread
+            out["error"] = exc
+
+    t = threading.Thread(target=call, name="liquefy-compile-call", daemon=True)
+    t.start()
+    t.join()
+    if "error" in out:
+        raise out["error"]
+    return out.get("value")
 
 
 def seconds() -> float:

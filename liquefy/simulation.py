@@ -18,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-from . import effects, engine
+from . import compiling, effects, engine
 from .errors import SimulationBlowUp, check_range
 from .integrate import critical_timestep
 from .laws import ContactModel
@@ -205,10 +205,14 @@ class Simulation:
                 w.feed, w.force, w.stiffness, w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity,
                 self.damping, self.dt, self.skin, self._must_rebuild, self.overlap_limit)
         threads = numba.get_num_threads()
+        k = self.kernels()
         # two loops, so that a run on one thread never compiles the threaded one (engine.advance)
-        if threads == 1:
-            return self.kernels().advance(*args)
-        return self.kernels().advance_threads(*args, threads)
+        loop, extra = (k.advance, ()) if threads == 1 else (k.advance_threads, (threads,))
+        if not loop.overloads:
+            # the first call compiles (or loads from the cache): zero steps, with the same argument
+            # types, on a fresh frame stack (compiling.on_fresh_stack says why); nothing is changed
+            compiling.on_fresh_stack(loop, 0, *args[1:], *extra)
+        return loop(*args, *extra)
 
     def _finish(self, res):
         done, status, who, worst, rebuilds = res[:5]

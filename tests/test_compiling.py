@@ -1,9 +1,11 @@
 """While numba compiles, a live line says what is compiling and for how long (never silent), and
 the time per compiled function is kept (benchmarks/first_run_compile.py prints it)."""
+import threading
 import time
 from types import SimpleNamespace
 
 import numba
+import pytest
 
 from liquefy import compiling
 
@@ -76,3 +78,14 @@ def test_the_status_on_a_log_is_one_line_per_interval(monkeypatch):
     status("  compiling a: 2 s")
     status(None)
     assert buf.getvalue() == "  compiling a: 1 s\n"
+
+
+def test_on_fresh_stack_returns_the_result_or_raises_the_error_of_another_thread():
+    assert compiling.on_fresh_stack(lambda a, b: (a + b, threading.current_thread().name), 2, 3) == (
+        5, "liquefy-compile-call")
+
+    def fails(x):
+        raise ValueError(f"x = {x} is out of range")
+
+    with pytest.raises(ValueError, match="x = 7 is out of range"):
+        compiling.on_fresh_stack(fails, 7)

@@ -11,6 +11,23 @@ from __future__ import annotations
 import numpy as np
 
 
+def _contact_forces(sim):
+    """The contacts' geometry and forces, as :func:`contact_table` gives them: touching mask (M,),
+    i, j (C,) int64, branch d (C, 3) [m], distance (C,) [m], unit normal n (C, 3), Fntot (C,) [N],
+    tangential force on j (C, 3) [N], force by i on j (C, 3) [N]."""
+    p = sim.particles
+    mask = sim.touching()
+    i = sim.pi[mask].astype(np.int64)
+    j = sim.pj[mask].astype(np.int64)
+    d = p.pos[j] - p.pos[i]
+    dist = np.linalg.norm(d, axis=1)
+    n = d / dist[:, None]
+    fn = sim.fck[mask, 0].copy()
+    ft_on_j = -sim.fck[mask, 1:4]
+    force = fn[:, None] * n + ft_on_j
+    return mask, i, j, d, dist, n, fn, ft_on_j, force
+
+
 def contact_table(sim) -> dict:
     """Particle-particle contacts after the last step, as plain arrays (keys of the snapshot format).
 
@@ -23,16 +40,8 @@ def contact_table(sim) -> dict:
     added effect is in the stress and the snapshots without a change here.
     """
     p = sim.particles
-    mask = sim.touching()
-    i = sim.pi[mask].astype(np.int64)
-    j = sim.pj[mask].astype(np.int64)
-    d = p.pos[j] - p.pos[i]
-    dist = np.linalg.norm(d, axis=1)
-    n = d / dist[:, None]
+    mask, i, j, d, dist, n, fn, ft_on_j, force = _contact_forces(sim)
     delta = p.radius[i] + p.radius[j] - dist
-    fn = sim.fck[mask, 0].copy()
-    ft_on_j = -sim.fck[mask, 1:4]
-    force = fn[:, None] * n + ft_on_j
     dim = sim.dim
     return {
         "ids": np.stack([i, j], axis=1),
@@ -120,8 +129,9 @@ def unbalanced_force(sim) -> float:
     if not np.any(free):
         return 0.0
     fres = np.linalg.norm(sim.force[free], axis=1).mean()
-    c = contact_table(sim)
-    mags = [np.linalg.norm(c["force"], axis=1)]
+    # the contact forces of contact_table, without its history columns (a cyclic test asks every block)
+    force = _contact_forces(sim)[-1]
+    mags = [np.linalg.norm(force[:, : sim.dim], axis=1)]
     _, _, fw = wall_contact_forces(sim)
     mags.append(np.linalg.norm(fw, axis=1))
     m = np.concatenate(mags)

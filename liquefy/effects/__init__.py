@@ -46,8 +46,9 @@ _version = 0  # bumped by every registration: the generated kernels depend on it
 
 
 def registry_version() -> int:
-    """A number that changes whenever an effect is registered."""
-    registry()
+    """A number that changes whenever an effect is registered (cheap: every run call asks)."""
+    _init()
+    _load_entry_points()
     return _version
 
 

@@ -35,7 +35,7 @@ from . import coefficient_offsets, ids, li_hist, li_id, n_li, registry
 from .base import SLOT_TABLE, SLOTS, Slot
 
 _loaded: dict[str, ModuleType] = {}  # by hash
-_by_version: dict[tuple, ModuleType] = {}  # by (registry version, effect set): saves hashing at every run
+_by_version: dict[tuple, ModuleType] = {}  # by (registry version, names): saves hashing at every run
 
 # modules whose code the generated file compiles in: a change to any of them must give a new file
 _DEPENDENCIES = ("liquefy.engine", "liquefy.effects.geometry", "liquefy.effects.base", "liquefy.integrate",
@@ -423,10 +423,11 @@ def kernels(names: dict | None = None) -> ModuleType:
     :class:`~liquefy.simulation.Simulation` runs); None: every registered effect (any model's lp, li)."""
     from . import registry_version
 
-    only = effect_set(names)
-    version = (registry_version(), only)
+    # by the names as given first: a Simulation asks at every run call, and effect_set reads the registry
+    version = (registry_version(), None if names is None else tuple(sorted(names.items())))
     if version in _by_version:
         return _by_version[version]
+    only = effect_set(names)
     source = kernel_source(only)
     key = registry_hash(source, only)
     if key in _loaded:

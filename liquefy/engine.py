@@ -9,7 +9,7 @@ only through the summation order.
 
 The loops below are the source of the engine, not compiled here: they call ``pair_force`` and
 ``wall_contact``, which :mod:`liquefy.effects.generate` writes from the effect registry, and it
-compiles both together into one generated module (one file per registry, so numba's cache=True
+compiles both together into one generated module (one file per registry and effect set, so numba's cache=True
 keys the compiled code by it). Use them as ``kernels(model)._pairs`` etc.
 """
 from __future__ import annotations

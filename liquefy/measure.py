@@ -10,7 +10,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import engine
+
+def _contact_forces(sim):
+    """The contacts' geometry and forces, as :func:`contact_table` gives them: touching mask (M,),
+    i, j (C,) int64, branch d (C, 3) [m], distance (C,) [m], unit normal n (C, 3), Fntot (C,) [N],
+    tangential force on j (C, 3) [N], force by i on j (C, 3) [N]."""
+    p = sim.particles
+    mask = sim.touching()
+    i = sim.pi[mask].astype(np.int64)
+    j = sim.pj[mask].astype(np.int64)
+    d = p.pos[j] - p.pos[i]
+    dist = np.linalg.norm(d, axis=1)
+    n = d / dist[:, None]
+    fn = sim.fck[mask, 0].copy()
+    ft_on_j = -sim.fck[mask, 1:4]
+    force = fn[:, None] * n + ft_on_j
+    return mask, i, j, d, dist, n, fn, ft_on_j, force
 
 
 def contact_table(sim) -> dict:
@@ -24,8 +39,9 @@ def contact_table(sim) -> dict:
     adds to the normal or the tangential force, as LAMMPS GranularModel's Fntot and forces), so an
     added effect is in the stress and the snapshots without a change here.
     """
+    p = sim.particles
     mask, i, j, d, dist, n, fn, ft_on_j, force = _contact_forces(sim)
-    delta = sim.particles.radius[i] + sim.particles.radius[j] - dist
+    delta = p.radius[i] + p.radius[j] - dist
     dim = sim.dim
     return {
         "ids": np.stack([i, j], axis=1),
@@ -42,27 +58,10 @@ def contact_table(sim) -> dict:
     }
 
 
-def _contact_forces(sim):
-    """The touching pairs' mask, i, j (C,), branch d (C, 3) [m], distance (C,) [m], unit normal n (C, 3),
-    fn (C,) [N], tangential force on j (C, 3) [N] and total force by i on j (C, 3) [N]: the part of
-    :func:`contact_table` that :func:`unbalanced_force` needs every block (no history columns read)."""
-    p = sim.particles
-    mask = sim.touching()
-    i = sim.pi[mask].astype(np.int64)
-    j = sim.pj[mask].astype(np.int64)
-    d = p.pos[j] - p.pos[i]
-    dist = np.linalg.norm(d, axis=1)
-    n = d / dist[:, None]
-    fn = sim.fck[mask, 0].copy()
-    ft_on_j = -sim.fck[mask, 1:4]
-    force = fn[:, None] * n + ft_on_j
-    return mask, i, j, d, dist, n, fn, ft_on_j, force
-
-
 def wall_contact_forces(sim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Elastic particle-wall forces: (particle ids (K,), wall index (K,), force on particle (K, 3) [N])."""
     ids, walls, delta = sim.walls.overlaps(sim.particles.pos, sim.particles.radius)
-    fe, _, _ = engine.kernels().wall_forces(sim._lp, sim._li, delta, sim.particles.radius[ids])
+    fe, _, _ = sim.kernels().wall_forces(sim._lp, sim._li, delta, sim.particles.radius[ids])
     vec = np.zeros((ids.size, 3))
     axis = walls // 2
     vec[np.arange(ids.size), axis] = np.where(walls % 2 == 0, 1.0, -1.0) * fe
@@ -130,7 +129,9 @@ def unbalanced_force(sim) -> float:
     if not np.any(free):
         return 0.0
     fres = np.linalg.norm(sim.force[free], axis=1).mean()
-    mags = [np.linalg.norm(_contact_forces(sim)[-1][:, :sim.dim], axis=1)]
+    # the contact forces of contact_table, without its history columns (a cyclic test asks every block)
+    force = _contact_forces(sim)[-1]
+    mags = [np.linalg.norm(force[:, : sim.dim], axis=1)]
     _, _, fw = wall_contact_forces(sim)
     mags.append(np.linalg.norm(fw, axis=1))
     m = np.concatenate(mags)
@@ -150,7 +151,7 @@ def elastic_energy(sim) -> float:
     particle contact (normal, tangential, rolling, twisting springs; ``energy`` of each module in
     ``liquefy/effects/``) plus the wall contacts."""
     p = sim.particles
-    k = engine.kernels()
+    k = sim.kernels()
     mask = sim.touching()
     i = sim.pi[mask].astype(np.int64)
     j = sim.pj[mask].astype(np.int64)

@@ -18,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-from . import effects, engine
+from . import compiling, effects, engine
 from .errors import SimulationBlowUp, check_range
 from .integrate import critical_timestep
 from .laws import ContactModel
@@ -137,6 +137,11 @@ class Simulation:
                     out[:, h:h + n] = hist[:, h0:h0 + n]
         return out
 
+    def kernels(self):
+        """The compiled kernels of this model's effects (``engine.kernels(model)``): no branch for a
+        sub-model the model does not use is compiled into the loops."""
+        return engine.kernels(self._model)
+
     def history_of(self, slot: str) -> np.ndarray:
         """(M, n) view of the history columns of the model's sub-model in ``slot`` (n = 0 if none)."""
         h, n = self.model.history_layout()[slot]
@@ -200,10 +205,14 @@ class Simulation:
                 w.feed, w.force, w.stiffness, w.contacts, w.wall_damping, self.dim, self._lp, self._li, self.gravity,
                 self.damping, self.dt, self.skin, self._must_rebuild, self.overlap_limit)
         threads = numba.get_num_threads()
+        k = self.kernels()
         # two loops, so that a run on one thread never compiles the threaded one (engine.advance)
-        if threads == 1:
-            return engine.kernels().advance(*args)
-        return engine.kernels().advance_threads(*args, threads)
+        loop, extra = (k.advance, ()) if threads == 1 else (k.advance_threads, (threads,))
+        if not loop.overloads:
+            # the first call compiles (or loads from the cache): zero steps, with the same argument
+            # types, on a fresh frame stack (compiling.on_fresh_stack says why); nothing is changed
+            compiling.on_fresh_stack(loop, 0, *args[1:], *extra)
+        return loop(*args, *extra)
 
     def _finish(self, res):
         done, status, who, worst, rebuilds = res[:5]
@@ -261,7 +270,7 @@ class Simulation:
         n = p.n
         dim = self.dim
         r = p.radius
-        k = engine.kernels()
+        k = self.kernels()
         kn_self, kt_self, kr_self = k.contact_stiffness(self._lp, self._li, r, r, 0.01 * r)
         if rule is not None and rule not in self.TIMESTEP_SAFETY:
             raise ValueError(f"rule = {rule!r} must be one of {list(self.TIMESTEP_SAFETY)}")

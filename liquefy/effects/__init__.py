@@ -46,8 +46,9 @@ _version = 0  # bumped by every registration: the generated kernels depend on it
 
 
 def registry_version() -> int:
-    """A number that changes whenever an effect is registered."""
-    registry()
+    """A number that changes whenever an effect is registered (cheap: every run call asks)."""
+    _init()
+    _load_entry_points()
     return _version
 
 
@@ -248,8 +249,10 @@ def compile_model(names: dict, params: dict, dim: int) -> tuple[np.ndarray, np.n
     return lp, li
 
 
-def kernels():
-    """The numba kernels generated for the current registry (a module; see generate.py)."""
+def kernels(names: dict | None = None):
+    """The numba kernels generated for the current registry (a module; see generate.py): of the
+    effects of a model (names {slot: sub-model}, ``ContactModel.names()``), or of every registered
+    one (None)."""
     from .generate import kernels as _kernels
 
-    return _kernels()
+    return _kernels(names)

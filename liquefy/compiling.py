@@ -41,31 +41,46 @@ def _say(msg: str) -> None:
 
 
 class _Status:
-    """The live line: rewritten in place on a terminal, one line per TICK_LOG seconds otherwise."""
+    """The live line: rewritten in place on a terminal, one line per TICK_LOG seconds otherwise.
+
+    stream: where it goes (default: ``sys.stdout`` as it is at each write, so a stream replaced since
+    :func:`watch`, a closed capture of a test runner, is never written to). The line is advisory: a
+    stream that is closed or fails drops it rather than stopping the compilation's ticker."""
 
     def __init__(self, stream=None):
-        self.stream = stream or sys.stdout
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._stream = stream
         self.last = -float("inf")
         self.width = 0
 
+    @property
+    def stream(self):
+        return self._stream if self._stream is not None else sys.stdout
+
     def __call__(self, text: str | None) -> None:
+        try:
+            self._show(text)
+        except (ValueError, OSError):   # closed or gone: the live line is dropped, the compilation goes on
+            self.width = 0
+
+    def _show(self, text: str | None) -> None:
+        stream = self.stream
+        tty = bool(getattr(stream, "isatty", lambda: False)())
         if text is None:  # compilation over: clear the line
-            if self.tty and self.width:
-                self.stream.write("\r" + " " * self.width + "\r")
-                self.stream.flush()
+            if tty and self.width:
+                stream.write("\r" + " " * self.width + "\r")
+                stream.flush()
             self.width = 0
             return
         now = time.perf_counter()
-        if self.tty:
-            self.stream.write("\r" + text.ljust(self.width))
+        if tty:
+            stream.write("\r" + text.ljust(self.width))
             self.width = max(self.width, len(text))
         elif now - self.last >= TICK_LOG:
-            self.stream.write(text + "\n")
+            stream.write(text + "\n")
         else:
             return
         self.last = now
-        self.stream.flush()
+        stream.flush()
 
 
 def _name(ev) -> str:

@@ -1,5 +1,6 @@
 """While numba compiles, a live line says what is compiling and for how long (never silent), and
 the time per compiled function is kept (benchmarks/first_run_compile.py prints it)."""
+import sys
 import threading
 import time
 from types import SimpleNamespace
@@ -89,3 +90,21 @@ def test_on_fresh_stack_returns_the_result_or_raises_the_error_of_another_thread
 
     with pytest.raises(ValueError, match="x = 7 is out of range"):
         compiling.on_fresh_stack(fails, 7)
+
+
+def test_the_status_goes_to_stdout_as_it_is_and_a_closed_stream_drops_the_line(monkeypatch):
+    """The default live line writes to the stdout of the moment (a test runner swaps it per test and
+    closes the old one while a compilation's ticker may still run); a closed stream drops the line."""
+    import io
+
+    monkeypatch.setattr(compiling, "TICK_LOG", 0.0)
+    status = compiling._Status()
+    first, second = io.StringIO(), io.StringIO()
+    monkeypatch.setattr(sys, "stdout", first)
+    status("  compiling a: 1 s")
+    monkeypatch.setattr(sys, "stdout", second)
+    status("  compiling a: 2 s")
+    assert (first.getvalue(), second.getvalue()) == ("  compiling a: 1 s\n", "  compiling a: 2 s\n")
+    second.close()
+    status("  compiling a: 3 s")       # no ValueError from the closed stream
+    status(None)

@@ -26,12 +26,26 @@ LOOPS = {"_chunk": {"inline": "always"}, "_move": {"inline": "always"}, "_step":
          "rebuild_threads": {}, "_relisted": {}, "_walls_follow": {}, "advance": {}, "advance_threads": {}}
 
 
+#: the laws (sub-model names) this process has asked kernels for: see :func:`kernels`
+_LAWS: set = set()
+
+
 def kernels(model=None):
-    """The compiled kernels of the current effect registry (a module with the loops below): of the
-    effects of ``model`` (a ContactModel) only, or of every registered effect (None)."""
+    """The compiled kernels of the current effect registry (a module with the loops below).
+
+    model: a ContactModel, or None for every registered effect. While the process has run one law,
+    the kernels of that law's own effects only (the main job compiles its loops in about a third of the
+    time of every effect's); once it runs a second law (the loop's workers try a candidate, a study
+    or a test suite goes through laws), every registered effect's, one compilation for all the laws
+    to come instead of one per law. Both give the same results bit for bit
+    (tests/test_engine_contacts.py), so which one runs never changes a result."""
     from .effects import kernels as _kernels
 
-    return _kernels(None if model is None else model.names())
+    if model is None:
+        return _kernels(None)
+    names = model.names()
+    _LAWS.add(tuple(sorted(names.items())))
+    return _kernels(names if len(_LAWS) == 1 else None)
 
 
 def _chunk(c, nchunk, pj, pi, istart, pos, vel, angvel, radius, mass, fixed, lp, li, hist, dt, force, torque, touch,

@@ -342,10 +342,10 @@ def test_keep_pairs_puts_missing_held_pairs_back_in_order_with_their_history():
 
 
 def _shaken_box(model, use_all_effects):
-    """40 discs of a random cloud in a closed box, shot off at up to 1 m/s for 3000 steps: impacts,
+    """40 discs of a random cloud in a closed box, shot off at up to 1 m/s for 3000 steps in blocks of 10: impacts,
     sliding, rolling, wall contacts and neighbour rebuilds. use_all_effects: run on the kernels of
     every registered effect instead of those of the model's own effects (what a Simulation uses)."""
-    from liquefy import engine
+    from liquefy import effects, engine
     from liquefy.packing import random_cloud
     from liquefy.walls import Walls
 
@@ -353,11 +353,11 @@ def _shaken_box(model, use_all_effects):
     x, r, lo, hi = random_cloud(rng.uniform(0.8 * R, 1.2 * R, 40), 2, seed=4)
     p = Particles.create(x, r, RHO, velocities=rng.uniform(-1.0, 1.0, (40, 2)))
     sim = Simulation(p, Walls.box(lo, hi), model=model, damping=0.0)
-    if use_all_effects:
-        sim.kernels = lambda: engine.kernels()
+    # set either way: engine.kernels goes over to every effect's once a process has run a second law
+    sim.kernels = (lambda: engine.kernels()) if use_all_effects else (lambda: effects.kernels(model.names()))
     seen = {"wall contacts": 0, "sliding contacts": 0}
-    for _ in range(30):
-        sim.run(100)
+    for _ in range(300):    # a wall contact is counted when a block ends on one: short blocks
+        sim.run(10)
         seen["wall contacts"] += int(sim.walls.contacts.sum())
         seen["sliding contacts"] += int(np.count_nonzero(sim.slide))
     return sim, seen
@@ -378,3 +378,17 @@ def test_the_kernels_of_a_models_own_effects_give_the_all_effects_kernels_bits(s
     for name in ("force", "torque", "history", "pi", "pj", "fck", "touch", "slide"):
         np.testing.assert_array_equal(getattr(own, name), getattr(every, name))
     np.testing.assert_array_equal(own.walls.force, every.walls.force)
+
+
+def test_a_process_compiles_its_first_laws_own_effects_and_every_effect_from_its_second_law(monkeypatch):
+    """engine.kernels: the kernels of the first law's own effects (the main job's case), and from a second
+    law on every registered effect's (one compilation for all the laws of a loop worker or a suite)."""
+    from liquefy import effects, engine
+
+    monkeypatch.setattr(engine, "_LAWS", set())
+    plain, rolling = ContactModel(), ContactModel(rolling="rolling")
+    own = engine.kernels(plain)
+    assert own is effects.kernels(plain.names()) and own is not effects.kernels()
+    assert engine.kernels(ContactModel(params={"friction_deg": 10.0})) is own   # the same law, other values
+    assert engine.kernels(rolling) is effects.kernels()
+    assert engine.kernels(plain) is effects.kernels()

@@ -30,6 +30,11 @@ LOOPS = {"_chunk": {"inline": "always"}, "_move": {"inline": "always"}, "_step":
 _LAWS: set = set()
 
 
+def laws_seen() -> set:
+    """The laws (sorted (slot, sub-model) tuples) this process has asked kernels for (:func:`kernels`)."""
+    return _LAWS
+
+
 def kernels(model=None):
     """The compiled kernels of the current effect registry (a module with the loops below).
 

@@ -132,8 +132,9 @@ def unbalanced_force(sim) -> float:
     # the contact forces of contact_table, without its history columns (a cyclic test asks every block)
     force = _contact_forces(sim)[-1]
     mags = [np.linalg.norm(force[:, : sim.dim], axis=1)]
-    _, _, fw = wall_contact_forces(sim)
-    mags.append(np.linalg.norm(fw, axis=1))
+    # a wall force lies along the wall's axis: its norm is |fe| (as the norm of wall_contact_forces' vector)
+    ids, _, delta = sim.walls.overlaps(p.pos, p.radius)
+    mags.append(np.abs(sim.kernels().wall_forces(sim._lp, sim._li, delta, p.radius[ids])[0]))
     m = np.concatenate(mags)
     if m.size == 0 or m.mean() == 0:
         return 0.0

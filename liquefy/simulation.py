@@ -139,8 +139,16 @@ class Simulation:
 
     def kernels(self):
         """The compiled kernels of this model's effects (``engine.kernels(model)``): no branch for a
-        sub-model the model does not use is compiled into the loops."""
-        return engine.kernels(self._model)
+        sub-model the model does not use is compiled into the loops. Asked at every run call and every
+        measurement, so the answer is kept while the model (immutable), the laws the process has run
+        and the effect registry stay the same (looking it up again cost 1.2 s of the main job's 25 s)."""
+        key = (len(engine.laws_seen()), effects.registry_version())
+        memo = getattr(self, "_kernel_memo", None)
+        if memo is not None and memo[0] is self._model and memo[1] == key:
+            return memo[2]
+        k = engine.kernels(self._model)
+        self._kernel_memo = (self._model, (len(engine.laws_seen()), key[1]), k)
+        return k
 
     def history_of(self, slot: str) -> np.ndarray:
         """(M, n) view of the history columns of the model's sub-model in ``slot`` (n = 0 if none)."""

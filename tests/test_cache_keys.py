@@ -154,3 +154,19 @@ def test_liquefy_bench_rule_option_times_that_rule(tmp_path, monkeypatch, capsys
     assert (tmp_path / f"packing_v{bench.CACHE_VERSION}_2d_60_1.npz").exists()
     assert main(["bench", "--rule", "small"]) == 2
     assert "--rule" in capsys.readouterr().err
+
+
+def test_a_run_with_a_dashpot_has_its_own_key_and_the_others_keep_theirs():
+    """The time step counts the viscous dashpot (liquefy.simulation.damped_step_factor): a loop run with one
+    ran at a longer step before, so its key names the damped step; a run without one ran at the same step
+    before and after, so its key is what it was (its cache stays found)."""
+    from liquefy.simulation import damped_step_inputs
+
+    engine = {"damping": 0.2, "threads": 1}
+    lp = _loop(engine, "cyclic_biaxial", CYCLIC)
+    plain = {"normal": "linear", "params": {"friction_deg": 30.0}}
+    viscous = {"normal": "linear", "damping": "viscous", "params": {"friction_deg": 30.0, "restitution": 0.3}}
+    assert damped_step_inputs(plain) == {} and damped_step_inputs(viscous) == {"damped_step": True}
+    (p,), (v,) = lp.jobs(plain, lp.measurements.tests), lp.jobs(viscous, lp.measurements.tests)
+    assert "damped_step" not in p.inputs["engine"] and v.inputs["engine"]["damped_step"] is True
+    assert "damped_step" not in v.kwargs["engine"]      # a key's input only: the run takes its step itself

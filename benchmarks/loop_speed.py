@@ -1,9 +1,9 @@
-"""Wall clock of the loop (issue 9's speed figure): ``liquefy diagnose`` on three drained triaxial
-tests with 1000-sphere samples, two seeds, two free parameters and four candidates, then one
-``calibrate --add``; prints the minutes and the DEM runs of each.
+"""Wall clock of the loop: ``liquefy diagnose`` on three drained triaxial tests with 1000-sphere samples,
+the gate's default seeds (``--seeds``, 4), two free parameters and every registered candidate competing,
+then one ``calibrate --add``; prints the minutes and the DEM runs of each.
 
     python benchmarks/loop_speed.py [--n 1000] [--out out/loop_speed] [--workers 2] [--rule per_axis]
-                                    [--dask K] [--diagnose-only]
+                                    [--dask K] [--diagnose-only] [--seeds 4]
 
 ``--dask K`` runs the same commands on a Dask cluster of real processes on this machine (a ``dask
 scheduler`` and ``dask worker --nworkers K --nthreads 1``, the commands next to this Python), reached
@@ -36,6 +36,7 @@ sys.path.append(str(ROOT / "tests"))  # the loop's model text is the tests' (tes
 
 from liquefy import plainfile  # noqa: E402
 from liquefy.calibrate import loop  # noqa: E402
+from liquefy.calibrate.likelihood import MIN_GATE_SEEDS  # noqa: E402
 from liquefy.calibrate.synthetic import write_measurements  # noqa: E402
 from tiny_loop import LINEAR_MODEL, SAMPLE_AND_ENGINE  # noqa: E402
 
@@ -45,8 +46,6 @@ young = {{ bounds = [1e8, 5e9], scale = "log" }}
 """ + SAMPLE_AND_ENGINE + """{rule_line}[loading]
 inertial_number = 1e-3
 max_strain = 0.15
-[diagnose]
-candidates = ["rolling", "hertz", "bond", "viscous"]
 """
 HIDDEN = {"normal": "linear", "rolling": "rolling",
           "params": {"friction_deg": 25.0, "rolling_stiffness": 0.5, "rolling_coefficient": 0.3}}
@@ -112,12 +111,14 @@ def main() -> None:
     ap.add_argument("--dask", type=int, default=None, metavar="K",
                     help="run on a local Dask cluster of K worker processes (real `dask` processes) instead of the pool")
     ap.add_argument("--diagnose-only", action="store_true", help="skip the calibrate --add step")
+    ap.add_argument("--seeds", type=int, default=MIN_GATE_SEEDS,
+                    help=f"the model's seeds 1..S (default {MIN_GATE_SEEDS}: the fewest at which the gate's size was measured)")
     a = ap.parse_args()
     out = Path(a.out)
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
     rule_line = f'timestep_rule = "{a.rule}"\n' if a.rule else ""
-    (out / "MODEL.toml").write_text(MODEL.format(n=a.n, seeds=[1, 2], rule_line=rule_line))
+    (out / "MODEL.toml").write_text(MODEL.format(n=a.n, seeds=list(range(1, a.seeds + 1)), rule_line=rule_line))
     tests = [{"name": f"s{p}", "kind": "drained_triaxial", "sigma3": p * 1e3, "compaction_friction_deg": 10.0}
              for p in (100, 200, 300)]
     t = time.perf_counter()

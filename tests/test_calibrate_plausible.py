@@ -3,6 +3,7 @@ bare implausible condition is refused in one line with what was meant; a plausib
 import subprocess
 import sys
 import textwrap
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -234,3 +235,17 @@ def test_the_examples_in_experiments_are_plausible():
     for toml in sorted((ROOT / "experiments").glob("**/MEASUREMENTS.toml")):
         assert read_measurements(toml).tests, toml
     assert (ROOT / "experiments" / "kfs_loop" / "MEASUREMENTS.toml").exists()
+
+
+def test_the_models_in_experiments_read_and_let_every_candidate_compete():
+    """Every MODEL.toml of experiments/ reads; none of the loop's examples hand-picks its candidates, and those
+    that judge a model's adequacy use at least the seeds the gate's size was measured at."""
+    from liquefy.calibrate.likelihood import MIN_GATE_SEEDS
+
+    models = sorted((ROOT / "experiments").glob("**/MODEL.toml"))
+    assert len(models) >= 4
+    for toml in models:
+        spec = read_model(toml)
+        assert "candidates" not in tomllib.loads(toml.read_text()).get("diagnose", {}), toml
+        if toml.parent.name in ("hidden_effect", "kfs_loop", "yade_loop"):
+            assert len(spec.sample["seeds"]) >= MIN_GATE_SEEDS, toml

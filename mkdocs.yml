@@ -41,6 +41,7 @@ nav:
       - Undrained error tables: undrained_kfs_errors.md
       - Loop demonstrations: loop_demos.md
       - Parameter identification: identification.md
+      - Data from another code (YADE): yade_loop.md
   - Performance: performance.md
   - Validation: validation.md
   - Reproducibility: reproducibility.md

@@ -142,12 +142,12 @@ class Simulation:
         sub-model the model does not use is compiled into the loops. Asked at every run call and every
         measurement, so the answer is kept while the model (immutable), the laws the process has run
         and the effect registry stay the same (looking it up again cost 1.2 s of the main job's 25 s)."""
-        key = (len(engine.laws_seen()), effects.registry_version())
         memo = getattr(self, "_kernel_memo", None)
-        if memo is not None and memo[0] is self._model and memo[1] == key:
-            return memo[2]
-        k = engine.kernels(self._model)
-        self._kernel_memo = (self._model, (len(engine.laws_seen()), key[1]), k)
+        if (memo is not None and memo[0] is self._model
+                and memo[1:3] == (len(engine.laws_seen()), effects.registry_version())):
+            return memo[3]
+        k = engine.kernels(self._model)   # first: it may add this law to the laws seen
+        self._kernel_memo = (self._model, len(engine.laws_seen()), effects.registry_version(), k)
         return k
 
     def history_of(self, slot: str) -> np.ndarray:
@@ -400,6 +400,11 @@ def using_timestep_rule(rule: str | None):
         _RULE.reset(token)
 
 
+def _damping_ratio_hook(model: ContactModel):
+    """The ``damping_ratio(params, dim, names)`` of the model's damping sub-model, or None."""
+    return getattr(effects.get("damping", model.damping).module, "damping_ratio", None)
+
+
 def damped_step_factor(model: ContactModel, dim: int) -> float:
     """Factor [-] in (0, 1] on the critical step for the contact dashpot of ``model``: sqrt(1 + zeta^2) - zeta,
     zeta the damping ratio its damping sub-model declares (``damping_ratio(params, dim, names)``; 1 for
@@ -407,7 +412,7 @@ def damped_step_factor(model: ContactModel, dim: int) -> float:
     (2 / omega) (sqrt(1 + zeta^2) - zeta) (Belytschko, Liu & Moran 2000, Nonlinear Finite Elements for
     Continua and Structures, sec. 6.2; the form used by O'Sullivan & Bray 2004, Engineering
     Computations 21:278, for DEM; neither text was checked here for its exact equation number)."""
-    hook = getattr(effects.get("damping", model.damping).module, "damping_ratio", None)
+    hook = _damping_ratio_hook(model)
     if hook is None:
         return 1.0
     zeta = float(hook(model.params, dim, model.names()))
@@ -418,9 +423,7 @@ def damped_step_inputs(model: dict) -> dict:
     """The dashpot's share of the time step as a cache key's inputs: {} for a model without a damping
     ratio (its results were made with the same step before the factor existed, so they stay found),
     {"damped_step": True} for one with (a result made before the factor ran at a longer step)."""
-    law = ContactModel.from_dict(model)
-    hook = getattr(effects.get("damping", law.damping).module, "damping_ratio", None)
-    return {"damped_step": True} if hook is not None else {}
+    return {"damped_step": True} if _damping_ratio_hook(ContactModel.from_dict(model)) is not None else {}
 
 
 def timestep_rule_inputs(rule: str | None) -> dict:

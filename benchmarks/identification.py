@@ -96,11 +96,23 @@ def main(argv=None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     (work / "MODEL.toml").write_text(model_toml(DEFAULT_SEEDS))
     kw = {"workers": a.workers, "progress": False, "cache": work / "cache"}
-    t0 = time.time()
+    # one line per finished data set, written as it goes: a rerun with the same --work skips what is done
+    done_file = work / "rows.jsonl"
+    done = {}
+    if done_file.exists():
+        for line in done_file.read_text().splitlines():
+            r = json.loads(line)
+            done[(r["case"], r["seed"])] = r
     rows = []
     for case, model in cases.items():
         for j in range(k):
             seed = 1001 + j
+            if (case, seed) in done and (done[(case, seed)]["covered"] is not None or a.no_coverage
+                                         or EFFECT_OF[case] is None):
+                rows.append(done[(case, seed)])
+                print(f"{case} / packing {seed} (done before): {done[(case, seed)]['verdict']}", flush=True)
+                continue
+            t1 = time.time()
             d = work / f"{case.replace(' ', '_')}_{seed}"
             meas = write_measurements(d / "data", model, TESTS, n=DATA_N, seed=seed, engine={"threads": 1},
                                       loading=LOADING, title=f"hidden {case}, packing {seed}")
@@ -112,8 +124,11 @@ def main(argv=None) -> int:
                 iv = c["versions"][-1]["parameters"]["parameters"]
                 hidden = {p: v for p, v in model["params"].items() if p in iv and p != "friction_deg"}
                 row["covered"] = all(iv[p]["low"] <= v <= iv[p]["high"] for p, v in hidden.items())
+            row["wall_s"] = round(time.time() - t1, 1)
             rows.append(row)
-            print(f"{case} / packing {seed}: {s['verdict']}", flush=True)
+            with done_file.open("a") as f:
+                f.write(json.dumps(row) + "\n")
+            print(f"{case} / packing {seed} ({row['wall_s']:.0f} s): {s['verdict']}", flush=True)
     names = ["none", "rolling", "bond", "viscous", "cannot decide", "inadequate, unexplained"]
 
     def label(r):
@@ -127,7 +142,7 @@ def main(argv=None) -> int:
     false = sum(table["none"][n] for n in ("rolling", "bond", "viscous"))
     ok &= false <= (1 if k >= 10 else 0)
     md = ["# Identification benchmark of the loop", "", rule + ".", "",
-          f"Written by `python benchmarks/identification.py --packings {k}` ({time.time() - t0:.0f} s). "
+          f"Written by `python benchmarks/identification.py --packings {k}` ({sum(r.get('wall_s', 0) for r in rows):.0f} s of wall clock over the data sets). "
           f"Model {MODEL_N} discs, data {DATA_N} discs (another preparation).", "",
           "| hidden | " + " | ".join(names) + " | coverage of the hidden parameters |",
           "|---|" + "---|" * (len(names) + 1)]

@@ -296,6 +296,12 @@ def _keep_held(npi, npj, nistart, nhist, pi, pj, istart, hist, li):
     return keep_pairs(npi, npj, nistart, nhist, pi, pj, istart, hist, held)
 
 
+def _keep_held_none(npi, npj, nistart, nhist, pi, pj, istart, hist, li):
+    """:func:`_keep_held` of an effect set in which no slot holds a pair: the new list as built (the
+    generator writes this body in its place, so such a model compiles no ``keep_pairs``)."""
+    return npi, npj, nistart, nhist
+
+
 def rebuild(pos, radius, dim, skin, pi, pj, istart, hist, li):
     """New neighbour list with the history (M, H) of surviving pairs, on one thread; the pairs a
     cohesion effect holds stay in it (:func:`_keep_held`)."""

@@ -350,10 +350,16 @@ def wall_forces(lp, li, delta, r):
         "kt[c] = (fa - fb) / (2.0 * h)"))
     w("return fe, u, kt", 1)
     # ---------------------------------------------------------------- engine loops
+    # an effect set in which nothing holds a pair keeps no pairs at a rebuild (a shorter compilation)
+    holding = any(not e.is_none and w.has(row.name, e.name)
+                  for row in SLOT_TABLE if row.holds for e in registry()[row.name].values())
     for name, opts in engine.LOOPS.items():
         extra = "".join(f", {k}={v!r}" for k, v in opts.items())
         w(f"\n\n@numba.njit(**KERNEL{extra})")
-        w(inspect.getsource(getattr(engine, name)).rstrip())
+        if name == "_keep_held" and not holding:
+            w(inspect.getsource(engine._keep_held_none).rstrip().replace("def _keep_held_none(", "def _keep_held(", 1))
+        else:
+            w(inspect.getsource(getattr(engine, name)).rstrip())
     w("")
     return "\n".join(w.lines)
 

@@ -68,7 +68,7 @@ from .adapters import CURVE_POINTS, Condition, ConditionError, LoopAdapter, pick
 from .driver import Outcome, Protocol, RunRecord, run_protocol
 from .inertial import inertial_number, inertial_strain_rate, median_diameter
 from .options import CYCLIC_STRAIN, SOIL_STRESS, EngineSection, Options, option
-from .features import curve_grid, cyclic_features
+from .features import curve_grid, curve_points, cyclic_features
 from .protocols import ProtocolSpec, register
 from .simulation import timestep_rule_inputs
 from .pluviation import pluviation_height_option
@@ -424,8 +424,17 @@ def _run_sample(sim, loading: CyclicBiaxial, outdir=None, progress: bool = False
 class CyclicAdapter(LoopAdapter):
     """The calibration loop's view of a constant-volume cyclic biaxial test from p0
     (:mod:`liquefy.adapters`): cycles to initial liquefaction (censored at the cycles run when the
-    model does not liquefy), the largest pore-pressure ratio, the strain amplitude after
-    liquefaction, and p/p0 at a few cycle counts."""
+    model does not liquefy), the strain amplitude after liquefaction, and the decay of p/p0 at a few
+    cycle counts (the largest pore-pressure ratio is reported, not compared again: it is the decay's
+    last point).
+
+    The decay is the envelope of p/p0, its running minimum (1 - r_u,max up to that cycle, the
+    pore-pressure build-up curve of the laboratory's r_u-N plots), not p/p0 at the cycle: p swings
+    with dilatancy inside each cycle, so its value at a cycle count depends on the phase there. Once a
+    test has reached initial liquefaction its envelope stays at liquefaction (at most the liquefaction
+    ratio), so it is defined for every cycle count after the run stopped, ``post_cycles`` after
+    liquefaction: a run that liquefies earlier than the data still scores its whole decay curve.
+    """
 
     dim = 2
     stress_key = "p0"
@@ -433,7 +442,8 @@ class CyclicAdapter(LoopAdapter):
     conditions = {"q_amp": Condition("Pa", doc="deviator amplitude of stress cycles"),
                   "gamma_amp": Condition("-", high=1.0, closed=True, doc="shear strain amplitude of strain cycles"),
                   "mode": Condition(None, choices=("stress", "strain"), doc="stress or strain cycles")}
-    residual_keys = ("cycles_to_liquefaction", "ru_max", "strain_amplitude_after")
+    # ru_max is reported, not counted again: it is 1 - the last point of the p/p0 envelope
+    residual_keys = ("cycles_to_liquefaction", "strain_amplitude_after")
     x_column, x_label, x_scale, x_limit_key = "cycle", "N={}", 1.0, "max_cycles"
     record_column = "cycle"
     curve_columns = ("p_ratio",)
@@ -459,7 +469,19 @@ class CyclicAdapter(LoopAdapter):
 
     def curve_values(self, conditions, curves, column):
         p = np.asarray(curves["p"], float)
-        return p / float((conditions or {}).get("p0", p[0]))
+        return np.minimum.accumulate(p / float((conditions or {}).get("p0", p[0])))
+
+    def features(self, name, conditions, curves, grid=None):
+        f = super().features(name, conditions, curves, None)
+        if grid and "p_ratio" in grid:
+            x = self.x_of(conditions, curves)
+            y = self.curve_values(conditions, curves, "p_ratio")
+            g = np.asarray(grid["p_ratio"], float)
+            if self.scalar_features(conditions, curves)["liquefied"] and g.max() > x[-1]:
+                # liquefied: the envelope holds its last value up to the grid's end (class docstring)
+                x, y = np.append(x, g.max()), np.append(y, y[-1])
+            f.update(curve_points(name, "p_ratio", g, x, y, self.x_label, self.x_scale))
+        return f
 
     def scalar_features(self, conditions, curves):
         p = np.asarray(curves["p"], float)

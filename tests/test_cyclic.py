@@ -172,3 +172,25 @@ def test_config_rejects_unknown_keys():
         config.check({"test": {"kind": "cyclic_biaxial"}, "loading": {"q_ampl": 1.0}})
     with pytest.raises(ValueError, match=r"\[sampel\]"):
         config.check({"test": {"kind": "cyclic_biaxial"}, "sampel": {}})
+
+
+def test_the_loops_p_ratio_is_the_envelope_and_a_run_that_liquefied_and_stopped_scores_every_cycle():
+    """The loop compares the decay of p/p0 as its envelope (the lowest p/p0 so far): monotone, so the
+    dilatancy swing inside a cycle does not make it phase-dependent; a model run that liquefied and
+    stopped before the data's last cycle still gives every grid point (at liquefaction), while a run that
+    stopped without liquefying leaves the points past its end out."""
+    from liquefy.cyclic import CyclicAdapter
+    a = CyclicAdapter()
+    c = np.linspace(0.0, 4.0, 401)
+    swing = 1.0 + 0.2 * np.sin(4 * np.pi * c)                      # dilatancy: p rises and falls each half cycle
+    p = 30e3 * np.clip(1.0 - c / 3.0, 0.0, 1.0) * swing
+    zeros = np.zeros_like(c)
+    grid = {"p_ratio": np.linspace(0.0, 15.0, 9)[1:]}              # the data ran 15 cycles
+    f = a.features("t", {"p0": 30e3}, {"cycle": c, "p": p, "q": zeros, "shear_strain": zeros}, grid)
+    env = [f[k] for k in sorted((k for k in f if "p_ratio" in k), key=lambda k: float(k.split("=")[1]))]
+    assert len(env) == 8 and all(b <= a_ + 1e-15 for a_, b in zip(env, env[1:])), env
+    assert env[0] == pytest.approx(np.min(p[c <= 1.875]) / 30e3, rel=1e-2) and max(env[1:]) <= 0.05
+    assert "t/ru_max" not in f            # reported, not compared again: it is the envelope's last point
+    stable = 30e3 * (1.0 - 0.02 * c) * swing                       # 4 cycles run, no liquefaction
+    g = a.features("t", {"p0": 30e3}, {"cycle": c, "p": stable, "q": zeros, "shear_strain": zeros}, grid)
+    assert [k for k in g if "p_ratio" in k] == ["t/p_ratio@N=1.88", "t/p_ratio@N=3.75"]

@@ -3,7 +3,7 @@
 The report (report.md, summary.json) keeps every residual in SI under its key ('test/q@2.5%'); the
 terminal shows the tests, the worst features, one chi-square per line with what it measures, the
 verdict and where the report is. A curve point's key names its abscissa (``q@2.5%``: the deviator
-at 2.5 % axial strain; ``p_ratio@N=3``: p/p0 after 3 cycles; ``volumetric_strain@p=200kPa``: the
+at 2.5 % axial strain; ``p_ratio@N=3``: the lowest p/p0 up to 3 cycles; ``volumetric_strain@p=200kPa``: the
 kind adapter writes it), and values are shown in the unit of the user's file (``TestSpec.units``:
 kPa and % for the KFS files).
 """

@@ -40,6 +40,8 @@ from tiny_loop import BIAXIAL_TESTS as TESTS  # noqa: E402
 from tiny_loop import LINEAR_MODEL  # noqa: E402
 
 MODEL_N, DATA_N = 150, 200
+MARK_BEGIN = "<!-- identification table: written by python benchmarks/identification.py -->"
+MARK_END = "<!-- end of the identification table -->"
 HIDDEN = {
     "none": {"normal": "linear", "params": {"friction_deg": 30.0}},
     "rolling": {"normal": "linear", "rolling": "rolling",
@@ -129,29 +131,41 @@ def main(argv=None) -> int:
             with done_file.open("a") as f:
                 f.write(json.dumps(row) + "\n")
             print(f"{case} / packing {seed} ({row['wall_s']:.0f} s): {s['verdict']}", flush=True)
-    names = ["none", "rolling", "bond", "viscous", "cannot decide", "inadequate, unexplained"]
+    names = ["adequate", "rolling", "bond", "viscous", "cannot decide", "inadequate, unexplained"]
 
     def label(r):
         if r["verdict"].startswith("these data cannot decide"):
             return "cannot decide"
         if r["verdict"].startswith("inadequate"):
             return "inadequate, unexplained"
-        return r["missing"]
+        return "adequate" if r["missing"] == "none" else r["missing"]
     table = {c: {n: sum(label(r) == n for r in rows if r["case"] == c) for n in names} for c in cases}
     ok = all(table[c][c] >= (8 if k >= 10 else 4 if k >= 5 else k) for c in ("rolling", "bond", "viscous"))
     false = sum(table["none"][n] for n in ("rolling", "bond", "viscous"))
     ok &= false <= (1 if k >= 10 else 0)
-    md = ["# Identification benchmark of the loop", "", rule + ".", "",
-          f"Written by `python benchmarks/identification.py --packings {k}` ({sum(r.get('wall_s', 0) for r in rows):.0f} s of wall clock over the data sets). "
-          f"Model {MODEL_N} discs, data {DATA_N} discs (another preparation).", "",
-          "| hidden | " + " | ".join(names) + " | coverage of the hidden parameters |",
+    wall = sum(r.get("wall_s", 0) for r in rows)
+    md = [MARK_BEGIN, rule + ".", "",
+          f"`python benchmarks/identification.py --packings {k}`: {len(rows)} data sets, {wall / 3600:.1f} h of wall clock "
+          f"on 2 workers. Model {MODEL_N} discs on seeds {list(DEFAULT_SEEDS)}, data {DATA_N} discs on seeds "
+          f"1001-{1000 + k}; every registered candidate competing.", "",
+          "| hidden | " + " | ".join(names) + " | hidden parameters inside the 95 % intervals of calibrate --add |",
           "|---|" + "---|" * (len(names) + 1)]
     for c in cases:
         cov = [r["covered"] for r in rows if r["case"] == c and r["covered"] is not None]
         md.append(f"| {c} | " + " | ".join(str(table[c][n]) for n in names) + " | "
                   + (f"{sum(cov)} of {len(cov)}" if cov else "-") + " |")
-    md += ["", f"**{'PASS' if ok else 'FAIL'}**"]
-    (ROOT / "docs" / "identification.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    md += ["", f"**{'PASS' if ok else 'FAIL'}** (the rule above, on these counts).", "",
+           "<details><summary>Every verdict</summary>", "", "| hidden | data packing | verdict | wall clock [s] |",
+           "|---|---|---|---|"]
+    md += [f"| {r['case']} | {r['seed']} | {r['verdict']} | {r.get('wall_s', '-')} |" for r in rows]
+    md += ["", "</details>", MARK_END]
+    doc = ROOT / "docs" / "identification.md"
+    text = doc.read_text(encoding="utf-8") if doc.exists() else ""
+    if MARK_BEGIN in text and MARK_END in text:
+        text = text[:text.index(MARK_BEGIN)] + "\n".join(md) + text[text.index(MARK_END) + len(MARK_END):]
+    else:
+        text = "# Identification benchmark of the loop\n\n" + "\n".join(md) + "\n"
+    doc.write_text(text, encoding="utf-8")
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.imshow([[table[c][n] for n in names] for c in cases], cmap="Blues")
     ax.set_xticks(range(len(names)), names, rotation=30, ha="right")

@@ -144,7 +144,7 @@ def main(argv=None) -> int:
     false = sum(table["none"][n] for n in ("rolling", "bond", "viscous"))
     ok &= false <= (1 if k >= 10 else 0)
     wall = sum(r.get("wall_s", 0) for r in rows)
-    md = [MARK_BEGIN, rule + ".", "",
+    md = [MARK_BEGIN, "", rule + ".", "",
           f"`python benchmarks/identification.py --packings {k}`: {len(rows)} data sets, {wall / 3600:.1f} h of wall clock "
           f"on 2 workers. Model {MODEL_N} discs on seeds {list(DEFAULT_SEEDS)}, data {DATA_N} discs on seeds "
           f"1001-{1000 + k}; every registered candidate competing.", "",
@@ -155,10 +155,10 @@ def main(argv=None) -> int:
         md.append(f"| {c} | " + " | ".join(str(table[c][n]) for n in names) + " | "
                   + (f"{sum(cov)} of {len(cov)}" if cov else "-") + " |")
     md += ["", f"**{'PASS' if ok else 'FAIL'}** (the rule above, on these counts).", "",
-           "<details><summary>Every verdict</summary>", "", "| hidden | data packing | verdict | wall clock [s] |",
+           "Every verdict:", "", "| hidden | data packing | verdict | wall clock [s] |",
            "|---|---|---|---|"]
     md += [f"| {r['case']} | {r['seed']} | {r['verdict']} | {r.get('wall_s', '-')} |" for r in rows]
-    md += ["", "</details>", MARK_END]
+    md += ["", MARK_END]
     doc = ROOT / "docs" / "identification.md"
     text = doc.read_text(encoding="utf-8") if doc.exists() else ""
     if MARK_BEGIN in text and MARK_END in text:
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
     ax.set_yticks(range(len(cases)), list(cases))
     for i, c in enumerate(cases):
         for j, n in enumerate(names):
-            ax.text(j, i, table[c][n], ha="center", va="center")
+            ax.text(j, i, table[c][n], ha="center", va="center", color="white" if table[c][n] > k / 2 else "black")
     ax.set_xlabel("verdict")
     ax.set_ylabel("hidden effect")
     save_figure(fig, ROOT / "docs" / "identification_confusion.png", "identification: verdict per data packing")

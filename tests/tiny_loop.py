@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import signal
 import subprocess
 import sys
 import time
@@ -103,10 +104,14 @@ def env(*extra_paths) -> dict:
 
 def start(argv, log: Path, extra_paths=()) -> subprocess.Popen:
     """Start ``argv`` in a session of its own (its processes are found by session id), output to ``log``
-    (a file, not a pipe: a process left behind must not block the test on a read)."""
+    (a file, not a pipe: a process left behind must not block the test on a read), with SIGINT at its
+    default, as a terminal starts a command: a suite started in the background by a non-interactive shell
+    runs with SIGINT ignored (POSIX shells ignore it for asynchronous commands), an ignored signal stays
+    ignored across fork and exec, and Ctrl-C would then never reach the command under test."""
     with open(log, "wb") as f:
         return subprocess.Popen(argv, cwd=ROOT, env=env(*extra_paths), stdin=subprocess.DEVNULL, stdout=f,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def live_in_session(sid: int) -> list[psutil.Process]:

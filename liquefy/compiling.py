@@ -18,7 +18,7 @@ import sys
 import threading
 import time
 
-#: measured with benchmarks/first_run_compile.py --main-job: 34-39 s of compilation for the main job on an idle
+#: measured with benchmarks/first_run_compile.py --main-job: 30-42 s of compilation for the main job on an idle
 #: 2-core machine (the one-thread step ``_step`` of the engine loop most of it)
 NOTICE = ("compiling numba kernels (first run only: about half a minute on an idle machine, longer on a "
           "busy one; later runs load them from the cache; what compiles is shown as it goes) ...")

@@ -89,24 +89,43 @@ def density_classes(u: dict) -> dict[str, dict]:
     return out
 
 
+def classes_of(u: dict, classes: dict, test: str) -> dict[str, dict]:
+    """The density classes and preparations ``test`` runs at: ``classes_for`` of the config (keys: a test
+    name, or a prefix ending in "*"; the first that matches), else every class."""
+    for k, names in u.get("classes_for", {}).items():
+        if test == k.upper() or (k.endswith("*") and test.startswith(k[:-1].upper())):
+            unknown = [c for c in names if c not in classes]
+            if unknown:
+                raise ValueError(f"classes_for {k!r}: {unknown} not in density_classes ({sorted(classes)})")
+            return {c: classes[c] for c in names}
+    return dict(classes)
+
+
 def label(cond: dict) -> str:
-    """Short text of a density condition."""
+    """Short text of a density condition or preparation."""
+    if "prepared_with" in cond:
+        rest = {k: v for k, v in cond.items() if k != "prepared_with"}
+        return label(rest) + (", prepared with the model's law" if cond["prepared_with"] == "model" else "")
     if "ID0" in cond:
         return f"ID0 {cond['ID0']:.2f}"
+    if "preparation" in cond:
+        rest = {k: v for k, v in cond.items() if k != "preparation"}
+        return cond["preparation"].replace("_", " ") + "".join(f", {k.replace('_', ' ')} {v}" for k, v in rest.items())
     return ", ".join(f"{k.replace('compaction_friction_deg', 'compacted at')} {v:g}"
                      + (" deg" if k == "compaction_friction_deg" else "") for k, v in cond.items())
 
 
 def write_inputs(out: Path, u: dict, model: dict, engine: dict, classes: dict, tests: list[str], n: int,
                  seeds: list[int]) -> tuple[Path, Path]:
-    """MEASUREMENTS.toml (one test per KFS test and density class) and MODEL.toml in ``out``."""
+    """MEASUREMENTS.toml (one test per KFS test and density class; ``classes``: {test: {class: condition}})
+    and MODEL.toml in ``out``."""
     lines = ['title = "KFS undrained triaxial tests (Wichtmann & Triantafyllidis 2016) at the densities of '
              'the drained tuning classes"', "[material]", f"density = {u['density']!r}", 'gsd = "kfs"',
              f"scale = {u['scale']!r}"]
     for t in tests:
-        for c, cond in classes.items():
+        for c, cond in classes[t].items():
             lines += ["", "[[tests]]", f'name = "{t}_{c}"', f'kfs = "{t}"',
-                      *(f"{k} = {v!r}" for k, v in cond.items()), 'role = "validation"']
+                      *(f"{k} = {v!r}" for k, v in cond.items() if k != "prepared_with"), 'role = "validation"']
     meas = out / "MEASUREMENTS.toml"
     meas.write_text("\n".join(lines) + "\n")
     params = "\n".join(f"{k} = {v!r}" for k, v in model.get("params", {}).items())
@@ -133,21 +152,23 @@ def run_cached(runs: Path, tag: str, inputs: dict, fn) -> dict:
     return d
 
 
-def one_run(model, kind, cond, material, n, seed, engine, loading, sample_dir) -> dict:
-    """Prepare (timed) and run (timed) one test on one seed: curves, sample info, wall and CPU clocks."""
+def one_run(model, kind, cond, material, n, seed, engine, loading, sample_dir, prepared_with=None) -> dict:
+    """Prepare (timed) and run (timed) one test on one seed: curves, sample info, wall and CPU clocks.
+    prepared_with: the law the sample is prepared with (None: the loop's compaction law)."""
     t0, c0 = time.perf_counter(), time.process_time()
     rule = engine.get("timestep_rule")  # the sample run_test takes: the same rule's
     _, info = dem.prepared_sample(material, kind, cond, n, seed, damping=float(engine.get("damping", 0.2)),
-                                  sample_dir=sample_dir, timestep_rule=rule)
+                                  sample_dir=sample_dir, timestep_rule=rule, find_limits=True,
+                                  prepared_with=prepared_with)
     t1, c1 = time.perf_counter(), time.process_time()
-    r = dem.run_test(model, kind, cond, material, n, seed, engine, loading, sample_dir)
+    r = dem.run_test(model, kind, cond, material, n, seed, engine, loading, sample_dir, prepared_with=prepared_with)
     t2, c2 = time.perf_counter(), time.process_time()
     reached = float(np.max(np.abs(r["curves"]["axial_strain"])))
     if reached < loading["max_strain"] * (1 - 1e-6):  # Ctrl-C stops a test early: never cache that
         raise RuntimeError(f"the {kind} test at {cond} (seed {seed}) stopped at |eps_a| = {reached:.4g} before "
                            f"{loading['max_strain']:.4g}")
     lim = dem.limits_path(material, kind, cond, n, seed, damping=float(engine.get("damping", 0.2)),
-                          sample_dir=sample_dir, timestep_rule=rule)
+                          sample_dir=sample_dir, timestep_rule=rule, prepared_with=prepared_with)
     limits = json.loads(lim.read_text()) if lim.exists() else {}
     return {"curves": r["curves"], "sample": info, "e_min": limits.get("e_min", math.nan),
             "e_max": limits.get("e_max", math.nan), "prepare_wall_s": t1 - t0, "prepare_cpu_s": c1 - c0,
@@ -159,11 +180,12 @@ def plot(path, tests, labs, runs, classes, title, variant=None):
 
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(len(tests), 2, figsize=(11, 3.4 * len(tests)), squeeze=False)
-    colours = {c: f"C{i}" for i, c in enumerate(classes)}
+    every = list(dict.fromkeys(c for t in tests for c in classes[t]))
+    colours = {c: f"C{i}" for i, c in enumerate(every)}
     for row, t in zip(axes, tests):
         lab = labs[t]
         a1, a2 = row
-        for c, cond in classes.items():
+        for c, cond in classes[t].items():
             for k, r in enumerate(runs[t][c]):
                 cv = r["curves"]
                 kw = dict(color=colours[c], lw=1.3, alpha=0.9 if k == 0 else 0.55,
@@ -212,17 +234,43 @@ def aggregate(metrics: list[dict]) -> dict:
     return out
 
 
+#: static liquefaction, a rule fixed before any run and the same for the lab and the DEM: q at the end
+#: below this fraction of the peak q before the phase transformation, and p' at the end below this
+#: fraction of p0
+STATIC_LIQUEFACTION = 0.1
+
+
+def with_contraction(m: dict) -> dict:
+    """``m`` (:func:`liquefy.features.compare_undrained`) with the fall of p' before the phase
+    transformation, p0 - p'_PT [Pa] (``p_fall_sim`` / ``p_fall_lab``; ``fall_ratio`` DEM / lab) and
+    static liquefaction (``liquefied_sim`` / ``liquefied_lab``, 1 or 0: :data:`STATIC_LIQUEFACTION`)."""
+    out = dict(m)
+    for w in ("sim", "lab"):
+        out[f"p_fall_{w}"] = m[f"p0_{w}"] - m[f"p_pt_{w}"]
+        out[f"liquefied_{w}"] = float(abs(m[f"q_end_{w}"]) < STATIC_LIQUEFACTION * abs(m[f"q_peak_pre_pt_{w}"])
+                                      and m[f"p_end_{w}"] < STATIC_LIQUEFACTION * m[f"p0_{w}"])
+    out["fall_ratio"] = out["p_fall_sim"] / out["p_fall_lab"] if out["p_fall_lab"] > 0 else math.nan
+    return out
+
+
 def brief_table(agg: dict, tests, classes) -> str:
-    """Condensed table: per test and density class the NRMSEs and the PT / end states (mean of the seeds)."""
-    head = ("| test | density | NRMSE q(eps_a) | NRMSE path | "
+    """Condensed table: per test and density class the NRMSEs, the fall of p' before the phase
+    transformation (DEM / lab and their ratio, within a factor 2 or not), static liquefaction (seeds that
+    liquefy / the lab) and the PT / end states (mean of the seeds)."""
+    head = ("| test | density | NRMSE q(eps_a) | NRMSE path | p0 - p'_PT [kPa] DEM / lab | ratio | "
+            "statically liquefied DEM / lab | "
             + " | ".join(f"{lbl} DEM / lab" for _, lbl, _ in BRIEF) + " |")
-    lines = [head, "|" + "---|" * (4 + len(BRIEF))]
+    lines = [head, "|" + "---|" * (7 + len(BRIEF))]
     for t in tests:
-        for c, cond in classes.items():
+        for c, cond in classes[t].items():
             m = agg[t][c]
             cells = [f"{m[k + '_sim'] * f:.0f} / {m[k + '_lab'] * f:.0f}" for k, _, f in BRIEF]
             nr = [f"{m[k]:.2f} ({m[k + '_min']:.2f}-{m[k + '_max']:.2f})" for k in ("nrmse_q", "nrmse_path")]
-            lines.append(f"| {t} | {c} ({label(cond)}) | {nr[0]} | {nr[1]} | " + " | ".join(cells) + " |")
+            ratio = m["p_fall_sim"] / m["p_fall_lab"] if m["p_fall_lab"] > 0 else math.nan
+            within = "within 2x" if 0.5 <= ratio <= 2.0 else "not within 2x"
+            liq = f"{m['liquefied_sim']:.0%} / {'yes' if m['liquefied_lab'] else 'no'}"
+            lines.append(f"| {t} | {c} ({label(cond)}) | {nr[0]} | {nr[1]} | {m['p_fall_sim'] / 1e3:.0f} / "
+                         f"{m['p_fall_lab'] / 1e3:.0f} | {ratio:.2f} ({within}) | {liq} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -249,10 +297,14 @@ def main(argv=None):
     n = int(args.n or u["n"])
     seeds = [int(s) for s in (args.seeds or u["seeds"])]
     # the long tests may run on fewer seeds (``seeds_for``), never on seeds outside ``seeds``
+    # (keys: a test name, or a prefix ending in "*")
     fewer = {k.upper(): [int(x) for x in v if int(x) in seeds] for k, v in u.get("seeds_for", {}).items()}
 
     def seeds_of(test):
-        return fewer.get(test) or seeds
+        for k, v in fewer.items():
+            if v and (test == k or (k.endswith("*") and test.startswith(k[:-1]))):
+                return v
+        return seeds
     tests = [t.upper() for t in (args.tests or u["tests"])]
     try:
         kfs.require(tests, "undrained")    # the data are outside liquefy (docs/data.md): before any work
@@ -262,7 +314,13 @@ def main(argv=None):
     out = Path(args.out) if args.out else HERE / "out" / f"undrained_kfs_n{n}"
     out.mkdir(parents=True, exist_ok=True)
     classes = density_classes(u)
-    meas_path, model_path = write_inputs(out, u, model, engine, classes, tests, n, seeds)
+    # ``prepared_with = "model"``: the class's samples are prepared with the model's law (a deposit of the
+    # grains it is sheared as), not with the loop's compaction law; not a test condition
+    law_of = {c: (model if cond.get("prepared_with") == "model" else None) for c, cond in classes.items()}
+    # a test may run at fewer density classes and preparations (``classes_for``, a test name or a prefix
+    # ending in "*"), never at one outside ``density_classes``
+    per_test = {t: classes_of(u, classes, t) for t in tests}
+    meas_path, model_path = write_inputs(out, u, model, engine, per_test, tests, n, seeds)
     meas = read_measurements(meas_path)
     material = {"density": float(u["density"]), "gsd": "kfs", "scale": float(u["scale"]), "by": u["by"]}
     engine = {**engine, "threads": int(engine.get("threads", 1))}
@@ -276,25 +334,26 @@ def main(argv=None):
     t_start = time.perf_counter()
 
     labs = {t: kfs.read_undrained(t) for t in tests}
-    runs = {t: {c: [] for c in classes} for t in tests}
-    metrics = {t: {c: [] for c in classes} for t in tests}
+    runs = {t: {c: [] for c in per_test[t]} for t in tests}
+    metrics = {t: {c: [] for c in per_test[t]} for t in tests}
     for spec in meas.tests:
         t, c = spec.name.rsplit("_", 1)
         top = float(np.max(np.abs(spec.curve["axial_strain"])))
         loading = {"inertial_number": float(u["inertial_number"]), "max_strain": top * float(u["strain_margin"])}
         for s in seeds_of(t):
             inputs = {"model": model, "cond": dict(spec.conditions), "material": material, "n": n, "seed": s,
-                      "engine": keyed, "loading": loading}
+                      "engine": keyed, "loading": loading, **({"prepared_with": law_of[c]} if law_of[c] else {})}
             print(f"{spec.name} seed {s}: p0 = {spec.conditions['p0'] / 1e3:.1f} kPa, {spec.conditions['direction']}, "
                   f"{label(classes[c])}, to |eps_a| = {100 * loading['max_strain']:.2f} % ...", flush=True)
             r = run_cached(out / "runs", f"{spec.name}_s{s}", inputs, lambda: one_run(
-                model, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir))
+                model, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir, law_of[c]))
             runs[t][c].append(r)
-            m = compare_undrained(r["curves"], labs[t])
+            m = with_contraction(compare_undrained(r["curves"], labs[t]))
             metrics[t][c].append(m)
             print(f"  e0 = {r['sample']['e0']:.4f} (ID {_id(r):.3f}); prepared in {r['prepare_wall_s']:.0f} s, "
                   f"test {r['test_wall_s']:.0f} s wall / {r['test_cpu_s']:.0f} s CPU; NRMSE q {m['nrmse_q']:.2f}, "
-                  f"path {m['nrmse_path']:.2f}", flush=True)
+                  f"path {m['nrmse_path']:.2f}; p' falls {m['p_fall_sim'] / 1e3:.0f} kPa before the PT (lab "
+                  f"{m['p_fall_lab'] / 1e3:.0f})", flush=True)
 
     drained = None
     if u.get("drained_check"):
@@ -328,9 +387,9 @@ def main(argv=None):
         loading = {"inertial_number": inertial, "max_strain": top * float(u["strain_margin"])}
         print(f"{what} {name} seed {s}{where} ...", flush=True)
         inputs = {"model": mdl, "cond": dict(spec.conditions), "material": material, "n": n, "seed": s,
-                  "engine": keyed, "loading": loading}
+                  "engine": keyed, "loading": loading, **({"prepared_with": law_of[c]} if law_of[c] else {})}
         return t, c, s, run_cached(out / "runs", f"{name}_s{s}{key_tail}", inputs, lambda: one_run(
-            mdl, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir))
+            mdl, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir, law_of[c]))
 
     rate = None
     if u.get("rate_check"):
@@ -359,11 +418,11 @@ def main(argv=None):
                                     "metrics": compare_undrained(r["curves"], labs[t]), "base_run": runs[t][c][0]})
     total = time.perf_counter() - t_start
 
-    agg = {t: {c: aggregate(metrics[t][c]) for c in classes} for t in tests}
+    agg = {t: {c: aggregate(metrics[t][c]) for c in per_test[t]} for t in tests}
     title = (f"KFS undrained triaxial vs DEM (Table 1 model, prediction): {n} spheres, seeds {seeds}; "
              "DEM at the three drained density classes")
 
-    png = plot(out / "undrained_kfs.png", tests, labs, runs, classes, title, variant)
+    png = plot(out / "undrained_kfs.png", tests, labs, runs, per_test, title, variant)
 
     # --- tables -----------------------------------------------------------------------------
     head = [f"KFS undrained triaxial tests against the DEM: {n} spheres (KFS x{u['scale']:g}), seeds {seeds}, "
@@ -375,7 +434,7 @@ def main(argv=None):
             "| test | direction | p0 [kPa] | lab max. axial strain [%] | density class | target | DEM e0 (per seed) | "
             "DEM ID0 | DEM e_min / e_max | prepare wall [s] | test wall / CPU [s] |", "|" + "---|" * 11]
     for t in tests:
-        for c, cond in classes.items():
+        for c, cond in per_test[t].items():
             rs = runs[t][c]
             spec = meas.test(f"{t}_{c}")
             e_lim = ", ".join(f"{r['e_min']:.4f} / {r['e_max']:.4f}" for r in rs)
@@ -385,10 +444,10 @@ def main(argv=None):
                         + ", ".join(f"{_id(r):.2f}" for r in rs) + f" | {e_lim} | "
                         + ", ".join(f"{r['prepare_wall_s']:.0f}" for r in rs) + " | "
                         + ", ".join(f"{r['test_wall_s']:.0f} / {r['test_cpu_s']:.0f}" for r in rs) + " |")
-    brief = brief_table(agg, tests, classes)
+    brief = brief_table(agg, tests, per_test)
     long = []
     for t in tests:
-        for c in classes:
+        for c in per_test[t]:
             long.append(f"\n**{t}, {c}**\n\n" + undrained_error_table({t: agg[t][c]}))
     text = "\n".join(head) + "\n\n" + brief + "\n" + "".join(long)
     if drained:
@@ -401,7 +460,7 @@ def main(argv=None):
                      f"{d['test_wall_s']:.0f} |\n")
     if rate:
         text += ("\n**Rate check** (the same sample sheared at a ten times lower inertial number; DEM values):\n\n"
-                 f"| test | seed | I | p'_min [kPa] | q_PT [kPa] | q_end [kPa] | p'_end [kPa] | NRMSE q(eps_a) | "
+                 "| test | seed | I | p'_min [kPa] | q_PT [kPa] | q_end [kPa] | p'_end [kPa] | NRMSE q(eps_a) | "
                  "test wall / CPU [s] |\n|---|---|---|---|---|---|---|---|---|\n")
         for d in rate:
             fast = runs[d["test"].rsplit("_", 1)[0]][d["test"].rsplit("_", 1)[1]][0]
@@ -423,7 +482,7 @@ def main(argv=None):
                          f"{m['q_pt_sim'] / 1e3:.0f} / {m['q_pt_lab'] / 1e3:.0f} | {m['q_end_sim'] / 1e3:.0f} / "
                          f"{m['q_end_lab'] / 1e3:.0f} | {m['p_end_sim'] / 1e3:.0f} / {m['p_end_lab'] / 1e3:.0f} | "
                          f"{m['nrmse_q']:.2f} | {m['nrmse_path']:.2f} |\n")
-    every = [r for t in tests for c in classes for r in runs[t][c]] + (drained["runs"] if drained else []) + [
+    every = [r for t in tests for c in per_test[t] for r in runs[t][c]] + (drained["runs"] if drained else []) + [
         d["run"] for d in rate or []] + [d["run"] for d in (variant or {}).get("rows", [])]
     wall = sum(r["prepare_wall_s"] + r["test_wall_s"] for r in every)
     cpu = sum(r["prepare_cpu_s"] + r["test_cpu_s"] for r in every)

@@ -327,3 +327,30 @@ def test_a_loose_relative_density_is_prepared_from_the_e_max_friction(tmp_path):
     # -0.18 to 0.52 at this size, so it is no yardstick for the loose sample
     # (python benchmarks/refd_overshoot.py --loose --seeds 1 2 3 4 5 6 7 8 --rule bound / per_axis).
     assert 0.1 - 0.011 <= info["ID"] <= 0.1 + 0.15, info
+
+
+def test_a_deposit_of_the_models_own_grains_is_looser_and_contracts(tmp_path):
+    # moist tamping with the model's law (rolling resistance) against the loop's compaction law
+    # (linear + Coulomb), the same cloud of 300 spheres: the rolling-resistant deposit stands looser
+    # and its p' falls under undrained shear. Seeds 1-3: e0 0.96-1.03 against 0.85-0.88; the lowest p'
+    # within 3 % strain 0-0.81 p0 against 0.94-1.00 p0; seed 1 has the widest margin
+    model = {"normal": "linear", "tangential": "coulomb", "rolling": "rolling",
+             "params": {"young": 5e8, "stiffness_ratio": 0.1, "friction_deg": 30.0, "rolling_stiffness": 0.15,
+                        "rolling_coefficient": 0.5}}
+    material = {"gsd": "kfs", "scale": 10.0, "density": 2660.0}
+    cond = {"p0": 2e5, "preparation": "moist_tamping", "direction": "compression"}
+    kind, n, seed = "undrained_triaxial", 300, 1
+    # the default is the compaction law, under the key every sample had before the option
+    assert dem.sample_inputs(material, kind, cond, n, seed, 0.2)["compaction_model"] == dem.COMPACTION_MODEL
+    _, plain = dem.prepared_sample(material, kind, cond, n, seed, sample_dir=tmp_path)
+    _, own = dem.prepared_sample(material, kind, cond, n, seed, sample_dir=tmp_path, prepared_with=model,
+                                 find_limits=True)
+    assert own["e0"] > plain["e0"] + 0.05, (own, plain)
+    limits = json.loads(dem.limits_path(material, kind, cond, n, seed, sample_dir=tmp_path,
+                                        prepared_with=model).read_text())
+    assert own["e0"] > limits["e_max"]   # looser than the loosest compaction of the same spheres
+    loading = {"max_strain": 0.03}
+    p_plain = dem.run_test(model, kind, cond, material, n, seed, {"threads": 1}, loading, tmp_path)["curves"]["p"]
+    p_own = dem.run_test(model, kind, cond, material, n, seed, {"threads": 1}, loading, tmp_path,
+                         prepared_with=model)["curves"]["p"]
+    assert min(p_plain) > 0.9 * cond["p0"] and min(p_own) < 0.5 * cond["p0"]

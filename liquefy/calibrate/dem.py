@@ -103,9 +103,10 @@ def _curve(material: dict):
 
 
 def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damping: float,
-                  timestep_rule: str | None = None) -> dict:
+                  timestep_rule: str | None = None, prepared_with: dict | None = None) -> dict:
     """What a prepared sample depends on (and nothing else): its cache key. timestep_rule: the rule
-    it is prepared under (None: the default; :func:`liquefy.simulation.timestep_rule_inputs`)."""
+    it is prepared under (None: the default; :func:`liquefy.simulation.timestep_rule_inputs`);
+    prepared_with: the law it is prepared with (None: :data:`COMPACTION_MODEL`)."""
     from liquefy.simulation import timestep_rule_inputs
     density_keys = {k: conditions[k] for k in ("e0", "ID0", "compaction_friction_deg", "preparation",
                                                "tamping_pressure", "tamping_cohesion", "pluviation_height")
@@ -115,7 +116,7 @@ def sample_inputs(material: dict, kind: str, conditions, n: int, seed: int, damp
         density_keys.update(preparation_inputs())
     return {"dim": dim_of(kind, conditions), "stress": stress_of(kind, conditions), "n": int(n), "seed": int(seed),
             "material": {k: v for k, v in material.items() if v is not None}, "density": density_keys,
-            "damping": float(damping), "compaction_model": COMPACTION_MODEL,
+            "damping": float(damping), "compaction_model": prepared_with or COMPACTION_MODEL,
             **timestep_rule_inputs(timestep_rule)}
 
 
@@ -134,18 +135,27 @@ def _hash(obj) -> str:
 
 
 def limits_path(material: dict, kind: str, conditions, n: int, seed: int, *, damping: float = 0.2,
-                sample_dir, timestep_rule: str | None = None) -> Path:
+                sample_dir, timestep_rule: str | None = None, prepared_with: dict | None = None) -> Path:
     """Where :func:`prepared_sample` keeps e_min / e_max of a test's cloud (JSON of
-    ``liquefy.void_ratio.VoidRatioLimits``; written when the test's density is an ID0)."""
+    ``liquefy.void_ratio.VoidRatioLimits``; written when the test's density is an ID0), found with the
+    law the sample is prepared with (``prepared_with``, None: :data:`COMPACTION_MODEL`)."""
     from liquefy.limits import limits_inputs
-    inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule)
+    inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule, prepared_with)
     return Path(sample_dir) / f"limits-{_hash({**inputs, 'density': limits_inputs()})}.json"
 
 
 def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *, damping: float = 0.2,
-                    sample_dir, timestep_rule: str | None = None) -> tuple[Path, dict]:
+                    sample_dir, timestep_rule: str | None = None, find_limits: bool = False,
+                    prepared_with: dict | None = None) -> tuple[Path, dict]:
     """Path of the prepared sample (.npz) and its info, preparing it on first use under
-    ``timestep_rule`` (None: the default rule).
+    ``timestep_rule`` (None: the default rule). find_limits: also find e_min / e_max of the cloud when
+    the density is not an ID0 (saved at :func:`limits_path`, so the sample's ID can be reported); the
+    sample itself is the same either way. prepared_with: the law (ContactModel dict) the sample is
+    prepared with, None for :data:`COMPACTION_MODEL`. The loop never sets it (its samples must not depend
+    on the parameters it fits); a prediction may, so that a deposit (air pluviation, moist tamping) is
+    made of the grains it is sheared as (its rolling resistance included); e_min / e_max are found with
+    that law without its rolling resistance, as every e_min / e_max (:func:`liquefy.sample.prepare_sample`),
+    so an ID below 0 is a sample looser than the loosest compaction.
 
     The file name is a hash of :func:`sample_inputs`; it is written atomically (temporary file,
     then rename), so concurrent workers preparing the same sample do not corrupt it.
@@ -157,7 +167,7 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
     from liquefy.simulation import resolved_timestep_rule, using_timestep_rule
 
     timestep_rule = resolved_timestep_rule(timestep_rule)
-    inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule)
+    inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule, prepared_with)
     key = _hash(inputs)
     sample_dir = Path(sample_dir)
     path = sample_dir / f"sample-{key}.npz"
@@ -175,13 +185,19 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
     elif "ID0" in c:
         kw["ID0"] = float(c["ID0"])
         kw["limits_cache"] = limits_path(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir,
-                                         timestep_rule=timestep_rule)
+                                         timestep_rule=timestep_rule, prepared_with=prepared_with)
     elif c.get("preparation") == "moist_tamping":
         kw.update({k: c[k] for k in ("preparation", "tamping_pressure", "tamping_cohesion") if k in c})
     elif c.get("preparation") == "air_pluviation":
         kw.update({k: c[k] for k in ("preparation", "pluviation_height") if k in c})
     else:
         kw["compaction_friction_deg"] = float(c.get("compaction_friction_deg", 0.0))
+    if prepared_with is not None:
+        kw["compaction_rolling"] = True   # the model's law whole: a deposit of the grains it is sheared as
+    if find_limits and "ID0" not in kw:
+        kw["find_limits"] = True
+        kw["limits_cache"] = limits_path(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir,
+                                         timestep_rule=timestep_rule, prepared_with=prepared_with)
     scale = material.get("scale") if material.get("diameters") is None else 1.0
     # REFD starts at 30 deg; a loose ID0 lies above the porosity of that compaction, and then it
     # starts again from the e_max friction, whose packing is ID = 0 by definition (any ID0 in [0, 1]
@@ -193,7 +209,7 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
                 if k < len(starts) - 1:  # "start from a higher friction": that is what the next try does
                     warnings.simplefilter("ignore")
                 sim, info = prepare_sample(inputs["dim"], inputs["n"], inputs["stress"],
-                                           ContactModel.from_dict(COMPACTION_MODEL), seed=inputs["seed"],
+                                           ContactModel.from_dict(inputs["compaction_model"]), seed=inputs["seed"],
                                            scale=float(scale if scale is not None else 10.0),
                                            by=material.get("by") or "mass",
                                            density=float(material.get("density", 2660.0)), damping=damping,
@@ -263,7 +279,7 @@ def load_consolidated(path, model: dict, damping: float, stress: float, what: st
 
 
 def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, seed: int, engine: dict,
-             loading: dict, sample_dir) -> dict:
+             loading: dict, sample_dir, prepared_with: dict | None = None) -> dict:
     """One DEM test on one seed (see the module doc). Returns {"curves": {column: list},
     "sample": info of the prepared sample, "dim": 2 | 3, "wall_s", "cpu_s": wall clock and CPU
     time of this call [s] (a sample prepared on first use included)}.
@@ -271,7 +287,8 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
     model: ContactModel dict; conditions: the test's (SI); loading: the MODEL.toml [loading]
     keys (inertial_number, strain_rate, max_strain, max_cycles, post_cycles, liquefaction_ratio,
     gamma_limit) plus the test's own; engine: damping, threads, timestep_rule (None or absent: the
-    default rule; the sample is prepared and the test run under it).
+    default rule; the sample is prepared and the test run under it); prepared_with: the sample's law
+    (:func:`prepared_sample`).
     """
     import time
 
@@ -286,7 +303,7 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
     damping = float(engine.get("damping", 0.2))
     rule = resolved_timestep_rule(engine.get("timestep_rule"))
     path, info = prepared_sample(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir,
-                                 timestep_rule=rule)
+                                 timestep_rule=rule, prepared_with=prepared_with)
     stress = stress_of(kind, conditions)
     sim = load_consolidated(path, model, damping, stress, f"the {kind} sample (seed {seed})", timestep_rule=rule)
     spec = protocols.get(kind)

@@ -354,3 +354,56 @@ def test_a_deposit_of_the_models_own_grains_is_looser_and_contracts(tmp_path):
     p_own = dem.run_test(model, kind, cond, material, n, seed, {"threads": 1}, loading, tmp_path,
                          prepared_with=model)["curves"]["p"]
     assert min(p_plain) > 0.9 * cond["p0"] and min(p_own) < 0.5 * cond["p0"]
+
+
+def test_the_loop_prepares_with_the_starting_models_law_when_asked(tmp_path):
+    # [sample] prepared_with = "model": the loop's samples and runs carry the MODEL.toml law (not the
+    # fitted parameters); the default keeps the compaction law and the keys of every earlier cache
+    from liquefy.calibrate.loop import Loop
+    from liquefy.calibrate.measurements import MeasurementError, read_model
+    model = tmp_path / "MODEL.toml"
+    body = textwrap.dedent("""
+        [model]
+        normal = "linear"
+        rolling = "rolling"
+        [model.params]
+        friction_deg = 30.0
+        rolling_coefficient = 0.5
+        [free]
+        friction_deg = [10.0, 50.0]
+        [sample]
+        n = 60
+        seeds = [1, 2]
+        {extra}
+        """)
+    meas = tmp_path / "MEASUREMENTS.toml"
+    (tmp_path / "c.csv").write_text("eps,q,p\n" + "".join(f"{0.1 * k:g},{1 + 10 * k},100\n" for k in range(12)))
+    meas.write_text(textwrap.dedent("""
+        [material]
+        density = 2660.0
+        gsd = "kfs"
+        scale = 10.0
+        [[tests]]
+        name = "u"
+        kind = "undrained_triaxial"
+        p0 = 1e5
+        compaction_friction_deg = 30.0
+        curve = "c.csv"
+        columns = { axial_strain = "eps", q = "q", p = "p" }
+        units = { axial_strain = "%", q = "kPa", p = "kPa" }
+        """))
+    model.write_text(body.format(extra='prepared_with = "grains"'))
+    with pytest.raises(MeasurementError, match="sample.prepared_with.*'compaction', 'model'.*'grains'"):
+        read_model(model)
+    for extra, law in (("", None), ('prepared_with = "model"', "model")):
+        model.write_text(body.format(extra=extra))
+        loop = Loop.open(model, meas, tmp_path / f"out{law}", workers=1, progress=False, log=lambda m: None)
+        job = loop.jobs(loop.start_version().model(params={"friction_deg": 20.0}), loop.measurements.tests)[0]
+        if law is None:
+            assert loop.prepared_with is None and "prepared_with" not in job.kwargs
+        else:
+            # the starting model's law (friction 30, rolling), not the point being run (friction 20)
+            assert job.kwargs["prepared_with"]["rolling"] == "rolling"
+            assert job.kwargs["prepared_with"]["params"]["friction_deg"] == 30.0
+            assert job.inputs["prepared_with"] == job.kwargs["prepared_with"]
+        loop.executor.close()

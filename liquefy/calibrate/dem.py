@@ -231,7 +231,7 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
 
 
 def try_prepare(material: dict, kind: str, conditions: dict, n: int, seed: int, damping: float, sample_dir,
-                timestep_rule: str | None = None) -> dict:
+                timestep_rule: str | None = None, prepared_with: dict | None = None) -> dict:
     """:func:`prepared_sample` as a job that reports instead of raising when the test's initial state
     cannot be reached: {"ok": True, "sample": info} or {"ok": False, "error": message}, each with
     "cpu_s", the CPU time of the call [s]."""
@@ -239,7 +239,8 @@ def try_prepare(material: dict, kind: str, conditions: dict, n: int, seed: int, 
     c0 = time.process_time()
     try:
         out = {"ok": True, "sample": prepared_sample(material, kind, conditions, n, seed, damping=damping,
-                                                     sample_dir=sample_dir, timestep_rule=timestep_rule)[1]}
+                                                     sample_dir=sample_dir, timestep_rule=timestep_rule,
+                                                     prepared_with=prepared_with)[1]}
     except RuntimeError as exc:
         out = {"ok": False, "error": str(exc)}
     return {**out, "cpu_s": time.process_time() - c0}
@@ -314,11 +315,11 @@ def run_test(model: dict, kind: str, conditions: dict, material: dict, n: int, s
 
 
 def run_job(model: dict, kind: str, conditions: dict, material: dict, n: int, seed: int, engine: dict,
-            loading: dict, sample_dir):
+            loading: dict, sample_dir, prepared_with: dict | None = None):
     """:func:`run_test` as an executor job: its result, or a :class:`Failed` record when the run
     raises one of :data:`INFEASIBLE` (the message names the test kind, conditions and seed)."""
     try:
-        return run_test(model, kind, conditions, material, n, seed, engine, loading, sample_dir)
+        return run_test(model, kind, conditions, material, n, seed, engine, loading, sample_dir, prepared_with)
     except INFEASIBLE as exc:
         where = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in conditions.items())
         return Failed(type(exc).__name__, f"{kind} ({where}), seed {seed}: {exc}")

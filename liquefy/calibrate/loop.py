@@ -214,10 +214,11 @@ class Loop:
         n = int(self.spec.sample.get("n", 1000))
         damping = float(self.spec.engine.get("damping", 0.2))
         jobs = []
+        law = self.prepared_with
         for t in self.measurements.tests:
             for s in seeds:
                 kw = {"material": self._material(), "kind": t.kind, "conditions": dict(t.conditions), "n": n,
-                      "seed": int(s), "damping": damping}
+                      "seed": int(s), "damping": damping, **({"prepared_with": law} if law else {})}
                 jobs.append(Job(dem.try_prepare, kwargs={**kw, "sample_dir": str(self.sample_dir),
                                                          "timestep_rule": self.timestep_rule},
                                 inputs={"prepare": {**kw, **timestep_rule_inputs(self.timestep_rule)}}))
@@ -247,6 +248,15 @@ class Loop:
         from liquefy.simulation import resolved_timestep_rule
         return resolved_timestep_rule(self.spec.engine.get("timestep_rule"))
 
+    @property
+    def prepared_with(self) -> dict | None:
+        """The law every sample is prepared with: None for the compaction law ([sample] prepared_with =
+        "compaction", the default), else the starting model's law (``"model"``): fixed for the whole
+        command, never the parameters being fitted, so every parameter set is run on the same packings."""
+        if self.spec.sample.get("prepared_with", "compaction") == "compaction":
+            return None
+        return self.start_version().model()
+
     def _x_max(self, test) -> float | None:
         key = dem.adapter_of(test.kind).x_limit_key
         return self.spec.loading.get(key) if key else None
@@ -272,7 +282,8 @@ class Loop:
             for s in seeds:
                 engine = {k: v for k, v in self.spec.engine.items() if k != "timestep_rule"}
                 kw = {"model": model, "kind": t.kind, "conditions": dict(t.conditions), "material": self._material(),
-                      "n": n, "seed": int(s), "engine": engine, "loading": self._loading(t)}
+                      "n": n, "seed": int(s), "engine": engine, "loading": self._loading(t),
+                      **({"prepared_with": self.prepared_with} if self.prepared_with else {})}
                 # the job runs under the loop's rule; its key names the rule unless it is the old one, a
                 # dashpot's shorter step, and for a drained test the lateral servo (its feed-forward is newer
                 # than any old cache)

@@ -85,7 +85,10 @@ _MODEL_SECTIONS = {"model", "free", "sample", "engine", "loading", "diagnose"}
 #: [sample] seeds when MODEL.toml gives none: the fewest packings at which the adequacy gate holds
 #: its size and the parameter intervals their coverage (measured: docs/loop_error_rates.md)
 DEFAULT_SEEDS = (1, 2, 3, 4, 5, 6)
-_SAMPLE_KEYS = {"n", "seeds"}
+_SAMPLE_KEYS = {"n", "seeds", "prepared_with"}
+#: [sample] prepared_with: the law the samples are made with, "compaction" (the loop's compaction law,
+#: liquefy.calibrate.dem.COMPACTION_MODEL) or "model" (the starting model's law as MODEL.toml gives it)
+PREPARED_WITH = ("compaction", "model")
 _ENGINE_KEYS = {"damping", "threads", "timestep_rule"}
 _LOADING_KEYS = {"inertial_number", "strain_rate", "max_strain", "max_cycles", "post_cycles",
                  "liquefaction_ratio", "gamma_limit"}
@@ -666,6 +669,9 @@ def read_model(path, *, check_model: bool = True) -> ModelSpec:
             or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):
         _fail(path, None, "sample.seeds", f"must be a list of distinct integers, got {seeds!r}")
     sample["seeds"] = tuple(seeds)
+    if sample.get("prepared_with", "compaction") not in PREPARED_WITH:
+        _fail(path, None, "sample.prepared_with", f"must be one of {list(PREPARED_WITH)}, got "
+                                                  f"{sample['prepared_with']!r}")
     rule = sections["engine"].get("timestep_rule")
     if rule is not None and rule not in ("per_axis", "bound"):
         _fail(path, None, "engine.timestep_rule", f"must be 'per_axis' or 'bound', got {rule!r}")

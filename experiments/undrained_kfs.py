@@ -4,38 +4,46 @@ The model is the one of the drained Fig. 4 comparison (the report's Table 1: lin
 Pa, nu_c 0.1, Coulomb 30 deg, rolling resistance k_r 0.15, eta 0.5, damping 0.2; read from
 ``experiments/fig4_kfs.toml``); nothing is fitted. Each KFS undrained test (``src3d.kfs.read_undrained``:
 TMU2, TMU6, TMU12 from p0 ~ 200 kPa, compression and extension; TMU-AP1..3, air-pluviated, from 100,
-300 and 500 kPa) becomes a test of kind ``undrained_triaxial`` (``src3d.undrained``), written into
-``OUT/MEASUREMENTS.toml`` with the ``kfs = "TMUk"`` shorthand and read back with
-``liquefy.calibrate.measurements`` (so ``liquefy compare OUT/MODEL.toml OUT/MEASUREMENTS.toml`` runs the same
-comparison through the loop).
+300 and 500 kPa; TMU-MT1..9, moist-tamped, from 100, 300 and 500 kPa) becomes a test of kind
+``undrained_triaxial`` (``src3d.undrained``), written into ``OUT/MEASUREMENTS.toml`` with the
+``kfs = "TMUk"`` shorthand and read back with ``liquefy.calibrate.measurements`` (so ``liquefy compare
+OUT/MODEL.toml OUT/MEASUREMENTS.toml`` runs the same comparison through the loop, with the loop's
+compaction law for every sample).
 
 Density. The undrained files have no void ratio (``../shared/data/kfs/README.md``: eps1, u, the
-stresses; no e), and the data folder has no test programme for them. So every test is run at the
-three relative densities of the density classes of the drained tuning set (loose TMD2-4, medium
+stresses; no e), and the data folder has no test programme for them. So every test is run at states
+that bracket the unknown one, and no state is picked by the response (``[undrained.density_classes]``):
+the three relative densities of the density classes of the drained tuning set (loose TMD2-4, medium
 TMD12-14, dense TMD17-19: the mean of their programme ID0), mapped onto the DEM's own e_min / e_max
-at the test's p0 and reached by REFD, exactly as Fig. 4 maps its ID0. The three densities bracket
-the unknown one; the table gives the errors at each, and no density is picked by the response.
+at the test's p0 and reached by REFD, exactly as Fig. 4 maps its ID0; the loosest compaction (60 deg);
+and the loose preparations of ``docs/preparation.md``, moist tamping and air pluviation (the default
+drop and a zero drop), whose deposits are made of the model's own grains (``prepared_with =
+"model"``: rolling resistance included). ``classes_for`` runs the moist-tamped tests at the loose states
+only. Every row reports the fall of p' before the phase transformation, p0 - p'_PT, against the lab's
+and whether it is within a factor 2, and static liquefaction (:data:`STATIC_LIQUEFACTION`, the same rule
+for the lab and the DEM).
 
 Samples and runs are those of the calibration loop: ``liquefy.calibrate.dem.prepared_sample`` (compaction
-with linear + Coulomb, density by REFD, e_min / e_max of the same cloud at p0 with 0 and 60 deg)
-and ``liquefy.calibrate.dem.run_test`` (the model's law set, re-consolidated at p0, the constant-volume
+with linear + Coulomb, density by REFD, e_min / e_max of the same cloud at p0 with 0 and 60 deg, found
+for every sample so that each reports its ID; a deposit with the model's law) and
+``liquefy.calibrate.dem.run_test`` (the model's law set, re-consolidated at p0, the constant-volume
 test at I = 1e-3 to ``strain_margin`` times the lab's largest |axial strain|, one history row
 every 1/400 of it). ``drained_check`` runs the drained TMD18 the same way at the same size, to set
 the size's effect against Fig. 4's 8000 spheres.
 
-Size. 2000 spheres by default: a 3.5 % undrained test then takes a few seconds and a 30 % one about
-a minute of CPU (more where p' rises and the contacts stiffen the time step), and the sample
-preparation (e_min / e_max of each cloud at each p0, then REFD) a minute or two; two seeds of the
-short TMU tests and one of the 30 % TMU-AP tests (``seeds_for``) at four densities finish in a few
-hours of wall clock on the shared 2-core machine. The drained check runs the Fig. 4 model at this size
-against Fig. 4's 8000 spheres, and the two seeds show the scatter.
+Size. 500 spheres by default: a 3.5 % undrained test then takes a second or two and a 30 % one a few
+seconds, a deposit of rolling-resistant grains 30-60 s; two seeds of the short TMU tests and one of
+the 30 % TMU-AP and TMU-MT tests (``seeds_for``) at every state finish in under an hour on the 2-core
+machine. The drained check runs the Fig. 4 model at this size against Fig. 4's 8000 spheres, and the
+two seeds show the scatter.
 
 Scoring: ``liquefy.features.compare_undrained`` on each seed (NRMSE of q(eps_a), p'(eps_a) and
 of the stress path in the p'-q plane, q and p' at the phase transformation = the minimum of p',
 the peak q before it, the friction angle there, q and p' at the end of the common strain range).
 
-    nice -n 10 python experiments/undrained_kfs.py                 # 2000 spheres (hours on the loaded machine)
-    python experiments/undrained_kfs.py --n 300 --seeds 1          # quick look (~3 min)
+    nice -n 10 python experiments/undrained_kfs.py                 # 500 spheres (under an hour)
+    python experiments/undrained_kfs.py --n 300 --seeds 1          # quick look
+    python experiments/undrained_kfs.py --tests TMU2 --classes loosest tamped   # a subset (a figure of a few)
 
 Output: experiments/out/undrained_kfs_n<N>/ (undrained_kfs.png, errors.md, summary.json,
 MEASUREMENTS.toml, MODEL.toml, runs/ (one JSON per run, reused on a re-run with the same inputs),
@@ -286,6 +294,8 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=None, help="number of spheres (default: the config's)")
     ap.add_argument("--seeds", type=int, nargs="*", default=None)
     ap.add_argument("--tests", nargs="*", default=None, help="subset of the config's tests")
+    ap.add_argument("--classes", nargs="*", default=None,
+                    help="subset of the config's density classes and preparations (e.g. for a figure of a few)")
     ap.add_argument("--out", default=None, help="output folder (default experiments/out/undrained_kfs_n<N>)")
     ap.add_argument("--no-docs", action="store_true", help="do not copy the error table to docs/")
     ap.add_argument("--rule", choices=("per_axis", "bound"), default=None,
@@ -320,6 +330,12 @@ def main(argv=None):
     # a test may run at fewer density classes and preparations (``classes_for``, a test name or a prefix
     # ending in "*"), never at one outside ``density_classes``
     per_test = {t: classes_of(u, classes, t) for t in tests}
+    if args.classes:
+        unknown = sorted(set(args.classes) - set(classes))
+        if unknown:
+            print(f"liquefy: error: --classes {unknown}: not in density_classes ({sorted(classes)})", file=sys.stderr)
+            return 2
+        per_test = {t: {c: v for c, v in cs.items() if c in args.classes} for t, cs in per_test.items()}
     meas_path, model_path = write_inputs(out, u, model, engine, per_test, tests, n, seeds)
     meas = read_measurements(meas_path)
     material = {"density": float(u["density"]), "gsd": "kfs", "scale": float(u["scale"]), "by": u["by"]}
@@ -420,7 +436,7 @@ def main(argv=None):
 
     agg = {t: {c: aggregate(metrics[t][c]) for c in per_test[t]} for t in tests}
     title = (f"KFS undrained triaxial vs DEM (Table 1 model, prediction): {n} spheres, seeds {seeds}; "
-             "DEM at the three drained density classes")
+             "DEM at the drained density classes and loose preparations")
 
     png = plot(out / "undrained_kfs.png", tests, labs, runs, per_test, title, variant)
 
@@ -502,7 +518,7 @@ def main(argv=None):
                                                   "dem_wall_s": wall, "dem_cpu_s": cpu}, indent=1, default=float))
     print(text)
     print(f"figure {png}\nmeasurements {meas_path}, model {model_path}")
-    if n == int(u["n"]) and set(tests) == {t.upper() for t in u["tests"]} and not args.no_docs:
+    if n == int(u["n"]) and set(tests) == {t.upper() for t in u["tests"]} and not args.classes and not args.no_docs:
         shutil.copy(out / "errors.md", ROOT / "docs" / "undrained_kfs_errors.md")
         print(f"copied the tables to {ROOT / 'docs' / 'undrained_kfs_errors.md'}")
     return 0

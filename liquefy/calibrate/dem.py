@@ -8,7 +8,8 @@ A laboratory test becomes a DEM job in two steps.
    fabric through its parametric study for the same reason, and common random numbers need it:
    every parameter set is evaluated on the same packings). It is compacted with the fixed
    compaction law :data:`COMPACTION_MODEL` (linear + Coulomb at the engine defaults; density by
-   the friction, REFD), written to ``sample_dir`` under a hash of those inputs and reused by
+   the friction, REFD), or with a fixed law the caller names (``prepared_with``: the loop's
+   starting model, for deposits of rolling-resistant grains), written to ``sample_dir`` under a hash of those inputs and reused by
    every evaluation. e0 is reached as the porosity e0 / (1 + e0) by REFD from 30 deg; ID0 needs
    e_min / e_max of the same cloud at the same pressure, computed once and cached beside it.
 2. **Test** (:func:`run_test`, a module-level function so that process pools and Dask workers can
@@ -151,9 +152,10 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
     ``timestep_rule`` (None: the default rule). find_limits: also find e_min / e_max of the cloud when
     the density is not an ID0 (saved at :func:`limits_path`, so the sample's ID can be reported); the
     sample itself is the same either way. prepared_with: the law (ContactModel dict) the sample is
-    prepared with, None for :data:`COMPACTION_MODEL`. The loop never sets it (its samples must not depend
-    on the parameters it fits); a prediction may, so that a deposit (air pluviation, moist tamping) is
-    made of the grains it is sheared as (its rolling resistance included); e_min / e_max are found with
+    prepared with, None for :data:`COMPACTION_MODEL`. The loop sets it to its starting model's law when
+    MODEL.toml asks (``[sample] prepared_with = "model"``), never to the parameters it fits (its samples
+    must not depend on them), so that a deposit (air pluviation, moist tamping) is made of the grains it
+    is sheared as (its rolling resistance included); e_min / e_max are found with
     that law without its rolling resistance, as every e_min / e_max (:func:`liquefy.sample.prepare_sample`),
     so an ID below 0 is a sample looser than the loosest compaction.
 

@@ -64,6 +64,7 @@ from pathlib import Path
 import numpy as np
 
 from liquefy.calibrate import dem
+from liquefy.docs_figures import write_block
 from liquefy.features import compare_drained, compare_undrained, loading_sign, undrained_error_table
 from liquefy.calibrate.measurements import read_measurements
 from liquefy.laws import ContactModel
@@ -197,7 +198,7 @@ def plot(path, tests, labs, runs, classes, title, variant=None):
             for k, r in enumerate(runs[t][c]):
                 cv = r["curves"]
                 kw = dict(color=colours[c], lw=1.3, alpha=0.9 if k == 0 else 0.55,
-                          label=f"DEM {c} ({label(cond)})" if k == 0 else None)
+                          label=f"DEM {c}" if k == 0 else None)
                 a1.plot(100 * np.asarray(cv["axial_strain"]), np.asarray(cv["q"]) / 1e3, **kw)
                 a2.plot(np.asarray(cv["p"]) / 1e3, np.asarray(cv["q"]) / 1e3, **kw)
         for d in (variant or {}).get("rows", []):
@@ -220,9 +221,9 @@ def plot(path, tests, labs, runs, classes, title, variant=None):
         for a in row:
             a.grid(alpha=0.3)
             a.axhline(0, color="k", lw=0.5)
-        a1.legend(fontsize=7)
+        a1.legend(fontsize=7, framealpha=0.9)
     fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0, 1, 1 - 0.5 / fig.get_size_inches()[1]))  # room for the title
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.8 / fig.get_size_inches()[1]))  # room for the title
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -279,6 +280,35 @@ def brief_table(agg: dict, tests, classes) -> str:
             liq = f"{m['liquefied_sim']:.0%} / {'yes' if m['liquefied_lab'] else 'no'}"
             lines.append(f"| {t} | {c} ({label(cond)}) | {nr[0]} | {nr[1]} | {m['p_fall_sim'] / 1e3:.0f} / "
                          f"{m['p_fall_lab'] / 1e3:.0f} | {ratio:.2f} ({within}) | {liq} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+#: the block of docs/undrained.md this script writes (with the config's n and tests)
+DOC_BEGIN = "<!-- contraction table: written by python experiments/undrained_kfs.py -->"
+DOC_END = "<!-- end of the contraction table -->"
+
+
+def contraction_table(agg: dict, tests, classes) -> str:
+    """Per test (rows) and state (columns): the DEM's fall of p' before the phase transformation, its ratio
+    to the lab's (bold within a factor 2), and "SL" where the DEM liquefies statically on every seed ("sl"
+    on some); the lab's fall and static liquefaction in the first columns."""
+    states = list(dict.fromkeys(c for t in tests for c in classes[t]))
+    lines = ["| test | p0 [kPa] | lab: p0 - p'_PT [kPa] | lab SL | " + " | ".join(states) + " |",
+             "|" + "---|" * (4 + len(states))]
+    for t in tests:
+        first = agg[t][next(iter(classes[t]))]
+        cells = []
+        for c in states:
+            if c not in classes[t]:
+                cells.append("-")
+                continue
+            m = agg[t][c]
+            ratio = m["p_fall_sim"] / m["p_fall_lab"] if m["p_fall_lab"] > 0 else math.nan
+            r = f"**{ratio:.2f}**" if 0.5 <= ratio <= 2.0 else f"{ratio:.2f}"
+            sl = " SL" if m["liquefied_sim"] == 1.0 else (" sl" if m["liquefied_sim"] > 0 else "")
+            cells.append(f"{m['p_fall_sim'] / 1e3:.0f} ({r}){sl}")
+        lines.append(f"| {t} | {first['p0_lab'] / 1e3:.0f} | {first['p_fall_lab'] / 1e3:.0f} | "
+                     f"{'yes' if first['liquefied_lab'] else 'no'} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -393,6 +423,14 @@ def main(argv=None):
                                      "phi_peak_sim": m["phi_peak_deg_sim"], "phi_peak_lab": m["phi_peak_deg_lab"],
                                      "nrmse_q": m["nrmse_q"], "e0": r["sample"]["e0"], "test_wall_s": r["test_wall_s"]})
 
+    def in_run(names, what):
+        """The names of ``names`` that this run has (a --tests / --classes subset leaves some out)."""
+        have = {t.name for t in meas.tests}
+        for name in names:
+            if name not in have:
+                print(f"{what} {name}: not in this subset of tests and classes, skipped", flush=True)
+        return [name for name in names if name in have]
+
     def run_again(name, mdl, inertial, key_tail, what, where=""):
         """Test ``name`` once more on its first seed, with model ``mdl`` at inertial number ``inertial``
         (cached under the test's key + ``key_tail``): (test, density class, seed, run)."""
@@ -413,7 +451,7 @@ def main(argv=None):
         rc = u["rate_check"]
         rate = []
         inertial = float(rc["inertial_number"])
-        for name in rc["tests"]:
+        for name in in_run(rc["tests"], "rate check"):
             t, c, s, r = run_again(name, model, inertial, f"_I{inertial:g}", "rate check", f" at I = {inertial:g}")
             rate.append({"test": name, "seed": s, "I": inertial, "run": r,
                          "slow": compare_undrained(r["curves"], labs[t]), "fast": metrics[t][c][0]})
@@ -428,14 +466,14 @@ def main(argv=None):
             vm = vm.with_effect(slot, name)
         vmodel = vm.to_dict()
         variant = {"label": va["label"], "model": vmodel, "rows": []}
-        for name in va["tests"]:
+        for name in in_run(va["tests"], "variant"):
             t, c, s, r = run_again(name, vmodel, float(u["inertial_number"]), "_variant", f"variant ({va['label']})")
             variant["rows"].append({"test": name, "seed": s, "run": r, "base": metrics[t][c][0],
                                     "metrics": compare_undrained(r["curves"], labs[t]), "base_run": runs[t][c][0]})
     total = time.perf_counter() - t_start
 
     agg = {t: {c: aggregate(metrics[t][c]) for c in per_test[t]} for t in tests}
-    title = (f"KFS undrained triaxial vs DEM (Table 1 model, prediction): {n} spheres, seeds {seeds}; "
+    title = (f"KFS undrained triaxial vs DEM (Table 1 model, prediction): {n} spheres, seeds {seeds}\n"
              "DEM at the drained density classes and loose preparations")
 
     png = plot(out / "undrained_kfs.png", tests, labs, runs, per_test, title, variant)
@@ -461,11 +499,14 @@ def main(argv=None):
                         + ", ".join(f"{r['prepare_wall_s']:.0f}" for r in rs) + " | "
                         + ", ".join(f"{r['test_wall_s']:.0f} / {r['test_cpu_s']:.0f}" for r in rs) + " |")
     brief = brief_table(agg, tests, per_test)
+    contraction = contraction_table(agg, tests, per_test)
     long = []
     for t in tests:
         for c in per_test[t]:
             long.append(f"\n**{t}, {c}**\n\n" + undrained_error_table({t: agg[t][c]}))
-    text = "\n".join(head) + "\n\n" + brief + "\n" + "".join(long)
+    text = ("\n".join(head) + "\n\nThe fall of p' before the phase transformation, DEM (ratio to the lab's; bold: "
+            "within a factor 2), SL: statically liquefied on every seed (sl: on some):\n\n" + contraction + "\n"
+            + brief + "\n" + "".join(long))
     if drained:
         text += (f"\n**Drained check, {drained['test']} at {n} spheres** (same model, preparation and rate; Fig. 4 "
                  "used 8000 spheres):\n\n| seed | e0 | peak q DEM / lab [kPa] | peak friction angle DEM / lab [deg] | "
@@ -520,7 +561,9 @@ def main(argv=None):
     print(f"figure {png}\nmeasurements {meas_path}, model {model_path}")
     if n == int(u["n"]) and set(tests) == {t.upper() for t in u["tests"]} and not args.classes and not args.no_docs:
         shutil.copy(out / "errors.md", ROOT / "docs" / "undrained_kfs_errors.md")
-        print(f"copied the tables to {ROOT / 'docs' / 'undrained_kfs_errors.md'}")
+        write_block(ROOT / "docs" / "undrained.md", DOC_BEGIN, DOC_END, contraction)
+        print(f"copied the tables to {ROOT / 'docs' / 'undrained_kfs_errors.md'} and the contraction table to "
+              f"{ROOT / 'docs' / 'undrained.md'}")
     return 0
 
 

@@ -407,3 +407,44 @@ def test_the_loop_prepares_with_the_starting_models_law_when_asked(tmp_path):
             assert job.kwargs["prepared_with"]["params"]["friction_deg"] == 30.0
             assert job.inputs["prepared_with"] == job.kwargs["prepared_with"]
         loop.executor.close()
+
+
+def _undrained_kfs_script():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "experiments" / "undrained_kfs.py"
+    spec = importlib.util.spec_from_file_location("undrained_kfs_script", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_undrained_comparisons_contraction_and_static_liquefaction_rule():
+    script = _undrained_kfs_script()
+    # a collapse: p' from 100 to 2 kPa, q from a peak of 56 to 2 kPa; a contraction that turns and dilates
+    collapse = {"p0_sim": 1e5, "p_pt_sim": 2e3, "q_end_sim": 2e3, "q_peak_pre_pt_sim": 56e3, "p_end_sim": 2e3,
+                "p0_lab": 1e5, "p_pt_lab": 10e3, "q_end_lab": 600e3, "q_peak_pre_pt_lab": 20e3, "p_end_lab": 500e3}
+    m = script.with_contraction(collapse)
+    assert m["p_fall_sim"] == pytest.approx(98e3) and m["p_fall_lab"] == pytest.approx(90e3)
+    assert m["fall_ratio"] == pytest.approx(98 / 90)
+    assert m["liquefied_sim"] == 1.0 and m["liquefied_lab"] == 0.0
+    # q that stays at a third of its peak is not static liquefaction, however low p' falls
+    assert script.with_contraction({**collapse, "q_end_sim": 19e3})["liquefied_sim"] == 0.0
+    # a lab that does not contract has no ratio
+    assert math.isnan(script.with_contraction({**collapse, "p_pt_lab": 1e5})["fall_ratio"])
+    agg = {"TMU2": {"a": {**m, "p0_lab": 1e5}, "b": {**m, "p_fall_sim": 10e3, "liquefied_sim": 0.5}}}
+    table = script.contraction_table(agg, ["TMU2"], {"TMU2": {"a": {}, "b": {}}})
+    assert "| TMU2 | 100 | 90 | no | 98 (**1.09**) SL | 10 (0.11) sl |" in table
+
+
+def test_the_undrained_comparison_runs_a_test_at_the_classes_its_config_names():
+    script = _undrained_kfs_script()
+    classes = {"loose": {"ID0": 0.2}, "tamped": {"preparation": "moist_tamping"}, "dense": {"ID0": 0.8}}
+    u = {"classes_for": {"TMU-MT*": ["loose", "tamped"], "TMU6": ["dense"]}}
+    assert list(script.classes_of(u, classes, "TMU-MT4")) == ["loose", "tamped"]
+    assert list(script.classes_of(u, classes, "TMU6")) == ["dense"]
+    assert list(script.classes_of(u, classes, "TMU2")) == ["loose", "tamped", "dense"]
+    with pytest.raises(ValueError, match=r"classes_for 'TMU6': \['pluviated'\] not in density_classes"):
+        script.classes_of({"classes_for": {"TMU6": ["pluviated"]}}, classes, "TMU6")
+    assert script.label({"preparation": "air_pluviation", "pluviation_height": 0.0, "prepared_with": "model"}) == \
+        "air pluviation, pluviation height 0.0, prepared with the model's law"

@@ -231,3 +231,39 @@ def test_the_gate_and_the_likelihood_do_not_depend_on_the_units():
     assert sl2.mahalanobis() == pytest.approx(sl1.mahalanobis(), rel=1e-8)
     assert sl2.loglik() == pytest.approx(sl1.loglik() - np.sum(np.log(raw)), rel=1e-8)
     assert g2["p_value"] == g1["p_value"] and g2["null_mean"] == pytest.approx(g1["null_mean"], rel=1e-6)
+
+
+def test_an_undecided_gate_looks_again_on_more_fresh_seeds():
+    """Sequential seeds: with 3 seeds (fewer than the gate's size needs) the first look cannot decide,
+    so diagnose runs the gate again on the fresh seeds `second_look` names, judges every candidate on
+    them, and says so; a decided gate, or a cap at the seeds it has, takes no second look."""
+    from liquefy.calibrate.diagnose import second_look
+    from liquefy.calibrate.likelihood import MIN_GATE_SEEDS
+    model, n0, t = CS.DEMLike(), 3, 4
+    base = 9_500_000 + 1000 * t
+    fit_seeds = list(range(base, base + n0))
+    n_fresh = [n0]
+    meas = model.data({**TRUTH, "k_r": 0.5}, base + 999, ("rolling",))
+    start = from_unit(to_unit(TRUTH, FREE) + 0.1, FREE)
+    nz = estimate_noise(model.per_seed(start, fit_seeds), meas)
+    v = {k: nz.seed[k] ** 2 / n0 / nz.sigma[k] ** 2 for k in meas}
+    res = fit(model.evaluate_many(fit_seeds), FREE, meas, nz.sigma, start=start, noise=v)
+    cands = [Candidate(n, EFFECT[n], model.evaluate_many(fit_seeds, (n,))) for n in EFFECT]
+    looked = []
+
+    def per_seed(pairs, is_fresh):
+        seeds = list(range(base + n0, base + n0 + n_fresh[0])) if is_fresh else fit_seeds
+        return [model.per_seed(p, seeds, () if name is None else (name,)) for name, p in pairs]
+
+    def extend(n):
+        looked.append(n)
+        n_fresh[0] = n
+    d = diagnose(res, meas, nz.sigma, cands, noise=v, per_seed=per_seed, n_draws=299, extend_fresh=extend)
+    assert len(looked) == 1 and MIN_GATE_SEEDS <= looked[0] <= 16, looked
+    assert d["adequacy"]["first_look"]["n_seeds"] == n0 and d["adequacy"]["n_seeds"] == looked[0]
+    assert any(f"looked again on {looked[0]}" in n for n in d["notes"]), d["notes"]
+    assert d["missing"] == "rolling", d["verdict"]
+    assert all(e.get("d2_after") is not None for e in d["ranking"] if e["confirmed"])
+    # no second look for a decided gate, nor when the cap is the seeds it has
+    assert second_look({**d["adequacy"], "weak": False}, d["likelihood"], None, None) is None
+    assert second_look({"weak": True, "n_seeds": 16}, d["likelihood"], None, None, max_seeds=16) is None

@@ -193,6 +193,9 @@ def test_model_toml(tmp_path):
         ("friction_deg", 10.0, 50.0, "lin"), ("young", 1e8, 5e9, "log")]
     assert s.sample["seeds"] == (1, 2) and s.candidates == ("rolling", "hertz")
     assert s.loading["max_strain"] == 0.2 and s.engine["damping"] == 0.2
+    assert s.max_seeds is None     # diagnose's second look at its default cap
+    p.write_text(MODEL + "max_seeds = 8\n")
+    assert read_model(p).max_seeds == 8
 
 
 @pytest.mark.parametrize("old,new,words", [
@@ -203,6 +206,9 @@ def test_model_toml(tmp_path):
     ("normal = \"linear\"", "normal = \"linear\"\nnormall = \"hertz\"", ("model", "normall")),
     ("seeds = [1, 2]", "seeds = [1, 1]", ("sample.seeds",)),
     ("[diagnose]", "[diagnosis]", ("diagnosis",)),
+    ("[diagnose]", "[diagnose]\nmax_seeds = 1000", ("diagnose.max_seeds", "[0, 256]", "1000")),
+    ("[diagnose]", "[diagnose]\nmax_seeds = 8.5", ("diagnose.max_seeds", "8.5")),
+    ("n = 1000", "n = 1000\nprepared_with = \"grains\"", ("sample.prepared_with", "'model'", "'grains'")),
 ])
 def test_model_toml_errors(tmp_path, old, new, words):
     p = tmp_path / "MODEL.toml"

@@ -78,7 +78,7 @@ from scipy.optimize import lsq_linear
 
 from .executor import Failed
 from .fit import FD_STEP, EvaluateMany, FitResult, InfeasibleStart, fit, from_unit, residuals, to_unit
-from .likelihood import MIN_GATE_SEEDS, N_DRAWS, gate, seeds_to_decide, synthetic_likelihood
+from .likelihood import MAX_SEEDS, MIN_GATE_SEEDS, N_DRAWS, gate, seeds_to_decide, synthetic_likelihood
 from .noise import ALPHA, adequacy, group_of
 
 __all__ = ["PARALLEL_COS", "Candidate", "diagnose", "evidence_grade", "holm", "screen_out", "describe_residual"]
@@ -240,6 +240,23 @@ def screen_out(g, steps, noise) -> bool:
     return all(float(x @ x) <= thr for x in [g, *cols])
 
 
+def second_look(adeq: dict, fresh, jacobian, weights, alpha: float = ALPHA, max_seeds: int = MAX_SEEDS) -> int | None:
+    """Sequential seeds: the fresh seeds S' of the gate's second look, or None for none.
+
+    A second look is taken only when the first cannot decide (``adeq["weak"]``: p in (alpha,
+    2 alpha], or fewer seeds than `liquefy.calibrate.likelihood.MIN_GATE_SEEDS`), on the seeds
+    `liquefy.calibrate.likelihood.seeds_to_decide` estimates (the first look's seeds among them),
+    when they are at most ``max_seeds``. Two looks at the same alpha raise the false-alarm rate above
+    one look's; what the rule gives is measured by `benchmarks/gate_error_rates.py`
+    (docs/loop_error_rates.md), not assumed."""
+    if not adeq.get("weak") or max_seeds <= adeq["n_seeds"]:
+        return None
+    s2 = seeds_to_decide(fresh, jacobian=jacobian, weights=weights, alpha=alpha)
+    if s2 is None:   # no count up to 64 decides: the gate can still reach its size
+        s2 = MIN_GATE_SEEDS if adeq["n_seeds"] < MIN_GATE_SEEDS else None
+    return s2 if s2 is not None and s2 <= max_seeds else None
+
+
 def describe_residual(keys: Sequence[str], r, n_groups: int = 3) -> str:
     """What a misfit looks like, in words from its numbers: the features (curves) that carry the
     largest share of sum r^2, each with its sign, and the share of each test."""
@@ -366,7 +383,8 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
              n_design: int | None = None, confirm_all: bool = False,
              batch: Callable[[list[tuple[str, dict]]], list[Mapping[str, float]]] | None = None,
              per_seed: Callable[[list[tuple[str | None, dict]], bool], list] | None = None,
-             measurement_noise: Mapping[str, float] | None = None, n_draws: int = N_DRAWS) -> dict:
+             measurement_noise: Mapping[str, float] | None = None, n_draws: int = N_DRAWS,
+             extend_fresh: Callable[[int], None] | None = None, max_seeds: int = MAX_SEEDS) -> dict:
     """Rank the candidates (see the module doc). measured, sigma : the keys of the base fit.
 
     batch : evaluates (candidate name, parameter dict) pairs in ONE call, so the screening runs of
@@ -378,7 +396,9 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     the synthetic likelihood on fresh seeds and the gate is simulated (module doc, steps 8-10);
     without it the fits' own residuals and the chi-square/F gate are used (an analytic model whose
     noise is known). measurement_noise : key -> the measurement's own noise (declared, or from
-    repeated tests). n_draws : simulated draws of each gate.
+    repeated tests). n_draws : simulated draws of each gate. extend_fresh : (S') -> None, makes
+    ``per_seed``'s fresh seeds S' from then on; with it an undecided gate takes a second look
+    (:func:`second_look`) on up to ``max_seeds`` fresh seeds before anything is compared.
 
     Returns the summary.json "diagnose" dict: {"verdict" (the sentence), "adequate", "missing",
     "error_total", "ranking": [{"effect", "params", "predicted_error", "achieved_error",
@@ -407,6 +427,18 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     notes: list[str] = []   # the adequacy verdict is in adeq["note"]
     if per_seed is not None:
         ev0 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws)[0]
+        if isinstance(ev0, tuple) and extend_fresh is not None:
+            S2 = second_look(ev0[1], ev0[0], base.jacobian * sig_vec[:, None], 1.0 / sig_vec, alpha, max_seeds)
+            if S2 is not None:
+                first = {"n_seeds": ev0[1]["n_seeds"], "p_value": ev0[1]["p_value"]}
+                extend_fresh(S2)
+                ev1 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws)[0]
+                if isinstance(ev1, tuple):
+                    ev0 = ev1
+                    ev0[1]["first_look"] = first
+                    notes.append(f"the gate could not decide on {first['n_seeds']} fresh seeds (p = "
+                                 f"{first['p_value']:.3g}): it looked again on {S2} (p = {ev0[1]['p_value']:.3g}); "
+                                 "every candidate is judged on those")
         if isinstance(ev0, tuple):
             base_sl, adeq = ev0
         else:

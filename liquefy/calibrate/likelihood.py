@@ -337,6 +337,9 @@ def gate(fresh: SyntheticLikelihood, *, jacobian: np.ndarray | None = None, weig
 
 
 SEED_LADDER = (4, 6, 8, 12, 16, 24, 32, 48, 64)   #: seed counts `seeds_to_decide` tries
+#: the most fresh seeds diagnose runs at the gate's second look (MODEL.toml [diagnose] max_seeds): the
+#: cost cap of a look, four times the four seeds of the examples; not a statistical threshold
+MAX_SEEDS = 16
 
 
 def seeds_to_decide(fresh: SyntheticLikelihood, *, jacobian: np.ndarray | None = None,

@@ -50,6 +50,7 @@ from . import dem
 from .diagnose import Candidate, diagnose as rank_candidates
 from .executor import Executor, Failed, Job
 from .fit import fit, parameter_intervals
+from .likelihood import MAX_SEEDS
 from .measurements import FreeParam, Measurements, ModelSpec, read_measurements, read_model
 from .noise import REL_FLOOR, adequacy, declared_noise, estimate_noise
 
@@ -181,6 +182,7 @@ class Loop:
     eval_noise: dict = field(default_factory=dict)   # key -> variance of r from the model mean's noise
     noise_dof: float = math.inf
     curves: dict = field(default_factory=dict)   # version label -> {test: [seed curves]}
+    n_fresh: int = 0    # fresh seeds after a second look of diagnose's gate (0: as many as [sample] seeds)
     notes: list = field(default_factory=list)    # what the report must say (tests left out, ...)
 
     @classmethod
@@ -269,10 +271,11 @@ class Loop:
 
     @property
     def fresh_seeds(self) -> tuple:
-        """Seeds no fit uses, as many as [sample] seeds, after the largest of them: the packings on
-        which the final points are judged (evidence on fresh packings, liquefy.calibrate.diagnose)."""
+        """Seeds no fit uses, as many as [sample] seeds (or ``n_fresh``, after a second look of the
+        gate), after the largest of them: the packings on which the final points are judged (evidence
+        on fresh packings, liquefy.calibrate.diagnose)."""
         seeds = tuple(self.spec.sample.get("seeds", (1,)))
-        return tuple(max(seeds) + 1 + i for i in range(len(seeds)))
+        return tuple(max(seeds) + 1 + i for i in range(max(len(seeds), self.n_fresh)))
 
     def jobs(self, model: dict, tests, seeds=None) -> list[Job]:
         seeds = self.spec.sample.get("seeds", (1,)) if seeds is None else tuple(seeds)
@@ -702,7 +705,16 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
                            noise_dof=loop.noise_dof, batch=batch, refit_iter=refit_iterations,
                            noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all,
                            per_seed=_per_seed(loop, base, exts, tests) if _gate_ok(loop) else None,
-                           measurement_noise=_measurement_noise(loop, keys))
+                           measurement_noise=_measurement_noise(loop, keys), extend_fresh=_extend_fresh(loop),
+                           max_seeds=MAX_SEEDS if loop.spec.max_seeds is None else loop.spec.max_seeds)
+
+
+def _extend_fresh(loop: Loop):
+    """The ``extend_fresh`` of liquefy.calibrate.diagnose: the loop's fresh seeds become S'."""
+    def extend(n: int) -> None:
+        loop.log(f"  the gate cannot decide on {len(loop.fresh_seeds)} fresh seeds: a second look on {n}")
+        loop.n_fresh = int(n)
+    return extend
 
 
 def _measurement_noise(loop: Loop, keys) -> dict:
@@ -722,12 +734,12 @@ def _measurement_noise(loop: Loop, keys) -> dict:
 def _per_seed(loop: Loop, base: Version, exts: dict, tests):
     """The ``per_seed`` of liquefy.calibrate.diagnose: (candidate or None, parameters) pairs ->
     features per seed, on the fresh seeds (prepared first, in one batch) or on the fit's own."""
-    prepared = []
+    prepared = set()
 
     def run(pairs, fresh: bool):
-        if fresh and not prepared:
+        if fresh and not prepared.issuperset(loop.fresh_seeds):
             loop.prepare_samples(loop.fresh_seeds)
-            prepared.append(True)
+            prepared.update(loop.fresh_seeds)
         models = [(base if name is None else exts[name]).model(p) for name, p in pairs]
         return loop.evaluate(models, tests, seeds=loop.fresh_seeds if fresh else None)
     return run
@@ -788,8 +800,10 @@ def write_model_toml(path, spec: ModelSpec, version: Version) -> Path:
         if d:
             lines += ["", f"[{sec}]"] + [f"{k} = {json.dumps(list(v) if isinstance(v, tuple) else v)}"
                                          for k, v in d.items()]
-    if spec.candidates is not None:
-        lines += ["", "[diagnose]", f"candidates = {json.dumps(list(spec.candidates))}"]
+    diag = {**({"candidates": list(spec.candidates)} if spec.candidates is not None else {}),
+            **({"max_seeds": spec.max_seeds} if spec.max_seeds is not None else {})}
+    if diag:
+        lines += ["", "[diagnose]"] + [f"{k} = {json.dumps(v)}" for k, v in diag.items()]
     text = "\n".join(lines).replace("inf,", "inf,") + "\n"
     tomllib.loads(text)   # what we write must read back
     p = Path(path)

@@ -92,7 +92,7 @@ PREPARED_WITH = ("compaction", "model")
 _ENGINE_KEYS = {"damping", "threads", "timestep_rule"}
 _LOADING_KEYS = {"inertial_number", "strain_rate", "max_strain", "max_cycles", "post_cycles",
                  "liquefaction_ratio", "gamma_limit"}
-_DIAGNOSE_KEYS = {"candidates"}
+_DIAGNOSE_KEYS = {"candidates", "max_seeds"}
 
 
 def allowed_kinds(kinds: Iterable[str] | None = None) -> frozenset[str]:
@@ -190,7 +190,8 @@ class ModelSpec:
     model : slots + "params" as `liquefy.laws.ContactModel.from_dict` takes it.
     free : the free parameters with their bounds. sample : n, seeds. engine, loading : settings
     passed to the protocols. candidates : effect names for diagnose (None: every engine effect
-    not in the model).
+    not in the model). max_seeds : the most fresh seeds diagnose runs at its gate's second look
+    (`liquefy.calibrate.diagnose`; default `liquefy.calibrate.likelihood.MAX_SEEDS`, 0: no second look).
     """
 
     model: Mapping[str, object]
@@ -200,6 +201,7 @@ class ModelSpec:
     loading: Mapping[str, object]
     candidates: tuple[str, ...] | None = None
     path: Path | None = None
+    max_seeds: int | None = None
 
 
 # --- helpers -------------------------------------------------------------------------------------
@@ -678,5 +680,9 @@ def read_model(path, *, check_model: bool = True) -> ModelSpec:
     cands = sections["diagnose"].get("candidates")
     if cands is not None and not (isinstance(cands, list) and all(isinstance(c, str) for c in cands)):
         _fail(path, None, "diagnose.candidates", "must be a list of effect names")
+    max_seeds = sections["diagnose"].get("max_seeds")
+    if max_seeds is not None and (isinstance(max_seeds, bool) or not isinstance(max_seeds, int)
+                                  or not 0 <= max_seeds <= 256):
+        _fail(path, None, "diagnose.max_seeds", f"must be an integer in [0, 256] (0: no second look), got {max_seeds!r}")
     return ModelSpec(_frozen(model), free, _frozen(sample), _frozen(sections["engine"]),
-                     _frozen(sections["loading"]), None if cands is None else tuple(cands), path)
+                     _frozen(sections["loading"]), None if cands is None else tuple(cands), path, max_seeds)

@@ -439,6 +439,10 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
                     notes.append(f"the gate could not decide on {first['n_seeds']} fresh seeds (p = "
                                  f"{first['p_value']:.3g}): it looked again on {S2} (p = {ev0[1]['p_value']:.3g}); "
                                  "every candidate is judged on those")
+                else:    # the extra seeds cannot be run: judge on the first look's, as without it
+                    extend_fresh(first["n_seeds"])
+                    notes.append(f"the gate's second look on {S2} fresh seeds could not be run ({ev1}): the first "
+                                 f"look's {first['n_seeds']} seeds are used")
         if isinstance(ev0, tuple):
             base_sl, adeq = ev0
         else:

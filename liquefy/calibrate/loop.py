@@ -712,7 +712,7 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
 def _extend_fresh(loop: Loop):
     """The ``extend_fresh`` of liquefy.calibrate.diagnose: the loop's fresh seeds become S'."""
     def extend(n: int) -> None:
-        loop.log(f"  the gate cannot decide on {len(loop.fresh_seeds)} fresh seeds: a second look on {n}")
+        loop.log(f"  the gate's fresh seeds: {len(loop.fresh_seeds)} -> {n} (diagnose's second look)")
         loop.n_fresh = int(n)
     return extend
 

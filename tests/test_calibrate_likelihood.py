@@ -267,3 +267,26 @@ def test_an_undecided_gate_looks_again_on_more_fresh_seeds():
     # no second look for a decided gate, nor when the cap is the seeds it has
     assert second_look({**d["adequacy"], "weak": False}, d["likelihood"], None, None) is None
     assert second_look({"weak": True, "n_seeds": 16}, d["likelihood"], None, None, max_seeds=16) is None
+
+
+def test_adequate_needs_a_gate_that_could_have_seen_a_gross_error():
+    """gross_error_power: on the stand-in's 3 % scatter the gate sees a 25 % error on every feature
+    for sure; with every seed's features scattered as widely as the data themselves it cannot, and
+    the verdict is then "these data cannot decide", never "adequate"."""
+    from liquefy.calibrate.diagnose import _verdict
+    from liquefy.calibrate.likelihood import MIN_POWER, gross_error_power
+    model = CS.DEMLike()
+    meas, nz, res, sl, g, sig = _one_fit(model, 8)
+    J = res.jacobian * sig[:, None]
+    assert gross_error_power(sl, jacobian=J, weights=1 / sig) > 0.95
+    # the same fit's seeds, each feature scattered by its own size (a collapse on some seeds, not others)
+    rng = np.random.default_rng(5)
+    wild = [{k: v * (1 + rng.standard_normal()) for k, v in f.items()}
+            for f in model.per_seed(res.params, range(7_100_000, 7_100_000 + S))]
+    wide = synthetic_likelihood(wild, meas)
+    power = gross_error_power(wide, jacobian=J, weights=1 / sig)
+    assert power < MIN_POWER
+    adeq = {"adequate": True, "p_value": 0.6, "alpha": 0.05, "test": "simulated", "gross_error_power": power}
+    v = _verdict(adeq, "none", [], res.residual, list(meas), None)
+    assert v.startswith("these data cannot decide: the model's scatter between packings is so large"), v
+    assert _verdict({**adeq, "gross_error_power": 0.99}, "none", [], res.residual, list(meas), None) == "adequate"

@@ -56,8 +56,13 @@ cube), and candidates, each with its parameters (bounds, scale, "off" value) and
 11. The verdict, exactly one sentence of four kinds: "adequate"; "missing: X (its evidence)";
    "inadequate, and no candidate explains it: <where the residual sits>" (`describe_residual`);
    "these data cannot decide: ..." when the gate's p is within a factor 2 above alpha (with the
-   seeds that would decide, `liquefy.calibrate.likelihood.seeds_to_decide`) or when the base looks
-   inadequate (alpha / 5 < p <= alpha) with fewer seeds than the gate was shown to hold its size at.
+   seeds that would decide, `liquefy.calibrate.likelihood.seeds_to_decide`), when the base looks
+   inadequate (alpha / 5 < p <= alpha) with fewer seeds than the gate was shown to hold its size at,
+   or when the gate passes a model that it could not have failed: its power against an error of
+   `liquefy.calibrate.likelihood.GROSS_ERROR` (25 %) of every measured feature is below
+   ``MIN_POWER`` (0.5; `gross_error_power`), the model's own scatter between packings being as large
+   as the data (a sample that collapses on some seeds and dilates on others). The gate's second look
+   (`second_look`, sequential seeds) is taken before any of this.
 
 Failed evaluations (``evaluate_many`` or ``batch`` returning a `liquefy.calibrate.executor.Failed`):
 a candidate whose on point fails is dropped (listed in "dropped" with the reason); a
@@ -78,7 +83,8 @@ from scipy.optimize import lsq_linear
 
 from .executor import Failed
 from .fit import FD_STEP, EvaluateMany, FitResult, InfeasibleStart, fit, from_unit, residuals, to_unit
-from .likelihood import MAX_SEEDS, MIN_GATE_SEEDS, N_DRAWS, gate, seeds_to_decide, synthetic_likelihood
+from .likelihood import (GROSS_ERROR, MAX_SEEDS, MIN_GATE_SEEDS, MIN_POWER, N_DRAWS, gate, gross_error_power,
+                         seeds_to_decide, synthetic_likelihood)
 from .noise import ALPHA, adequacy, group_of
 
 __all__ = ["PARALLEL_COS", "Candidate", "diagnose", "evidence_grade", "holm", "screen_out", "describe_residual"]
@@ -360,6 +366,11 @@ def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None, cl
                     "more model seeds would not (the measured specimen's own scatter dominates); repeated "
                     "tests, which measure it, would")
             return f"these data cannot decide: the gate's p = {p:.3g} is within a factor 2 of alpha; {more}"
+        power = adeq.get("gross_error_power")
+        if power is not None and power < MIN_POWER:
+            return (f"these data cannot decide: the model's scatter between packings is so large that the gate "
+                    f"would see an error of {100 * GROSS_ERROR:.0f} % on every feature only with probability "
+                    f"{power:.2f} (p = {p:.3g}); more particles per sample, which narrow that scatter, would")
         return "adequate"
     if missing != "none":
         e = next(x for x in ranking if x["effect"] == missing)
@@ -445,6 +456,9 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
                                  f"look's {first['n_seeds']} seeds are used")
         if isinstance(ev0, tuple):
             base_sl, adeq = ev0
+            if adeq["adequate"]:   # what an adequate verdict could have seen (module doc, step 11)
+                adeq["gross_error_power"] = gross_error_power(
+                    base_sl, jacobian=base.jacobian * sig_vec[:, None], weights=1.0 / sig_vec, alpha=alpha)
         else:
             notes.append(f"the fitted base model cannot be judged on fresh seeds ({ev0}): the evidence is that of "
                          "the fits' own evaluations and the chi-square/F gate, not on fresh packings")

@@ -336,6 +336,38 @@ def gate(fresh: SyntheticLikelihood, *, jacobian: np.ndarray | None = None, weig
             "n_seeds": S, "size_ok": size_ok, "test": "simulated", "dof": K, "chi2": d2, "note": note}
 
 
+#: the error an "adequate" verdict must be able to see: the model off by this fraction of every measured
+#: feature (a gross error for any of these tests), and the least probability of seeing it; a choice of
+#: what "adequate" promises, not tuned to any data set
+GROSS_ERROR = 0.25
+MIN_POWER = 0.5
+
+
+def gate_power(fresh: SyntheticLikelihood, shift: np.ndarray, *, jacobian: np.ndarray | None = None,
+               weights: np.ndarray | None = None, alpha: float = ALPHA, n_draws: int = 400,
+               n_seeds: int | None = None, seed: int = 2) -> float:
+    """The probability that the gate rejects a model that misses the data by ``shift`` (K,) in raw units
+    (the part of it the fitted parameters can absorb, along the Jacobian, is absorbed first, as a fit would),
+    with ``n_seeds`` fit and fresh seeds (default the present S); simulated by the gate's replay."""
+    K = len(fresh.keys)
+    w = np.ones(K) if weights is None else np.asarray(weights, dtype=float)
+    H = _fit_projection(None if jacobian is None else np.asarray(jacobian, dtype=float), w)
+    rng = np.random.default_rng(seed)
+    S = int(n_seeds or fresh.n_seeds)
+    null = _draws(fresh, H, S, S, n_draws, rng, True)
+    alt = _draws(fresh, H, S, S, n_draws, rng, True, shift=np.asarray(shift, dtype=float))
+    return float(np.mean(alt > np.quantile(null, 1 - alpha)))
+
+
+def gross_error_power(fresh: SyntheticLikelihood, **kw) -> float:
+    """`gate_power` against :data:`GROSS_ERROR` of every measured feature: the model above the data on
+    half the keys and below on the other half (alternating, so the error is not a common scale that a
+    parameter absorbs). Low (below :data:`MIN_POWER`) when the model's own scatter between packings is as
+    large as the data: then "adequate" would say nothing."""
+    sign = np.where(np.arange(len(fresh.keys)) % 2 == 0, 1.0, -1.0)
+    return gate_power(fresh, GROSS_ERROR * np.abs(fresh.measured) * sign, **kw)
+
+
 SEED_LADDER = (4, 6, 8, 12, 16, 24, 32, 48, 64)   #: seed counts `seeds_to_decide` tries
 #: the most fresh seeds diagnose runs at the gate's second look (MODEL.toml [diagnose] max_seeds): the
 #: cost cap of a look, four times the four seeds of the examples; not a statistical threshold

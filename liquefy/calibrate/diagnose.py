@@ -313,6 +313,12 @@ def _evidence(fits: Sequence[tuple[str | None, FitResult]], measured, sig_vec, p
             own_ok = None
         g = gate(sl, jacobian=J[:, inside], weights=1.0 / sig_vec, n_fit_seeds=len(own_ok) if own_ok else None,
                  n_draws=n_draws, alpha=alpha, fit_seed_features=own_ok)
+        if g["adequate"]:   # what passing this gate is worth: could it have failed a gross error?
+            g["gross_error_power"] = gross_error_power(sl, jacobian=J[:, inside], weights=1.0 / sig_vec, alpha=alpha)
+            if g["gross_error_power"] < MIN_POWER:
+                g["note"] += (f"; but it would see an error of {100 * GROSS_ERROR:.0f} % on every feature only with "
+                              f"probability {g['gross_error_power']:.2f}: the model's scatter between packings is too "
+                              "large for a pass to say much")
         out.append((sl, g))
     return out
 
@@ -456,9 +462,6 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
                                  f"look's {first['n_seeds']} seeds are used")
         if isinstance(ev0, tuple):
             base_sl, adeq = ev0
-            if adeq["adequate"]:   # what an adequate verdict could have seen (module doc, step 11)
-                adeq["gross_error_power"] = gross_error_power(
-                    base_sl, jacobian=base.jacobian * sig_vec[:, None], weights=1.0 / sig_vec, alpha=alpha)
         else:
             notes.append(f"the fitted base model cannot be judged on fresh seeds ({ev0}): the evidence is that of "
                          "the fits' own evaluations and the chi-square/F gate, not on fresh packings")

@@ -258,8 +258,14 @@ def with_contraction(m: dict) -> dict:
         out[f"p_fall_{w}"] = m[f"p0_{w}"] - m[f"p_pt_{w}"]
         out[f"liquefied_{w}"] = float(abs(m[f"q_end_{w}"]) < STATIC_LIQUEFACTION * abs(m[f"q_peak_pre_pt_{w}"])
                                       and m[f"p_end_{w}"] < STATIC_LIQUEFACTION * m[f"p0_{w}"])
-    out["fall_ratio"] = out["p_fall_sim"] / out["p_fall_lab"] if out["p_fall_lab"] > 0 else math.nan
+    out["fall_ratio"] = fall_ratio(out)
     return out
+
+
+def fall_ratio(m: dict) -> float:
+    """The DEM's fall of p' before the phase transformation over the lab's (NaN where the lab does not
+    fall); of a seed's features or of the mean over seeds (the tables: the ratio of the mean falls)."""
+    return m["p_fall_sim"] / m["p_fall_lab"] if m["p_fall_lab"] > 0 else math.nan
 
 
 def brief_table(agg: dict, tests, classes) -> str:
@@ -275,7 +281,7 @@ def brief_table(agg: dict, tests, classes) -> str:
             m = agg[t][c]
             cells = [f"{m[k + '_sim'] * f:.0f} / {m[k + '_lab'] * f:.0f}" for k, _, f in BRIEF]
             nr = [f"{m[k]:.2f} ({m[k + '_min']:.2f}-{m[k + '_max']:.2f})" for k in ("nrmse_q", "nrmse_path")]
-            ratio = m["p_fall_sim"] / m["p_fall_lab"] if m["p_fall_lab"] > 0 else math.nan
+            ratio = fall_ratio(m)
             within = "within 2x" if 0.5 <= ratio <= 2.0 else "not within 2x"
             liq = f"{m['liquefied_sim']:.0%} / {'yes' if m['liquefied_lab'] else 'no'}"
             lines.append(f"| {t} | {c} ({label(cond)}) | {nr[0]} | {nr[1]} | {m['p_fall_sim'] / 1e3:.0f} / "
@@ -303,7 +309,7 @@ def contraction_table(agg: dict, tests, classes) -> str:
                 cells.append("-")
                 continue
             m = agg[t][c]
-            ratio = m["p_fall_sim"] / m["p_fall_lab"] if m["p_fall_lab"] > 0 else math.nan
+            ratio = fall_ratio(m)
             r = f"**{ratio:.2f}**" if 0.5 <= ratio <= 2.0 else f"{ratio:.2f}"
             sl = " SL" if m["liquefied_sim"] == 1.0 else (" sl" if m["liquefied_sim"] > 0 else "")
             cells.append(f"{m['p_fall_sim'] / 1e3:.0f} ({r}){sl}")

@@ -280,13 +280,14 @@ class Loop:
     def jobs(self, model: dict, tests, seeds=None) -> list[Job]:
         seeds = self.spec.sample.get("seeds", (1,)) if seeds is None else tuple(seeds)
         n = int(self.spec.sample.get("n", 1000))
+        law = self.prepared_with      # once per call: it builds the starting model
         out = []
         for t in tests:
             for s in seeds:
                 engine = {k: v for k, v in self.spec.engine.items() if k != "timestep_rule"}
                 kw = {"model": model, "kind": t.kind, "conditions": dict(t.conditions), "material": self._material(),
                       "n": n, "seed": int(s), "engine": engine, "loading": self._loading(t),
-                      **({"prepared_with": self.prepared_with} if self.prepared_with else {})}
+                      **({"prepared_with": law} if law else {})}
                 # the job runs under the loop's rule; its key names the rule unless it is the old one, a
                 # dashpot's shorter step, and for a drained test the lateral servo (its feed-forward is newer
                 # than any old cache)

@@ -274,7 +274,7 @@ def test_adequate_needs_a_gate_that_could_have_seen_a_gross_error():
     for sure; with every seed's features scattered as widely as the data themselves it cannot, and
     the verdict is then "these data cannot decide", never "adequate"."""
     from liquefy.calibrate.diagnose import _verdict
-    from liquefy.calibrate.likelihood import MIN_POWER, gross_error_power
+    from liquefy.calibrate.likelihood import MIN_POWER, gross_error_power, with_power
     model = CS.DEMLike()
     meas, nz, res, sl, g, sig = _one_fit(model, 8)
     J = res.jacobian * sig[:, None]
@@ -286,7 +286,14 @@ def test_adequate_needs_a_gate_that_could_have_seen_a_gross_error():
     wide = synthetic_likelihood(wild, meas)
     power = gross_error_power(wide, jacobian=J, weights=1 / sig)
     assert power < MIN_POWER
-    adeq = {"adequate": True, "p_value": 0.6, "alpha": 0.05, "test": "simulated", "gross_error_power": power}
+    passed = {"adequate": True, "p_value": 0.6, "alpha": 0.05, "test": "simulated", "note": "p = 0.6"}
+    adeq = with_power(passed, wide, jacobian=J, weights=1 / sig)
+    assert adeq["gross_error_power"] == power
     v = _verdict(adeq, "none", [], res.residual, list(meas), None)
     assert v.startswith("these data cannot decide: the model's scatter between packings is so large"), v
-    assert _verdict({**adeq, "gross_error_power": 0.99}, "none", [], res.residual, list(meas), None) == "adequate"
+    assert adeq["verdict"] == v and "too large for a pass to say much" in adeq["note"]
+    sure = with_power(passed, sl, jacobian=J, weights=1 / sig)
+    assert _verdict(sure, "none", [], res.residual, list(meas), None) == "adequate" == sure["verdict"]
+    # a failed gate is "inadequate" whatever its power; compare's gate (nothing fitted) has a power too
+    assert with_power({**passed, "adequate": False}, wide)["verdict"] == "inadequate"
+    assert gross_error_power(wide, refit=False) < MIN_POWER < gross_error_power(sl, refit=False)

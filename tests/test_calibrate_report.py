@@ -71,7 +71,7 @@ def test_summary_report_and_figures(tmp_path):
                         versions=[{"added": None, "error_total": base.error_total, "iterations": len(base.history)},
                                   {"added": "rolling", "error_total": d["ranking"][0]["achieved_error"]}],
                         figures=[f.name for f in figs]).read_text()
-    assert "**missing: rolling (delta BIC" in md and "Not adequate" in md
+    assert "**missing: rolling (delta BIC" in md and "Inadequate. The gate:" in md
     assert f"p = {d['adequacy']['p_value']:.3g}" in md
     assert R.why(d["ranking"][0]) in md and "explains" in md
     assert "![signatures](signatures.png)" in md and R.CAVEAT in md

@@ -80,6 +80,11 @@ def test_compare_prints_at_most_20_lines_with_the_worst_features_and_one_chi2_pe
     assert "calibration" in chi2[0] and "validation" in chi2[1] and "never fitted" in chi2[1]
     assert lines[-1].startswith("report: out/kfs/report.md")
     assert any(ln.startswith("verdict:") for ln in lines)
+    # a pass whose gate could not have seen a gross error is said as such, not as "consistent"
+    weak = {**adeq, "adequate": True, "verdict": "these data cannot decide: the model's scatter ..."}
+    said = compare_lines(title="KFS", tests=tests, rows=rows, validation_rows=vrows, adequacy=weak, error_total=1.0,
+                         validation_error=None, n_seeds=4, dem_runs=1, out=Path("o"))
+    assert "verdict: these data cannot decide: the model's scatter ..." in said and len(said) <= 20
     assert "9 tests" in text and "sigma3 100-300 kPa" in text
     few = compare_lines(title="KFS", tests=tests[:1], rows=rows[:3], validation_rows=[], adequacy=adeq,
                         error_total=1.0, validation_error=None, n_seeds=1, dem_runs=1, out=Path("o"))

@@ -83,8 +83,8 @@ from scipy.optimize import lsq_linear
 
 from .executor import Failed
 from .fit import FD_STEP, EvaluateMany, FitResult, InfeasibleStart, fit, from_unit, residuals, to_unit
-from .likelihood import (GROSS_ERROR, MAX_SEEDS, MIN_GATE_SEEDS, MIN_POWER, N_DRAWS, gate, gross_error_power,
-                         seeds_to_decide, synthetic_likelihood)
+from .likelihood import (MAX_SEEDS, MIN_GATE_SEEDS, N_DRAWS, gate, seeds_to_decide, synthetic_likelihood,
+                         with_power)
 from .noise import ALPHA, adequacy, group_of
 
 __all__ = ["PARALLEL_COS", "Candidate", "diagnose", "evidence_grade", "holm", "screen_out", "describe_residual"]
@@ -313,13 +313,8 @@ def _evidence(fits: Sequence[tuple[str | None, FitResult]], measured, sig_vec, p
             own_ok = None
         g = gate(sl, jacobian=J[:, inside], weights=1.0 / sig_vec, n_fit_seeds=len(own_ok) if own_ok else None,
                  n_draws=n_draws, alpha=alpha, fit_seed_features=own_ok)
-        if g["adequate"]:   # what passing this gate is worth: could it have failed a gross error?
-            g["gross_error_power"] = gross_error_power(sl, jacobian=J[:, inside], weights=1.0 / sig_vec, alpha=alpha)
-            if g["gross_error_power"] < MIN_POWER:
-                g["note"] += (f"; but it would see an error of {100 * GROSS_ERROR:.0f} % on every feature only with "
-                              f"probability {g['gross_error_power']:.2f}: the model's scatter between packings is too "
-                              "large for a pass to say much")
-        out.append((sl, g))
+        # what passing this gate is worth: could it have failed a gross error?
+        out.append((sl, with_power(g, sl, jacobian=J[:, inside], weights=1.0 / sig_vec)))
     return out
 
 
@@ -372,12 +367,7 @@ def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None, cl
                     "more model seeds would not (the measured specimen's own scatter dominates); repeated "
                     "tests, which measure it, would")
             return f"these data cannot decide: the gate's p = {p:.3g} is within a factor 2 of alpha; {more}"
-        power = adeq.get("gross_error_power")
-        if power is not None and power < MIN_POWER:
-            return (f"these data cannot decide: the model's scatter between packings is so large that the gate "
-                    f"would see an error of {100 * GROSS_ERROR:.0f} % on every feature only with probability "
-                    f"{power:.2f} (p = {p:.3g}); more particles per sample, which narrow that scatter, would")
-        return "adequate"
+        return adeq.get("verdict", "adequate")
     if missing != "none":
         e = next(x for x in ranking if x["effect"] == missing)
         on = "on fresh seeds; " if "improvement" in e else ""

@@ -53,8 +53,8 @@ from scipy.special import gammaln
 
 from .noise import ALPHA, REL_FLOOR, estimate_noise
 
-__all__ = ["ledoit_wolf", "SyntheticLikelihood", "synthetic_likelihood", "gate", "seeds_to_decide",
-           "N_DRAWS", "MIN_GATE_SEEDS", "GATE_MIN_SEEDS"]
+__all__ = ["ledoit_wolf", "SyntheticLikelihood", "synthetic_likelihood", "gate", "gate_power", "gross_error_power",
+           "with_power", "verdict_of", "seeds_to_decide", "N_DRAWS", "MIN_GATE_SEEDS", "GATE_MIN_SEEDS"]
 
 N_DRAWS = 999        #: simulated null draws of the gate (p-values resolved to 1e-3)
 #: the fewest seeds at which benchmarks/gate_error_rates.py measured the gate's false-alarm rate at its
@@ -345,17 +345,18 @@ MIN_POWER = 0.5
 
 def gate_power(fresh: SyntheticLikelihood, shift: np.ndarray, *, jacobian: np.ndarray | None = None,
                weights: np.ndarray | None = None, alpha: float = ALPHA, n_draws: int = 400,
-               n_seeds: int | None = None, seed: int = 2) -> float:
+               n_seeds: int | None = None, seed: int = 2, refit: bool = True) -> float:
     """The probability that the gate rejects a model that misses the data by ``shift`` (K,) in raw units
     (the part of it the fitted parameters can absorb, along the Jacobian, is absorbed first, as a fit would),
-    with ``n_seeds`` fit and fresh seeds (default the present S); simulated by the gate's replay."""
+    with ``n_seeds`` fit and fresh seeds (default the present S); simulated by the gate's replay. refit:
+    as `gate`'s (False for a model judged on its own seeds, nothing fitted: ``liquefy compare``)."""
     K = len(fresh.keys)
     w = np.ones(K) if weights is None else np.asarray(weights, dtype=float)
     H = _fit_projection(None if jacobian is None else np.asarray(jacobian, dtype=float), w)
     rng = np.random.default_rng(seed)
     S = int(n_seeds or fresh.n_seeds)
-    null = _draws(fresh, H, S, S, n_draws, rng, True)
-    alt = _draws(fresh, H, S, S, n_draws, rng, True, shift=np.asarray(shift, dtype=float))
+    null = _draws(fresh, H, S, S, n_draws, rng, refit)
+    alt = _draws(fresh, H, S, S, n_draws, rng, refit, shift=np.asarray(shift, dtype=float))
     return float(np.mean(alt > np.quantile(null, 1 - alpha)))
 
 
@@ -366,6 +367,35 @@ def gross_error_power(fresh: SyntheticLikelihood, **kw) -> float:
     large as the data: then "adequate" would say nothing."""
     sign = np.where(np.arange(len(fresh.keys)) % 2 == 0, 1.0, -1.0)
     return gate_power(fresh, GROSS_ERROR * np.abs(fresh.measured) * sign, **kw)
+
+
+def with_power(g: dict, fresh: SyntheticLikelihood, **kw) -> dict:
+    """The gate dict ``g`` with what its pass is worth: for a pass, "gross_error_power"
+    (`gross_error_power` of ``fresh``, keywords as `gate_power`'s) and, below :data:`MIN_POWER`, a
+    "verdict" of "these data cannot decide" instead of "adequate" and the reason in its note. Every
+    command (compare, diagnose, calibrate) says a pass in these words."""
+    g = dict(g)
+    if not g["adequate"]:
+        g["verdict"] = "inadequate"
+        return g
+    g["gross_error_power"] = power = gross_error_power(fresh, alpha=g.get("alpha", ALPHA), **kw)
+    if power < MIN_POWER:
+        g["verdict"] = (f"these data cannot decide: the model's scatter between packings is so large that the gate "
+                        f"would see an error of {100 * GROSS_ERROR:.0f} % on every feature only with probability "
+                        f"{power:.2f} (p = {g['p_value']:.3g}); more particles per sample, which narrow that "
+                        "scatter, would")
+        g["note"] += (f"; but it would see an error of {100 * GROSS_ERROR:.0f} % on every feature only with "
+                      f"probability {power:.2f}: the model's scatter between packings is too large for a pass to "
+                      "say much")
+    else:
+        g["verdict"] = "adequate"
+    return g
+
+
+def verdict_of(adeq: Mapping) -> str:
+    """An adequacy dict in words: its "verdict" (`with_power`), else "adequate" / "inadequate" (the
+    chi-square/F test of too few seeds, whose pass has no power attached)."""
+    return adeq.get("verdict") or ("adequate" if adeq["adequate"] else "inadequate")
 
 
 SEED_LADDER = (4, 6, 8, 12, 16, 24, 32, 48, 64)   #: seed counts `seeds_to_decide` tries

@@ -50,7 +50,7 @@ from . import dem
 from .diagnose import Candidate, diagnose as rank_candidates
 from .executor import Executor, Failed, Job
 from .fit import fit, parameter_intervals
-from .likelihood import MAX_SEEDS
+from .likelihood import MAX_SEEDS, verdict_of
 from .measurements import FreeParam, Measurements, ModelSpec, read_measurements, read_model
 from .noise import REL_FLOOR, adequacy, declared_noise, estimate_noise
 
@@ -540,11 +540,11 @@ def _compare_gate(loop: Loop, per_seed: list[dict], keys, z) -> dict:
     """compare's adequacy: the synthetic likelihood of the model's own seeds and the gate with a
     simulated null (nothing fitted, no fresh seeds: the null replays the same seeds' role); the
     chi-square/F test on the diagonal noise with one seed."""
-    from .likelihood import gate, synthetic_likelihood
+    from .likelihood import gate, synthetic_likelihood, with_power
     if not _gate_ok(loop):
         return adequacy(z, 0, noise_dof=loop.noise_dof)
     sl = synthetic_likelihood(per_seed, {k: loop.measured[k] for k in keys}, _measurement_noise(loop, keys))
-    return gate(sl, refit=False)
+    return with_power(gate(sl, refit=False), sl, refit=False)
 
 
 def _fit_version(loop: Loop, version: Version, start: dict | None = None, max_iter: int = 20):
@@ -920,7 +920,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
                       what="the calibrated model")
     figs = ["error_history.png"] + _overlays(loop, "start", "before_") + _overlays(loop, label, "after_")
     summary = {"command": "calibrate", "versions": versions, "calibrated": label, "adequate": bool(adeq["adequate"]),
-               "adequacy": adeq, "diagnoses": diagnoses, "dem_runs": loop.dem_runs, "notes": loop.notes}
+               "verdict": verdict_of(adeq), "adequacy": adeq, "diagnoses": diagnoses, "dem_runs": loop.dem_runs, "notes": loop.notes}
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"calibrate: {loop.measurements.title}", rows=rows, validation_rows=vrows,
                  adequacy=adeq, versions=versions,
@@ -928,7 +928,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
                  notes=loop.notes)
     from .report import terminal_table
     loop.log(terminal_table(versions, ("added", "error_total", "validation_error", "iterations", "dem_runs")))
-    loop.log(f"calibrated model: {loop.out / 'model.toml'}; adequate: {adeq['adequate']}")
+    loop.log(f"calibrated model: {loop.out / 'model.toml'}; {summary['verdict']}")
     loop.executor.close()
     return summary
 

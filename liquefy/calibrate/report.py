@@ -18,6 +18,7 @@ import numpy as np
 
 from liquefy.plots import plt, save_figure
 
+from .likelihood import verdict_of
 from .noise import resample
 
 __all__ = [
@@ -168,7 +169,7 @@ def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
                markdown_table(validation_rows, ("test", "feature", "measured", "model", "error", "sigma", "z")), ""]
     if adequacy:
         md += ["## Adequacy", "",
-               f"{'Adequate' if adequacy['adequate'] else 'Not adequate'}: {adequacy['note']}.", ""]
+               f"{verdict_of(adequacy)[0].upper() + verdict_of(adequacy)[1:]}. The gate: {adequacy['note']}.", ""]
     if diagnosis:
         md += ["## Which effect is missing", "",
                f"**{diagnosis.get('verdict') or 'missing: ' + diagnosis['missing']}** (error_total of the fitted "

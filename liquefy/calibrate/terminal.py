@@ -13,6 +13,8 @@ import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from .likelihood import verdict_of
+
 __all__ = ["WORST", "shown", "compare_lines"]
 
 #: features listed by the terminal (the largest |z|); every one is in report.md
@@ -120,9 +122,12 @@ def compare_lines(*, title: str, tests: Sequence, rows: Sequence[Mapping],
         lines.append(f"chi2 = {_g(validation_error)}: sum of z^2 over the {len(validation_rows)} validation features "
                      "(never fitted: the prediction error)")
     ok = bool(adequacy.get("adequate"))
-    lines.append(f"verdict: the model is {'consistent' if ok else 'not consistent'} with the noise on the calibration "
-                 f"tests (p = {_g(adequacy.get('p_value', math.nan), 3)}, {adequacy.get('test', 'chi2')} test on "
+    words = verdict_of(adequacy)
+    if words in ("adequate", "inadequate"):
+        words = (f"the model is {'consistent' if ok else 'not consistent'} with the noise on the calibration tests "
+                 f"(p = {_g(adequacy.get('p_value', math.nan), 3)}, {adequacy.get('test', 'chi2')} test on "
                  f"{adequacy.get('dof')} dof)" + ("" if ok else "; liquefy diagnose names the effect that is missing"))
+    lines.append(f"verdict: {words}")     # a pass that could not have seen a gross error says so instead
     lines.append(f"report: {Path(out) / 'report.md'} (every feature, overlays and figures)"
                  + (f"; {n_notes} note(s) there" if n_notes else ""))
     return lines

@@ -292,6 +292,62 @@ def brief_table(agg: dict, tests, classes) -> str:
 #: the block of docs/undrained.md this script writes (with the config's n and tests)
 DOC_BEGIN = "<!-- contraction table: written by python experiments/undrained_kfs.py -->"
 DOC_END = "<!-- end of the contraction table -->"
+FABRIC_BEGIN = "<!-- deposit fabric table: written by python experiments/undrained_kfs.py -->"
+FABRIC_END = "<!-- end of the deposit fabric table -->"
+#: the fabric table is of the samples of these tests (p0 ~ 200 kPa, every state): one pressure, so the
+#: states differ by their preparation only
+FABRIC_TESTS = ("TMU2", "TMU6", "TMU12")
+
+
+def sample_fabric(path) -> dict:
+    """Fabric of a prepared sample (a `liquefy.io` state file, as prepared at p0, before the shear):
+    Z (contacts per particle, `liquefy.measure.coordination`), the rattler-free mechanical Z_m
+    (`fabric.coordination`), the Steinhardt bond order Q6 / Q4 of the contact bonds, global and the
+    mean local q6 (`fabric.order.bond_order`; a random packing's global value is of the order of
+    1 / sqrt(bonds); the local q6 over a particle's few contacts depends on the neighbour count more than
+    on the packing, Mickel et al. 2013, so states are compared with each other), and the Satake fabric tensor of the contact
+    normals (`fabric.tensors`): its deviatoric anisotropy a (3D convention), beside "a_random", the mean a
+    of as many isotropic normals (a finite sample is never exactly isotropic), and its vertical component
+    F_zz (1/3 when isotropic; above 1/3 when contacts point along gravity)."""
+    from fabric.coordination import mechanical_coordination_number
+    from fabric.order import bond_order
+    from fabric.tensors import anisotropy, fabric_tensor
+    from liquefy import io, measure
+    sim = io.load_state(path)
+    mask = sim.touching()
+    bonds = np.stack([sim.pi[mask], sim.pj[mask]], axis=1).astype(int)
+    pos = sim.particles.pos[:, : sim.dim]
+    d = pos[bonds[:, 1]] - pos[bonds[:, 0]]
+    normals = d / np.linalg.norm(d, axis=1)[:, None]
+    F = fabric_tensor(normals)
+    order = bond_order(pos, bonds)
+    # the anisotropy that as many isotropic normals show by chance (a is biased above 0 by sampling)
+    rng = np.random.default_rng(0)
+    iso = rng.standard_normal((200, len(normals), sim.dim))
+    iso /= np.linalg.norm(iso, axis=2)[:, :, None]
+    a_random = float(np.mean([anisotropy(fabric_tensor(x))["a"] for x in iso]))
+    return {"Z": measure.coordination(sim), "Z_m": mechanical_coordination_number(bonds, sim.particles.n),
+            "Q6": order["Q6"], "q6_local": order["Q6_local"], "Q4": order["Q4"], "random_level": order["random_level"],
+            "a": anisotropy(F)["a"], "a_random": a_random, "F_zz": float(F[-1, -1])}
+
+
+def fabric_table(rows: dict) -> str:
+    """Markdown table of ``rows`` {state: [(e0, ID, sample_fabric dict), ...]}: mean (range) per state."""
+    def cell(v, digits):
+        v = np.asarray(v, float)
+        return f"{np.nanmean(v):.{digits}f} ({np.nanmin(v):.{digits}f} to {np.nanmax(v):.{digits}f})"
+    out = ["| state | samples | e0 | ID | Z | Z_m | Q6 global (random level) | q6 local | anisotropy a (random level) | "
+           "F_zz |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for c, rs in rows.items():
+        f = [r[2] for r in rs]
+        out.append(f"| {c} | {len(rs)} | {cell([r[0] for r in rs], 3)} | {cell([r[1] for r in rs], 2)} | "
+                   f"{cell([x['Z'] for x in f], 2)} | {cell([x['Z_m'] for x in f], 2)} | "
+                   f"{cell([x['Q6'] for x in f], 3)} ({np.mean([x['random_level'] for x in f]):.3f}) | "
+                   f"{cell([x['q6_local'] for x in f], 3)} | {cell([x['a'] for x in f], 3)} "
+                   f"({np.mean([x['a_random'] for x in f]):.3f}) | "
+                   f"{cell([x['F_zz'] for x in f], 3)} |")
+    return "\n".join(out) + "\n"
 
 
 def contraction_table(agg: dict, tests, classes) -> str:
@@ -388,6 +444,7 @@ def main(argv=None):
     labs = {t: kfs.read_undrained(t) for t in tests}
     runs = {t: {c: [] for c in per_test[t]} for t in tests}
     metrics = {t: {c: [] for c in per_test[t]} for t in tests}
+    fabric: dict = {}     # state -> [(e0, ID, sample_fabric)] of the FABRIC_TESTS' samples
     for spec in meas.tests:
         t, c = spec.name.rsplit("_", 1)
         top = float(np.max(np.abs(spec.curve["axial_strain"])))
@@ -400,6 +457,11 @@ def main(argv=None):
             r = run_cached(out / "runs", f"{spec.name}_s{s}", inputs, lambda: one_run(
                 model, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir, law_of[c]))
             runs[t][c].append(r)
+            if t in FABRIC_TESTS:     # the sample the run sheared (prepared already: found by its key)
+                path, _ = dem.prepared_sample(material, spec.kind, dict(spec.conditions), n, s,
+                                              damping=float(engine.get("damping", 0.2)), sample_dir=sample_dir,
+                                              timestep_rule=engine.get("timestep_rule"), prepared_with=law_of[c])
+                fabric.setdefault(c, []).append((r["sample"]["e0"], _id(r), sample_fabric(path)))
             m = with_contraction(compare_undrained(r["curves"], labs[t]))
             metrics[t][c].append(m)
             print(f"  e0 = {r['sample']['e0']:.4f} (ID {_id(r):.3f}); prepared in {r['prepare_wall_s']:.0f} s, "
@@ -505,6 +567,7 @@ def main(argv=None):
                         + ", ".join(f"{r['prepare_wall_s']:.0f}" for r in rs) + " | "
                         + ", ".join(f"{r['test_wall_s']:.0f} / {r['test_cpu_s']:.0f}" for r in rs) + " |")
     brief = brief_table(agg, tests, per_test)
+    fabrics = fabric_table(fabric) if fabric else ""
     contraction = contraction_table(agg, tests, per_test)
     long = []
     for t in tests:
@@ -513,6 +576,9 @@ def main(argv=None):
     text = ("\n".join(head) + "\n\nThe fall of p' before the phase transformation, DEM (ratio to the lab's; bold: "
             "within a factor 2), SL: statically liquefied on every seed (sl: on some):\n\n" + contraction + "\n"
             + brief + "\n" + "".join(long))
+    if fabrics:
+        text += (f"\n**Fabric of the samples as prepared at p0** ({', '.join(FABRIC_TESTS)}, every seed; mean and range):"
+                 "\n\n" + fabrics)
     if drained:
         text += (f"\n**Drained check, {drained['test']} at {n} spheres** (same model, preparation and rate; Fig. 4 "
                  "used 8000 spheres):\n\n| seed | e0 | peak q DEM / lab [kPa] | peak friction angle DEM / lab [deg] | "
@@ -568,6 +634,8 @@ def main(argv=None):
     if n == int(u["n"]) and set(tests) == {t.upper() for t in u["tests"]} and not args.classes and not args.no_docs:
         shutil.copy(out / "errors.md", ROOT / "docs" / "undrained_kfs_errors.md")
         write_block(ROOT / "docs" / "undrained.md", DOC_BEGIN, DOC_END, contraction)
+        if fabrics:
+            write_block(ROOT / "docs" / "undrained.md", FABRIC_BEGIN, FABRIC_END, fabrics)
         print(f"copied the tables to {ROOT / 'docs' / 'undrained_kfs_errors.md'} and the contraction table to "
               f"{ROOT / 'docs' / 'undrained.md'}")
     return 0

@@ -50,6 +50,8 @@ BIAXIAL_TESTS = [{"name": "s50", "kind": "drained_biaxial", "sigma3": 50e3, "com
                  {"name": "s200", "kind": "drained_biaxial", "sigma3": 200e3, "compaction_friction_deg": 10.0},
                  {"name": "s100", "kind": "drained_biaxial", "sigma3": 100e3, "compaction_friction_deg": 10.0,
                   "role": "validation"}]
+#: the tiny problem's MODEL.toml (`write_problem`): for the tests of the commands' plumbing (signals, Dask,
+#: refusals), not of the loop's power, so two candidates keep its runs few; no test of a verdict uses it
 MODEL_TOML = (MODEL_TEMPLATE.format(n=100, seeds=[1, 2], inertial=LOADING["inertial_number"], max_strain=LOADING["max_strain"])
               + '[diagnose]\ncandidates = ["rolling", "viscous"]\n')
 #: MEASUREMENTS.toml of one drained triaxial lab test at 100 kPa; placeholder curve (its CSV file)

@@ -193,11 +193,18 @@ class LoopAdapter:
         out = {f"{name}/{k}": float(f[k]) for k in self.residual_keys
                if f.get(k) is not None and math.isfinite(f[k])}
         if grid:
-            x = self.x_of(conditions, curves)
-            for col in self.curve_columns:
-                if col in grid:
-                    out.update(curve_points(name, col, grid[col], x, self.curve_values(conditions, curves, col),
-                                            self.x_label, self.x_scale))
+            out.update(self.curve_features(name, conditions, curves, grid, f))
+        return out
+
+    def curve_features(self, name: str, conditions, curves: dict, grid: dict, scalars: dict) -> dict:
+        """The curve points {"name/column@x": value} of :attr:`curve_columns` on ``grid``; scalars: the
+        same curves' :meth:`scalar_features` (computed once, for a kind whose curve depends on them)."""
+        x = self.x_of(conditions, curves)
+        out = {}
+        for col in self.curve_columns:
+            if col in grid:
+                out.update(curve_points(name, col, grid[col], x, self.curve_values(conditions, curves, col),
+                                        self.x_label, self.x_scale))
         return out
 
 

@@ -471,17 +471,16 @@ class CyclicAdapter(LoopAdapter):
         p = np.asarray(curves["p"], float)
         return np.minimum.accumulate(p / float((conditions or {}).get("p0", p[0])))
 
-    def features(self, name, conditions, curves, grid=None):
-        f = super().features(name, conditions, curves, None)
-        if grid and "p_ratio" in grid:
-            x = self.x_of(conditions, curves)
-            y = self.curve_values(conditions, curves, "p_ratio")
-            g = np.asarray(grid["p_ratio"], float)
-            if self.scalar_features(conditions, curves)["liquefied"] and g.max() > x[-1]:
-                # liquefied: the envelope holds its last value up to the grid's end (class docstring)
-                x, y = np.append(x, g.max()), np.append(y, y[-1])
-            f.update(curve_points(name, "p_ratio", g, x, y, self.x_label, self.x_scale))
-        return f
+    def curve_features(self, name, conditions, curves, grid, scalars):
+        if "p_ratio" not in grid:
+            return {}
+        x = self.x_of(conditions, curves)
+        y = self.curve_values(conditions, curves, "p_ratio")
+        g = np.asarray(grid["p_ratio"], float)
+        if scalars["liquefied"] and g.max() > x[-1]:
+            # liquefied: the envelope holds its last value up to the grid's end (class docstring)
+            x, y = np.append(x, g.max()), np.append(y, y[-1])
+        return curve_points(name, "p_ratio", g, x, y, self.x_label, self.x_scale)
 
     def scalar_features(self, conditions, curves):
         p = np.asarray(curves["p"], float)

@@ -90,6 +90,10 @@ class LoopAdapter:
         stages such as an isotropic compression); checked by the reader with :meth:`record`.
     kfs_prefix : names of KFS database tests of this kind start with it (None: none).
     kfs_has_density : the KFS files of this kind give the initial density (e0, ID0).
+    outcome_name : a response that either happens or not in a run of the kind ("liquefies"), with
+        :meth:`outcome`; None for none. A model whose packings disagree on it spreads its features in two
+        clusters, which the loop's normal likelihood cannot represent (`liquefy.calibrate.likelihood.
+        with_outcomes`).
     """
 
     dim: int | None = 3
@@ -111,6 +115,7 @@ class LoopAdapter:
     record_column: str | None = "axial_strain"
     #: fewest rows of a measured curve (None: the reader's rule for a record or a curve of stages)
     min_rows: int | None = None
+    outcome_name: str | None = None
 
     # --- what a test of the kind is -------------------------------------------------------------
     def dim_of(self, conditions=None) -> int:
@@ -183,6 +188,10 @@ class LoopAdapter:
     def scalar_features(self, conditions, curves) -> dict:
         """Every scalar feature of a curve set {name: value} (reported and residual ones)."""
         return {}
+
+    def outcome(self, conditions, curves) -> bool:
+        """Whether the run's curves show :attr:`outcome_name` (only kinds that set it)."""
+        raise NotImplementedError(f"{type(self).__name__} has no outcome")
 
     def features(self, name: str, conditions, curves: dict, grid: dict | None = None) -> dict:
         """Flat features {"name/feature": value, "name/column@x": value} of one curve set (SI):

@@ -471,6 +471,11 @@ class CyclicAdapter(LoopAdapter):
         p = np.asarray(curves["p"], float)
         return np.minimum.accumulate(p / float((conditions or {}).get("p0", p[0])))
 
+    outcome_name = "liquefies"
+
+    def outcome(self, conditions, curves):
+        return bool(self.scalar_features(conditions, curves)["liquefied"])
+
     def curve_features(self, name, conditions, curves, grid, scalars):
         if "p_ratio" not in grid:
             return {}

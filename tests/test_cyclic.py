@@ -194,3 +194,32 @@ def test_the_loops_p_ratio_is_the_envelope_and_a_run_that_liquefied_and_stopped_
     stable = 30e3 * (1.0 - 0.02 * c) * swing                       # 4 cycles run, no liquefaction
     g = a.features("t", {"p0": 30e3}, {"cycle": c, "p": stable, "q": zeros, "shear_strain": zeros}, grid)
     assert [k for k in g if "p_ratio" in k] == ["t/p_ratio@N=1.88", "t/p_ratio@N=3.75"]
+
+
+def test_a_cyclic_run_says_whether_it_liquefied_and_the_loop_counts_packings_that_disagree():
+    """The kind's outcome (liquefies or not) comes from the same rule as the features; the loop's
+    ``mixed_outcomes`` names a test whose packings disagree on it, and a gate's pass is then "these data
+    cannot decide" (a two-cluster spread the normal likelihood cannot represent), a failure stays one."""
+    from types import SimpleNamespace
+
+    from liquefy.calibrate.likelihood import verdict_of, with_outcomes
+    from liquefy.calibrate.loop import OUTCOME, mixed_outcomes
+    from liquefy.cyclic import CyclicAdapter
+    a = CyclicAdapter()
+    c = np.linspace(0.0, 4.0, 401)
+    zeros = np.zeros_like(c)
+    falls = {"cycle": c, "p": 30e3 * np.clip(1.0 - c / 3.0, 0.0, 1.0), "q": zeros, "shear_strain": zeros}
+    holds = {"cycle": c, "p": 30e3 * (1.0 - 0.02 * c), "q": zeros, "shear_strain": zeros}
+    assert a.outcome_name == "liquefies"
+    assert a.outcome({"p0": 30e3}, falls) and not a.outcome({"p0": 30e3}, holds)
+    loop = SimpleNamespace(measurements=SimpleNamespace(tests=[SimpleNamespace(name="q25", kind="cyclic_biaxial"),
+                                                               SimpleNamespace(name="q20", kind="cyclic_biaxial")]))
+    seeds = [{f"q25/{OUTCOME}": x, f"q20/{OUTCOME}": 1.0} for x in (1.0, 0.0, 0.0, 1.0)]
+    assert mixed_outcomes(loop)(seeds) == ["liquefies on 2 of 4 packings in q25"]
+    assert mixed_outcomes(loop)([{f"q25/{OUTCOME}": 0.0, f"q20/{OUTCOME}": 1.0}] * 4) == []
+    passed = {"adequate": True, "p_value": 0.98, "note": "p = 0.98", "verdict": "adequate"}
+    said = verdict_of(with_outcomes(passed, mixed_outcomes(loop)(seeds)))
+    assert said.startswith("these data cannot decide: the model's packings disagree in kind (liquefies on 2 of 4 "
+                           "packings in q25)"), said
+    assert verdict_of(with_outcomes(passed, [])) == "adequate"
+    assert verdict_of(with_outcomes({**passed, "adequate": False, "verdict": "inadequate"}, ["x"])) == "inadequate"

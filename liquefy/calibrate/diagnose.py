@@ -61,7 +61,9 @@ cube), and candidates, each with its parameters (bounds, scale, "off" value) and
    or when the gate passes a model that it could not have failed: its power against an error of
    `liquefy.calibrate.likelihood.GROSS_ERROR` (25 %) of every measured feature is below
    ``MIN_POWER`` (0.5; `gross_error_power`), the model's own scatter between packings being as large
-   as the data (a sample that collapses on some seeds and dilates on others). The gate's second look
+   as the data (a sample that collapses on some seeds and dilates on others), or when the model's
+   packings disagree in kind (``mixed_outcomes``: it liquefies on some and not on others), a spread in
+   two clusters that the synthetic likelihood's normal model cannot represent. The gate's second look
    (`second_look`, sequential seeds) is taken before any of this.
 
 Failed evaluations (``evaluate_many`` or ``batch`` returning a `liquefy.calibrate.executor.Failed`):
@@ -84,7 +86,7 @@ from scipy.optimize import lsq_linear
 from .executor import Failed
 from .fit import FD_STEP, EvaluateMany, FitResult, InfeasibleStart, fit, from_unit, residuals, to_unit
 from .likelihood import (MAX_SEEDS, MIN_GATE_SEEDS, N_DRAWS, gate, seeds_to_decide, synthetic_likelihood,
-                         with_power)
+                         with_outcomes, with_power)
 from .noise import ALPHA, adequacy, group_of
 
 __all__ = ["PARALLEL_COS", "Candidate", "diagnose", "evidence_grade", "holm", "screen_out", "describe_residual"]
@@ -290,9 +292,10 @@ def describe_residual(keys: Sequence[str], r, n_groups: int = 3) -> str:
 
 
 def _evidence(fits: Sequence[tuple[str | None, FitResult]], measured, sig_vec, per_seed, measurement_noise,
-              alpha: float, n_draws: int) -> list:
+              alpha: float, n_draws: int, mixed: Callable[[list], list[str]] | None = None) -> list:
     """For each (candidate name or None, fit): its final point on fresh seeds ->
-    (synthetic likelihood, simulated gate), or the `Failed` / reason why it cannot be had."""
+    (synthetic likelihood, simulated gate), or the `Failed` / reason why it cannot be had. mixed: the
+    fresh seeds' features -> the outcomes the packings disagree on (`diagnose`'s ``mixed_outcomes``)."""
     pairs = [(name, res.params) for name, res in fits]
     fresh = list(per_seed(pairs, True))
     own = list(per_seed(pairs, False))
@@ -314,7 +317,8 @@ def _evidence(fits: Sequence[tuple[str | None, FitResult]], measured, sig_vec, p
         g = gate(sl, jacobian=J[:, inside], weights=1.0 / sig_vec, n_fit_seeds=len(own_ok) if own_ok else None,
                  n_draws=n_draws, alpha=alpha, fit_seed_features=own_ok)
         # what passing this gate is worth: could it have failed a gross error?
-        out.append((sl, with_power(g, sl, jacobian=J[:, inside], weights=1.0 / sig_vec)))
+        g = with_power(g, sl, jacobian=J[:, inside], weights=1.0 / sig_vec)
+        out.append((sl, with_outcomes(g, mixed(fr)) if mixed is not None else g))
     return out
 
 
@@ -391,7 +395,8 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
              batch: Callable[[list[tuple[str, dict]]], list[Mapping[str, float]]] | None = None,
              per_seed: Callable[[list[tuple[str | None, dict]], bool], list] | None = None,
              measurement_noise: Mapping[str, float] | None = None, n_draws: int = N_DRAWS,
-             extend_fresh: Callable[[int], None] | None = None, max_seeds: int = MAX_SEEDS) -> dict:
+             extend_fresh: Callable[[int], None] | None = None, max_seeds: int = MAX_SEEDS,
+             mixed_outcomes: Callable[[list], list[str]] | None = None) -> dict:
     """Rank the candidates (see the module doc). measured, sigma : the keys of the base fit.
 
     batch : evaluates (candidate name, parameter dict) pairs in ONE call, so the screening runs of
@@ -406,6 +411,9 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     repeated tests). n_draws : simulated draws of each gate. extend_fresh : (S') -> None, makes
     ``per_seed``'s fresh seeds S' from then on; with it an undecided gate takes a second look
     (:func:`second_look`) on up to ``max_seeds`` fresh seeds before anything is compared.
+    mixed_outcomes : a point's fresh per-seed features -> the outcomes its packings disagree on
+    ("liquefies on 2 of 4 packings in q25"); a pass with any is "these data cannot decide"
+    (`liquefy.calibrate.likelihood.with_outcomes`).
 
     Returns the summary.json "diagnose" dict: {"verdict" (the sentence), "adequate", "missing",
     "error_total", "ranking": [{"effect", "params", "predicted_error", "achieved_error",
@@ -433,13 +441,15 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
     base_sl = None
     notes: list[str] = []   # the adequacy verdict is in adeq["note"]
     if per_seed is not None:
-        ev0 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws)[0]
+        ev0 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws,
+                        mixed_outcomes)[0]
         if isinstance(ev0, tuple) and extend_fresh is not None:
             S2 = second_look(ev0[1], ev0[0], base.jacobian * sig_vec[:, None], 1.0 / sig_vec, alpha, max_seeds)
             if S2 is not None:
                 first = {"n_seeds": ev0[1]["n_seeds"], "p_value": ev0[1]["p_value"]}
                 extend_fresh(S2)
-                ev1 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws)[0]
+                ev1 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws,
+                        mixed_outcomes)[0]
                 if isinstance(ev1, tuple):
                     ev0 = ev1
                     ev0[1]["first_look"] = first
@@ -592,7 +602,8 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
         # evidence: every final point on fresh seeds, the likelihood and the gate re-estimated there
         fresh = {}
         if per_seed is not None and refits:
-            got = _evidence(list(refits.items()), measured, sig_vec, per_seed, measurement_noise, alpha, n_draws)
+            got = _evidence(list(refits.items()), measured, sig_vec, per_seed, measurement_noise, alpha, n_draws,
+                            mixed_outcomes)
             fresh = dict(zip(refits, got))
         for e in chosen:
             if e["effect"] not in refits:

@@ -54,7 +54,7 @@ from scipy.special import gammaln
 from .noise import ALPHA, REL_FLOOR, estimate_noise
 
 __all__ = ["ledoit_wolf", "SyntheticLikelihood", "synthetic_likelihood", "gate", "gate_power", "gross_error_power",
-           "with_power", "verdict_of", "seeds_to_decide", "N_DRAWS", "MIN_GATE_SEEDS", "GATE_MIN_SEEDS"]
+           "with_power", "with_outcomes", "verdict_of", "seeds_to_decide", "N_DRAWS", "MIN_GATE_SEEDS", "GATE_MIN_SEEDS"]
 
 N_DRAWS = 999        #: simulated null draws of the gate (p-values resolved to 1e-3)
 #: the fewest seeds at which benchmarks/gate_error_rates.py measured the gate's false-alarm rate at its
@@ -389,6 +389,23 @@ def with_power(g: dict, fresh: SyntheticLikelihood, **kw) -> dict:
                       "say much")
     else:
         g["verdict"] = "adequate"
+    return g
+
+
+def with_outcomes(g: dict, mixed: Sequence[str]) -> dict:
+    """The gate dict ``g`` with the model's split outcomes ``mixed`` (e.g. "liquefies on 2 of 4 packings
+    in q25", `liquefy.calibrate.loop.mixed_outcomes`): a pass then becomes "these data cannot decide".
+    The synthetic likelihood is a normal model of the features' spread between packings; a test that
+    liquefies on some packings and not on others spreads them in two clusters, whose wide covariance
+    lets data anywhere between them pass (a model that liquefies on half its packings "fits" data that
+    never liquefy). A failed gate stands: it rejects even the wide spread."""
+    g = dict(g)
+    g["mixed_outcomes"] = list(mixed)
+    if g["adequate"] and mixed:
+        g["verdict"] = ("these data cannot decide: the model's packings disagree in kind (" + "; ".join(mixed)
+                        + "), a spread in two clusters that the likelihood's normal model cannot represent; larger "
+                        "samples, whose packings disagree less, or tests where the outcome is not in doubt, would")
+        g["note"] += "; but the model's packings disagree in kind (" + "; ".join(mixed) + ")"
     return g
 
 

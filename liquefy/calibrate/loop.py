@@ -54,6 +54,9 @@ from .likelihood import MAX_SEEDS, verdict_of
 from .measurements import FreeParam, Measurements, ModelSpec, read_measurements, read_model
 from .noise import REL_FLOOR, adequacy, declared_noise, estimate_noise
 
+#: the per-seed key (``test/outcome``, 1.0 or 0.0) of a kind's outcome (`liquefy.adapters.LoopAdapter.outcome`)
+OUTCOME = "outcome"
+
 __all__ = ["Loop", "compare", "diagnose", "calibrate", "effect_by_name", "write_model_toml"]
 
 
@@ -319,6 +322,9 @@ class Loop:
             for j, r in enumerate(runs):
                 t, k = tests[j // len(seeds)], j % len(seeds)
                 per_seed[k].update(dem.test_features(t.name, t.kind, t.conditions, r["curves"], self.grids[t.name]))
+                adapter = dem.adapter_of(t.kind)
+                if adapter.outcome_name:    # not a feature (never measured, never compared): see mixed_outcomes
+                    per_seed[k][f"{t.name}/{OUTCOME}"] = float(adapter.outcome(t.conditions, r["curves"]))
                 if label is not None:
                     self.curves.setdefault(label, {}).setdefault(t.name, []).append(r["curves"])
             out.append(per_seed)
@@ -540,11 +546,11 @@ def _compare_gate(loop: Loop, per_seed: list[dict], keys, z) -> dict:
     """compare's adequacy: the synthetic likelihood of the model's own seeds and the gate with a
     simulated null (nothing fitted, no fresh seeds: the null replays the same seeds' role); the
     chi-square/F test on the diagonal noise with one seed."""
-    from .likelihood import gate, synthetic_likelihood, with_power
+    from .likelihood import gate, synthetic_likelihood, with_outcomes, with_power
     if not _gate_ok(loop):
         return adequacy(z, 0, noise_dof=loop.noise_dof)
     sl = synthetic_likelihood(per_seed, {k: loop.measured[k] for k in keys}, _measurement_noise(loop, keys))
-    return with_power(gate(sl, refit=False), sl, refit=False)
+    return with_outcomes(with_power(gate(sl, refit=False), sl, refit=False), mixed_outcomes(loop)(per_seed))
 
 
 def _fit_version(loop: Loop, version: Version, start: dict | None = None, max_iter: int = 20):
@@ -649,7 +655,8 @@ def _own_noise_adequacy(loop: Loop, version: Version, label: str, res) -> tuple[
     meas = {k: loop.measured[k] for k in keys}
     sig = np.array([loop.sigma[k] for k in keys])
     per_seed = _per_seed(loop, version, {}, loop.measurements.by_role("calibration"))
-    got = _evidence([(None, res)], meas, sig, per_seed, _measurement_noise(loop, keys), 0.05, 999)[0]
+    got = _evidence([(None, res)], meas, sig, per_seed, _measurement_noise(loop, keys), 0.05, 999,
+                    mixed_outcomes(loop))[0]
     if not isinstance(got, tuple):
         note = f"{label}: cannot be judged on fresh seeds ({got}); its adequacy is that of its own fit's noise"
         loop.notes.append(note)
@@ -707,7 +714,22 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
                            noise={k: loop.eval_noise[k] for k in keys}, confirm_all=confirm_all,
                            per_seed=_per_seed(loop, base, exts, tests) if _gate_ok(loop) else None,
                            measurement_noise=_measurement_noise(loop, keys), extend_fresh=_extend_fresh(loop),
-                           max_seeds=MAX_SEEDS if loop.spec.max_seeds is None else loop.spec.max_seeds)
+                           max_seeds=MAX_SEEDS if loop.spec.max_seeds is None else loop.spec.max_seeds,
+                           mixed_outcomes=mixed_outcomes(loop))
+
+
+def mixed_outcomes(loop: Loop) -> Callable[[list[dict]], list[str]]:
+    """Per-seed features (`Loop.evaluate`) -> the tests whose packings disagree on their kind's outcome
+    (`liquefy.adapters.LoopAdapter.outcome_name`), as "liquefies on 2 of 4 packings in q25"."""
+    def mixed(per_seed: list[dict]) -> list[str]:
+        out = []
+        for t in loop.measurements.tests:
+            name = dem.adapter_of(t.kind).outcome_name
+            got = [f[f"{t.name}/{OUTCOME}"] for f in per_seed if f"{t.name}/{OUTCOME}" in f]
+            if name and got and 0 < sum(got) < len(got):
+                out.append(f"{name} on {int(sum(got))} of {len(got)} packings in {t.name}")
+        return out
+    return mixed
 
 
 def _extend_fresh(loop: Loop):

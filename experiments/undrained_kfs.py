@@ -20,7 +20,7 @@ and the loose preparations of ``docs/preparation.md``, moist tamping and air plu
 drop and a zero drop), whose deposits are made of the model's own grains (``prepared_with =
 "model"``: rolling resistance included). ``classes_for`` runs the moist-tamped tests at the loose states
 only. Every row reports the fall of p' before the phase transformation, p0 - p'_PT, against the lab's
-and whether it is within a factor 2, and static liquefaction (:data:`STATIC_LIQUEFACTION`, the same rule
+and whether it is within a factor 2, and static liquefaction (`liquefy.features.statically_liquefied`, the same rule
 for the lab and the DEM).
 
 Samples and runs are those of the calibration loop: ``liquefy.calibrate.dem.prepared_sample`` (compaction
@@ -65,7 +65,8 @@ import numpy as np
 
 from liquefy.calibrate import dem
 from liquefy.docs_figures import write_block
-from liquefy.features import compare_drained, compare_undrained, loading_sign, undrained_error_table
+from liquefy.features import (compare_drained, compare_undrained, loading_sign, statically_liquefied,
+                              undrained_error_table)
 from liquefy.calibrate.measurements import read_measurements
 from liquefy.laws import ContactModel
 from liquefy.simulation import timestep_rule_inputs
@@ -243,21 +244,17 @@ def aggregate(metrics: list[dict]) -> dict:
     return out
 
 
-#: static liquefaction, a rule fixed before any run and the same for the lab and the DEM: q at the end
-#: below this fraction of the peak q before the phase transformation, and p' at the end below this
-#: fraction of p0
-STATIC_LIQUEFACTION = 0.1
 
 
 def with_contraction(m: dict) -> dict:
     """``m`` (:func:`liquefy.features.compare_undrained`) with the fall of p' before the phase
     transformation, p0 - p'_PT [Pa] (``p_fall_sim`` / ``p_fall_lab``; ``fall_ratio`` DEM / lab) and
-    static liquefaction (``liquefied_sim`` / ``liquefied_lab``, 1 or 0: :data:`STATIC_LIQUEFACTION`)."""
+    static liquefaction (``liquefied_sim`` / ``liquefied_lab``, 1 or 0: `liquefy.features.statically_liquefied`)."""
     out = dict(m)
     for w in ("sim", "lab"):
         out[f"p_fall_{w}"] = m[f"p0_{w}"] - m[f"p_pt_{w}"]
-        out[f"liquefied_{w}"] = float(abs(m[f"q_end_{w}"]) < STATIC_LIQUEFACTION * abs(m[f"q_peak_pre_pt_{w}"])
-                                      and m[f"p_end_{w}"] < STATIC_LIQUEFACTION * m[f"p0_{w}"])
+        out[f"liquefied_{w}"] = float(statically_liquefied(m[f"q_end_{w}"], m[f"q_peak_pre_pt_{w}"], m[f"p_end_{w}"],
+                                                           m[f"p0_{w}"]))
     out["fall_ratio"] = fall_ratio(out)
     return out
 

@@ -44,7 +44,7 @@ __all__ = [
     "compare_drained", "error_table", "cycles_to_liquefaction", "pore_pressure_ratio_per_cycle",
     "strain_amplitude_after_liquefaction", "cyclic_features", "DRAINED_COMPARED",
     "loading_sign", "undrained_features", "stress_path_nrmse", "compare_undrained", "undrained_error_table",
-    "UNDRAINED_COMPARED", "resample", "curve_grid", "curve_points",
+    "UNDRAINED_COMPARED", "STATIC_LIQUEFACTION", "statically_liquefied", "resample", "curve_grid", "curve_points",
 ]
 
 
@@ -509,6 +509,17 @@ def _end_value(x, y, end, width):
         return float(np.interp(end, *_dedupe(x, y)))
     a, b = np.polyfit(x[sel] - end, y[sel], 1)
     return float(b)
+
+
+#: static liquefaction of an undrained test: q at the end below this fraction of the peak q before the
+#: phase transformation, and p' at the end below this fraction of p0 (a rule fixed before any comparison
+#: with KFS, the same for a lab curve and a DEM curve)
+STATIC_LIQUEFACTION = 0.1
+
+
+def statically_liquefied(q_end: float, q_peak_pre_pt: float, p_end: float, p0: float) -> bool:
+    """:data:`STATIC_LIQUEFACTION` of the features of one undrained curve (:func:`undrained_features`; [Pa])."""
+    return bool(abs(q_end) < STATIC_LIQUEFACTION * abs(q_peak_pre_pt) and p_end < STATIC_LIQUEFACTION * p0)
 
 
 def undrained_features(eps_a, q, p, *, sign: float | None = None, smooth: float = 0.002,

@@ -330,6 +330,12 @@ class UndrainedAdapter(LoopAdapter):
     def x_of(self, conditions, curves):
         return self._sign(conditions, curves) * np.asarray(curves["axial_strain"], float)
 
+    outcome_name = "liquefies statically"
+
+    def outcome(self, conditions, curves):
+        f = self.scalar_features(conditions, curves)
+        return features.statically_liquefied(f["q_end"], f["q_peak_pre_pt"], f["p_end"], f["p0"])
+
     def scalar_features(self, conditions, curves):
         return features.undrained_features(np.asarray(curves["axial_strain"], float), np.asarray(curves["q"], float),
                                            np.asarray(curves["p"], float), sign=self._sign(conditions, curves))

@@ -437,6 +437,22 @@ def test_the_undrained_comparisons_contraction_and_static_liquefaction_rule():
     assert "| TMU2 | 100 | 90 | no | 98 (**1.09**) SL | 10 (0.11) sl |" in table
 
 
+def test_the_loop_knows_an_undrained_run_that_liquefies_statically_by_the_comparisons_rule():
+    """The undrained kind's outcome is the comparison's static-liquefaction rule applied to the same
+    features: a curve whose q and p' collapse after a peak liquefies, one that dilates does not."""
+    from src3d.undrained import UndrainedAdapter
+    a = UndrainedAdapter()
+    eps = np.linspace(0.0, 0.2, 401)
+    q_col = 60e3 * np.minimum(eps / 0.01, 1.0) * np.clip((0.1 - eps) / 0.09, 0.0, 1.0)   # peak, then to 0
+    p_col = 100e3 * np.clip(1.0 - eps / 0.1, 0.0, 1.0) + 100.0
+    q_dil = 60e3 * np.minimum(eps / 0.01, 1.0) + 2e6 * np.maximum(eps - 0.02, 0.0)
+    p_dil = 100e3 - 30e3 * np.minimum(eps / 0.02, 1.0) + 2e6 * np.maximum(eps - 0.02, 0.0)
+    cond = {"p0": 100e3, "direction": "compression"}
+    assert a.outcome_name == "liquefies statically"
+    assert a.outcome(cond, {"axial_strain": eps, "q": q_col, "p": p_col})
+    assert not a.outcome(cond, {"axial_strain": eps, "q": q_dil, "p": p_dil})
+
+
 def test_the_undrained_comparison_runs_a_test_at_the_classes_its_config_names():
     script = _undrained_kfs_script()
     classes = {"loose": {"ID0": 0.2}, "tamped": {"preparation": "moist_tamping"}, "dense": {"ID0": 0.8}}

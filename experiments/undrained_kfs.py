@@ -244,8 +244,6 @@ def aggregate(metrics: list[dict]) -> dict:
     return out
 
 
-
-
 def with_contraction(m: dict) -> dict:
     """``m`` (:func:`liquefy.features.compare_undrained`) with the fall of p' before the phase
     transformation, p0 - p'_PT [Pa] (``p_fall_sim`` / ``p_fall_lab``; ``fall_ratio`` DEM / lab) and
@@ -297,35 +295,34 @@ FABRIC_TESTS = ("TMU2", "TMU6", "TMU12")
 
 
 def sample_fabric(path) -> dict:
-    """Fabric of a prepared sample (a `liquefy.io` state file, as prepared at p0, before the shear):
-    Z (contacts per particle, `liquefy.measure.coordination`), the rattler-free mechanical Z_m
-    (`fabric.coordination`), the Steinhardt bond order Q6 / Q4 of the contact bonds, global and the
-    mean local q6 (`fabric.order.bond_order`; a random packing's global value is of the order of
-    1 / sqrt(bonds); the local q6 over a particle's few contacts depends on the neighbour count more than
-    on the packing, Mickel et al. 2013, so states are compared with each other), and the Satake fabric tensor of the contact
-    normals (`fabric.tensors`): its deviatoric anisotropy a (3D convention), beside "a_random", the mean a
-    of as many isotropic normals (a finite sample is never exactly isotropic), and its vertical component
-    F_zz (1/3 when isotropic; above 1/3 when contacts point along gravity)."""
-    from fabric.coordination import mechanical_coordination_number
+    """Fabric of a prepared sample (a `liquefy.io` state file, as prepared at p0, before the shear), by
+    the package's own rules (`fabric.describe`: Z, the rattler-free mechanical Z_m with the walls' contacts
+    counted, the redundancy index I_R), the Steinhardt bond order of the contact bonds (`fabric.order`:
+    global Q6, of the order of 1 / sqrt(bonds) for a random packing, and the mean local q6, which
+    depends on a particle's few contacts more than on the packing, Mickel et al. 2013, so states are
+    compared with each other), and the Satake fabric tensor F of the contact normals (`fabric.tensors`):
+    its deviatoric anisotropy a (3D convention) beside "a_random", the mean a of as many isotropic
+    normals (a finite sample is never exactly isotropic), and its vertical component F_zz (1/3 when
+    isotropic; above 1/3 when contacts point along gravity)."""
+    import tempfile
+
+    from fabric.describe import describe
     from fabric.order import bond_order
+    from fabric.snapshot import load_snapshot
     from fabric.tensors import anisotropy, fabric_tensor
-    from liquefy import io, measure
-    sim = io.load_state(path)
-    mask = sim.touching()
-    bonds = np.stack([sim.pi[mask], sim.pj[mask]], axis=1).astype(int)
-    pos = sim.particles.pos[:, : sim.dim]
-    d = pos[bonds[:, 1]] - pos[bonds[:, 0]]
-    normals = d / np.linalg.norm(d, axis=1)[:, None]
-    F = fabric_tensor(normals)
-    order = bond_order(pos, bonds)
-    # the anisotropy that as many isotropic normals show by chance (a is biased above 0 by sampling)
+    from liquefy import io
+    with tempfile.TemporaryDirectory() as tmp:
+        snap = load_snapshot(io.write_snapshot(io.load_state(path), Path(tmp) / "snapshot.npz"))
+    d = describe(snap)
+    F = fabric_tensor(snap.contact_normal)
+    order = bond_order(snap.positions, snap.contact_ids)
     rng = np.random.default_rng(0)
-    iso = rng.standard_normal((200, len(normals), sim.dim))
+    iso = rng.standard_normal((200, len(snap.contact_normal), snap.dim))
     iso /= np.linalg.norm(iso, axis=2)[:, :, None]
     a_random = float(np.mean([anisotropy(fabric_tensor(x))["a"] for x in iso]))
-    return {"Z": measure.coordination(sim), "Z_m": mechanical_coordination_number(bonds, sim.particles.n),
-            "Q6": order["Q6"], "q6_local": order["Q6_local"], "Q4": order["Q4"], "random_level": order["random_level"],
-            "a": anisotropy(F)["a"], "a_random": a_random, "F_zz": float(F[-1, -1])}
+    return {"Z": d["Z"], "Z_m": d["Zm"], "I_R": d["I_R"], "Q6": order["Q6"], "q6_local": order["Q6_local"],
+            "random_level": order["random_level"], "a": anisotropy(F)["a"], "a_random": a_random,
+            "F_zz": float(F[-1, -1])}
 
 
 def fabric_table(rows: dict) -> str:
@@ -333,13 +330,13 @@ def fabric_table(rows: dict) -> str:
     def cell(v, digits):
         v = np.asarray(v, float)
         return f"{np.nanmean(v):.{digits}f} ({np.nanmin(v):.{digits}f} to {np.nanmax(v):.{digits}f})"
-    out = ["| state | samples | e0 | ID | Z | Z_m | Q6 global (random level) | q6 local | anisotropy a (random level) | "
-           "F_zz |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| state | samples | e0 | ID | Z | Z_m | I_R | Q6 global (random level) | q6 local | "
+           "anisotropy a (random level) | F_zz |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c, rs in rows.items():
         f = [r[2] for r in rs]
         out.append(f"| {c} | {len(rs)} | {cell([r[0] for r in rs], 3)} | {cell([r[1] for r in rs], 2)} | "
-                   f"{cell([x['Z'] for x in f], 2)} | {cell([x['Z_m'] for x in f], 2)} | "
+                   f"{cell([x['Z'] for x in f], 2)} | {cell([x['Z_m'] for x in f], 2)} | {cell([x['I_R'] for x in f], 2)} | "
                    f"{cell([x['Q6'] for x in f], 3)} ({np.mean([x['random_level'] for x in f]):.3f}) | "
                    f"{cell([x['q6_local'] for x in f], 3)} | {cell([x['a'] for x in f], 3)} "
                    f"({np.mean([x['a_random'] for x in f]):.3f}) | "
@@ -454,11 +451,15 @@ def main(argv=None):
             r = run_cached(out / "runs", f"{spec.name}_s{s}", inputs, lambda: one_run(
                 model, spec.kind, dict(spec.conditions), material, n, s, engine, loading, sample_dir, law_of[c]))
             runs[t][c].append(r)
-            if t in FABRIC_TESTS:     # the sample the run sheared (prepared already: found by its key)
-                path, _ = dem.prepared_sample(material, spec.kind, dict(spec.conditions), n, s,
-                                              damping=float(engine.get("damping", 0.2)), sample_dir=sample_dir,
-                                              timestep_rule=engine.get("timestep_rule"), prepared_with=law_of[c])
-                fabric.setdefault(c, []).append((r["sample"]["e0"], _id(r), sample_fabric(path)))
+            if t in FABRIC_TESTS:     # the sample the run sheared, found by its key (never prepared here)
+                path = dem.sample_path(material, spec.kind, dict(spec.conditions), n, s,
+                                       damping=float(engine.get("damping", 0.2)), sample_dir=sample_dir,
+                                       timestep_rule=engine.get("timestep_rule"), prepared_with=law_of[c])
+                if path.exists():
+                    fabric.setdefault(c, []).append((r["sample"]["e0"], _id(r), sample_fabric(path)))
+                else:
+                    print(f"  fabric table: the sample of {spec.name} seed {s} is not in {sample_dir} (the run was "
+                          "read from runs/): left out of the table", flush=True)
             m = with_contraction(compare_undrained(r["curves"], labs[t]))
             metrics[t][c].append(m)
             print(f"  e0 = {r['sample']['e0']:.4f} (ID {_id(r):.3f}); prepared in {r['prepare_wall_s']:.0f} s, "
@@ -574,8 +575,8 @@ def main(argv=None):
             "within a factor 2), SL: statically liquefied on every seed (sl: on some):\n\n" + contraction + "\n"
             + brief + "\n" + "".join(long))
     if fabrics:
-        text += (f"\n**Fabric of the samples as prepared at p0** ({', '.join(FABRIC_TESTS)}, every seed; mean and range):"
-                 "\n\n" + fabrics)
+        text += ("\n**Fabric of the samples as prepared at p0** (those of "
+                 f"{', '.join(t for t in FABRIC_TESTS if t in tests)}, every seed; mean and range):\n\n" + fabrics)
     if drained:
         text += (f"\n**Drained check, {drained['test']} at {n} spheres** (same model, preparation and rate; Fig. 4 "
                  "used 8000 spheres):\n\n| seed | e0 | peak q DEM / lab [kPa] | peak friction angle DEM / lab [deg] | "

@@ -66,6 +66,10 @@ def pick(loading: dict, keys) -> dict:
     return {k: loading[k] for k in keys if loading.get(k) is not None}
 
 
+#: the key ("test/outcome") of a run's outcome among its features (`LoopAdapter.features`)
+OUTCOME = "outcome"
+
+
 class LoopAdapter:
     """The loop's view of one test kind (module docstring). Subclasses set the class attributes
     and override :meth:`run` and :meth:`features`; the rest has defaults that fit most kinds.
@@ -189,20 +193,25 @@ class LoopAdapter:
         """Every scalar feature of a curve set {name: value} (reported and residual ones)."""
         return {}
 
-    def outcome(self, conditions, curves) -> bool:
-        """Whether the run's curves show :attr:`outcome_name` (only kinds that set it)."""
+    def outcome(self, scalars: dict) -> bool:
+        """Whether a run shows :attr:`outcome_name`, from its :meth:`scalar_features` (only kinds that
+        set it)."""
         raise NotImplementedError(f"{type(self).__name__} has no outcome")
 
-    def features(self, name: str, conditions, curves: dict, grid: dict | None = None) -> dict:
+    def features(self, name: str, conditions, curves: dict, grid: dict | None = None, outcome: bool = False) -> dict:
         """Flat features {"name/feature": value, "name/column@x": value} of one curve set (SI):
         the :attr:`residual_keys` of :meth:`scalar_features` and the curve points on ``grid``
         ({column: abscissae}, from :meth:`grids` of the measurement; None: none). Features not
-        defined for a curve (NaN) are left out."""
+        defined for a curve (NaN) are left out. outcome: also "name/outcome" (:data:`OUTCOME`, 1.0 or
+        0.0: :meth:`outcome`) for a kind with an :attr:`outcome_name`; for a model run, never for a
+        measurement (it is not compared)."""
         f = self.scalar_features(conditions, curves)
         out = {f"{name}/{k}": float(f[k]) for k in self.residual_keys
                if f.get(k) is not None and math.isfinite(f[k])}
         if grid:
             out.update(self.curve_features(name, conditions, curves, grid, f))
+        if outcome and self.outcome_name:
+            out[f"{name}/{OUTCOME}"] = float(self.outcome(f))
         return out
 
     def curve_features(self, name: str, conditions, curves: dict, grid: dict, scalars: dict) -> dict:

@@ -473,8 +473,8 @@ class CyclicAdapter(LoopAdapter):
 
     outcome_name = "liquefies"
 
-    def outcome(self, conditions, curves):
-        return bool(self.scalar_features(conditions, curves)["liquefied"])
+    def outcome(self, scalars):
+        return bool(scalars["liquefied"])
 
     def curve_features(self, name, conditions, curves, grid, scalars):
         if "p_ratio" not in grid:

@@ -332,8 +332,8 @@ class UndrainedAdapter(LoopAdapter):
 
     outcome_name = "liquefies statically"
 
-    def outcome(self, conditions, curves):
-        f = self.scalar_features(conditions, curves)
+    def outcome(self, scalars):
+        f = scalars
         return features.statically_liquefied(f["q_end"], f["q_peak_pre_pt"], f["p_end"], f["p0"])
 
     def scalar_features(self, conditions, curves):

@@ -203,7 +203,8 @@ def test_a_cyclic_run_says_whether_it_liquefied_and_the_loop_counts_packings_tha
     from types import SimpleNamespace
 
     from liquefy.calibrate.likelihood import verdict_of, with_outcomes
-    from liquefy.calibrate.loop import OUTCOME, mixed_outcomes
+    from liquefy.adapters import OUTCOME
+    from liquefy.calibrate.loop import mixed_outcomes
     from liquefy.cyclic import CyclicAdapter
     a = CyclicAdapter()
     c = np.linspace(0.0, 4.0, 401)
@@ -211,11 +212,21 @@ def test_a_cyclic_run_says_whether_it_liquefied_and_the_loop_counts_packings_tha
     falls = {"cycle": c, "p": 30e3 * np.clip(1.0 - c / 3.0, 0.0, 1.0), "q": zeros, "shear_strain": zeros}
     holds = {"cycle": c, "p": 30e3 * (1.0 - 0.02 * c), "q": zeros, "shear_strain": zeros}
     assert a.outcome_name == "liquefies"
-    assert a.outcome({"p0": 30e3}, falls) and not a.outcome({"p0": 30e3}, holds)
-    loop = SimpleNamespace(measurements=SimpleNamespace(tests=[SimpleNamespace(name="q25", kind="cyclic_biaxial"),
-                                                               SimpleNamespace(name="q20", kind="cyclic_biaxial")]))
+    assert a.outcome(a.scalar_features({"p0": 30e3}, falls)) and not a.outcome(a.scalar_features({"p0": 30e3}, holds))
+    # a model run's features carry it (the loop's), a measurement's never do: it is not compared
+    assert a.features("q25", {"p0": 30e3}, falls, outcome=True)[f"q25/{OUTCOME}"] == 1.0
+    assert not any(k.endswith(OUTCOME) for k in a.features("q25", {"p0": 30e3}, falls))
+    tests = [SimpleNamespace(name="q25", kind="cyclic_biaxial", role="calibration"),
+             SimpleNamespace(name="q20", kind="cyclic_biaxial", role="calibration"),
+             SimpleNamespace(name="q16", kind="cyclic_biaxial", role="validation")]
+    loop = SimpleNamespace(measurements=SimpleNamespace(
+        tests=tests, by_role=lambda role: [t for t in tests if t.role == role]))
     seeds = [{f"q25/{OUTCOME}": x, f"q20/{OUTCOME}": 1.0} for x in (1.0, 0.0, 0.0, 1.0)]
     assert mixed_outcomes(loop)(seeds) == ["liquefies on 2 of 4 packings in q25"]
+    # the gates judge the calibration tests: a validation test's split counts only when asked for
+    split_val = [{**f, f"q16/{OUTCOME}": x} for f, x in zip(seeds, (0.0, 1.0, 1.0, 1.0))]
+    assert mixed_outcomes(loop)(split_val) == ["liquefies on 2 of 4 packings in q25"]
+    assert mixed_outcomes(loop, None)(split_val)[-1] == "liquefies on 3 of 4 packings in q16"
     assert mixed_outcomes(loop)([{f"q25/{OUTCOME}": 0.0, f"q20/{OUTCOME}": 1.0}] * 4) == []
     passed = {"adequate": True, "p_value": 0.98, "note": "p = 0.98", "verdict": "adequate"}
     said = verdict_of(with_outcomes(passed, mixed_outcomes(loop)(seeds)))

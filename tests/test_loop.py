@@ -65,18 +65,20 @@ def _check_calibration(work: Path, name: str, c: dict, effect: str, halves: bool
         assert v1["validation_error"] < v0["validation_error"], c["versions"]
     for v in (v0, v1):      # each version is also judged against its own seed scatter
         assert v["adequacy_own_noise"]["dof"] > 0 and 0 <= v["adequacy_own_noise"]["p_value"] <= 1
-    # ... and the calibrated model's verdict is in words: a pass that could not have failed says so
-    own = c["adequacy"]
-    if not own["adequate"]:
-        assert c["verdict"] == "inadequate"
-    elif own.get("gross_error_power", 1.0) >= 0.5:      # likelihood.MIN_POWER
-        assert c["verdict"] == "adequate"
-    else:
-        assert c["verdict"].startswith("these data cannot decide: the model's scatter"), c["verdict"]
         # ... and says how well the data pin each fitted parameter
         fitted = v["parameters"]["parameters"]
         assert fitted and all(q["low"] <= q["value"] <= q["high"] and 0.0 <= q["share"] <= 1.0
                               for q in fitted.values())
+    # ... and the calibrated model's verdict is in words: a pass that could not have failed says so
+    own = c["adequacy"]
+    if not own["adequate"]:
+        assert c["verdict"] == "inadequate"
+    elif own["p_value"] <= 0.1:                          # within a factor 2 of alpha
+        assert c["verdict"].startswith("these data cannot decide: the gate's p"), c["verdict"]
+    elif own.get("gross_error_power", 1.0) >= 0.5:      # likelihood.MIN_POWER
+        assert c["verdict"] == "adequate"
+    else:
+        assert c["verdict"].startswith("these data cannot decide: the model's scatter"), c["verdict"]
     out = work / f"{name}_calibrate"
     assert f"## Fitted parameters: {effect}" in (out / "report.md").read_text()
     for f in ("summary.json", "report.md", "error_history.png", "model.toml"):

@@ -449,8 +449,8 @@ def test_the_loop_knows_an_undrained_run_that_liquefies_statically_by_the_compar
     p_dil = 100e3 - 30e3 * np.minimum(eps / 0.02, 1.0) + 2e6 * np.maximum(eps - 0.02, 0.0)
     cond = {"p0": 100e3, "direction": "compression"}
     assert a.outcome_name == "liquefies statically"
-    assert a.outcome(cond, {"axial_strain": eps, "q": q_col, "p": p_col})
-    assert not a.outcome(cond, {"axial_strain": eps, "q": q_dil, "p": p_dil})
+    assert a.outcome(a.scalar_features(cond, {"axial_strain": eps, "q": q_col, "p": p_col}))
+    assert not a.outcome(a.scalar_features(cond, {"axial_strain": eps, "q": q_dil, "p": p_dil}))
 
 
 def test_the_undrained_comparison_runs_a_test_at_the_classes_its_config_names():

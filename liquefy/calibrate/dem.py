@@ -145,6 +145,16 @@ def limits_path(material: dict, kind: str, conditions, n: int, seed: int, *, dam
     return Path(sample_dir) / f"limits-{_hash({**inputs, 'density': limits_inputs()})}.json"
 
 
+def sample_path(material: dict, kind: str, conditions, n: int, seed: int, *, damping: float = 0.2,
+                sample_dir, timestep_rule: str | None = None, prepared_with: dict | None = None) -> Path:
+    """Where :func:`prepared_sample` keeps the sample of these arguments (its .npz; the info beside it
+    as .json), whether or not it has been prepared."""
+    from liquefy.simulation import resolved_timestep_rule
+    inputs = sample_inputs(material, kind, conditions, n, seed, damping, resolved_timestep_rule(timestep_rule),
+                           prepared_with)
+    return Path(sample_dir) / f"sample-{_hash(inputs)}.npz"
+
+
 def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *, damping: float = 0.2,
                     sample_dir, timestep_rule: str | None = None, find_limits: bool = False,
                     prepared_with: dict | None = None) -> tuple[Path, dict]:
@@ -170,10 +180,10 @@ def prepared_sample(material: dict, kind: str, conditions, n: int, seed: int, *,
 
     timestep_rule = resolved_timestep_rule(timestep_rule)
     inputs = sample_inputs(material, kind, conditions, n, seed, damping, timestep_rule, prepared_with)
-    key = _hash(inputs)
     sample_dir = Path(sample_dir)
-    path = sample_dir / f"sample-{key}.npz"
-    info_path = sample_dir / f"sample-{key}.json"
+    path = sample_path(material, kind, conditions, n, seed, damping=damping, sample_dir=sample_dir,
+                       timestep_rule=timestep_rule, prepared_with=prepared_with)
+    info_path = path.with_suffix(".json")
     if path.exists() and info_path.exists():
         info = json.loads(info_path.read_text())
         if "e" in info and "e0" not in info:   # written before the key was named e0
@@ -342,12 +352,13 @@ def code_version() -> str:
     return source_version(mods)
 
 
-def test_features(name: str, kind: str, conditions, curves: dict, grid: dict | None = None) -> dict:
+def test_features(name: str, kind: str, conditions, curves: dict, grid: dict | None = None,
+                  outcome: bool = False) -> dict:
     """Flat features {"name/feature": value, "name/column@x": value} of one curve set (SI), by the
     kind's adapter (:meth:`liquefy.adapters.LoopAdapter.features`). curves: {column: (K,) array} as
     a measurement or :func:`run_test` gives; grid: {column: abscissae of the curve points} (from
-    the measurement, :func:`curve_grids`), None for none."""
-    return adapter_of(kind).features(name, conditions, curves, grid)
+    the measurement, :func:`curve_grids`), None for none; outcome: a model run's outcome too."""
+    return adapter_of(kind).features(name, conditions, curves, grid, outcome)
 
 
 def curve_grids(kind: str, curves: dict, x_max: float | None = None, conditions=None) -> dict:

@@ -85,8 +85,8 @@ from scipy.optimize import lsq_linear
 
 from .executor import Failed
 from .fit import FD_STEP, EvaluateMany, FitResult, InfeasibleStart, fit, from_unit, residuals, to_unit
-from .likelihood import (MAX_SEEDS, MIN_GATE_SEEDS, N_DRAWS, gate, seeds_to_decide, synthetic_likelihood,
-                         with_outcomes, with_power)
+from .likelihood import (GROSS_ERROR, MAX_SEEDS, MIN_GATE_SEEDS, MIN_POWER, N_DRAWS, gate, seeds_to_decide,
+                         synthetic_likelihood, with_outcomes, with_power)
 from .noise import ALPHA, adequacy, group_of
 
 __all__ = ["PARALLEL_COS", "Candidate", "diagnose", "evidence_grade", "holm", "screen_out", "describe_residual"]
@@ -366,6 +366,8 @@ def _verdict(adeq: dict, missing: str, ranking, r0, keys, n_more: int | None, cl
     lowers the misfit significantly but leaves the model inadequate (said after the residual)."""
     p, alpha = adeq["p_value"], adeq["alpha"]
     if adeq["adequate"]:
+        if adeq.get("mixed_outcomes"):       # more seeds cannot make two clusters one: said first
+            return adeq["verdict"]
         if p <= 2 * alpha and adeq.get("test") == "simulated":
             more = (f"about {n_more} seeds would" if n_more else
                     "more model seeds would not (the measured specimen's own scatter dominates); repeated "
@@ -628,7 +630,10 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
             e.update(params={p.name: res.params[p.name] for p in cmap[e["effect"]].params},
                      achieved_error=res.error_total, delta_bic=dbic, fixes=fx, cannot_fix=cant,
                      explained=1.0 - res.error_total / e0 if e0 > 0 else 0.0, confirmed=True, p_value=pval,
-                     misfit_scale=_misfit_scale(res.error_total, dof_new), adequate_after=ad["adequate"],
+                     misfit_scale=_misfit_scale(res.error_total, dof_new),
+                     # a pass of packings that disagree in kind is no pass (likelihood.with_outcomes)
+                     adequate_after=bool(ad["adequate"] and not ad.get("mixed_outcomes")),
+                     power_after=ad.get("gross_error_power"), mixed_after=ad.get("mixed_outcomes") or [],
                      fit_params=res.params, history=res.history, **ev_note)
     for e in entries:
         e["evidence"] = evidence_grade(e["delta_bic"])
@@ -643,6 +648,10 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
         # a candidate explains the misfit only if the model with it passes the gate: one that removes part
         # of a shift it does not explain (another preparation, another code) is the closest, not the missing
         ok = [e for e in better if e["adequate_after"]]
+        for e in better:
+            if e.get("mixed_after"):
+                notes.append(f"{e['effect']}: its gate passes only on packings that disagree in kind "
+                             f"({'; '.join(e['mixed_after'])}), which is not counted as a pass")
         if better and not ok:
             closest = better[0]
             notes.append(f"{closest['effect']} lowers the misfit most (delta BIC = {closest['delta_bic']:.1f}, "
@@ -653,6 +662,11 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
             missing = best["effect"]
             if best["evidence"] in ("none", "positive"):
                 notes.append(f"evidence for {missing} is weak (delta BIC = {best['delta_bic']:.1f})")
+            if best.get("power_after") is not None and best["power_after"] < MIN_POWER:
+                notes.append(f"the model with {missing} passes its gate, but that gate would see an error of "
+                             f"{100 * GROSS_ERROR:.0f} % on every feature only with probability "
+                             f"{best['power_after']:.2f}: {missing} explains what the base misses, not necessarily "
+                             "all that is missing")
             twins = [x for pair in ident if missing in pair["effects"] for x in pair["effects"] if x != missing]
             if twins:
                 notes.append(f"{missing} is not identifiable from {', '.join(twins)} with these data: "

@@ -371,15 +371,20 @@ def gross_error_power(fresh: SyntheticLikelihood, **kw) -> float:
 
 def with_power(g: dict, fresh: SyntheticLikelihood, **kw) -> dict:
     """The gate dict ``g`` with what its pass is worth: for a pass, "gross_error_power"
-    (`gross_error_power` of ``fresh``, keywords as `gate_power`'s) and, below :data:`MIN_POWER`, a
-    "verdict" of "these data cannot decide" instead of "adequate" and the reason in its note. Every
-    command (compare, diagnose, calibrate) says a pass in these words."""
+    (`gross_error_power` of ``fresh``, keywords as `gate_power`'s) and a "verdict" of "these data
+    cannot decide" instead of "adequate" when that power is below :data:`MIN_POWER` (the reason in its
+    note too) or when the gate's p is within a factor 2 above alpha. Every command (compare, diagnose,
+    calibrate) says a pass in these words; diagnose adds how many seeds would decide."""
     g = dict(g)
     if not g["adequate"]:
         g["verdict"] = "inadequate"
         return g
-    g["gross_error_power"] = power = gross_error_power(fresh, alpha=g.get("alpha", ALPHA), **kw)
-    if power < MIN_POWER:
+    alpha = g.get("alpha", ALPHA)
+    g["gross_error_power"] = power = gross_error_power(fresh, alpha=alpha, **kw)
+    if g["p_value"] <= 2 * alpha:      # as diagnose says it (liquefy diagnose also estimates the seeds)
+        g["verdict"] = (f"these data cannot decide: the gate's p = {g['p_value']:.3g} is within a factor 2 of "
+                        "alpha; liquefy diagnose estimates the seeds that would decide")
+    elif power < MIN_POWER:
         g["verdict"] = (f"these data cannot decide: the model's scatter between packings is so large that the gate "
                         f"would see an error of {100 * GROSS_ERROR:.0f} % on every feature only with probability "
                         f"{power:.2f} (p = {g['p_value']:.3g}); more particles per sample, which narrow that "

@@ -46,6 +46,7 @@ import numpy as np
 
 from liquefy.simulation import damped_step_inputs, timestep_rule_inputs
 
+from ..adapters import OUTCOME
 from . import dem
 from .diagnose import Candidate, diagnose as rank_candidates
 from .executor import Executor, Failed, Job
@@ -53,9 +54,6 @@ from .fit import fit, parameter_intervals
 from .likelihood import MAX_SEEDS, verdict_of
 from .measurements import FreeParam, Measurements, ModelSpec, read_measurements, read_model
 from .noise import REL_FLOOR, adequacy, declared_noise, estimate_noise
-
-#: the per-seed key (``test/outcome``, 1.0 or 0.0) of a kind's outcome (`liquefy.adapters.LoopAdapter.outcome`)
-OUTCOME = "outcome"
 
 __all__ = ["Loop", "compare", "diagnose", "calibrate", "effect_by_name", "write_model_toml"]
 
@@ -321,10 +319,9 @@ class Loop:
             per_seed = [dict() for _ in seeds]
             for j, r in enumerate(runs):
                 t, k = tests[j // len(seeds)], j % len(seeds)
-                per_seed[k].update(dem.test_features(t.name, t.kind, t.conditions, r["curves"], self.grids[t.name]))
-                adapter = dem.adapter_of(t.kind)
-                if adapter.outcome_name:    # not a feature (never measured, never compared): see mixed_outcomes
-                    per_seed[k][f"{t.name}/{OUTCOME}"] = float(adapter.outcome(t.conditions, r["curves"]))
+                # with the run's outcome, which is never measured, so never compared: see mixed_outcomes
+                per_seed[k].update(dem.test_features(t.name, t.kind, t.conditions, r["curves"], self.grids[t.name],
+                                                     outcome=True))
                 if label is not None:
                     self.curves.setdefault(label, {}).setdefault(t.name, []).append(r["curves"])
             out.append(per_seed)
@@ -509,7 +506,7 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
             nr[y] = float(np.nanmean(vals))
         tests[t.name] = {"kind": t.kind, "role": t.role, "conditions": dict(t.conditions), "nrmse": nr,
                          "features": [r for r in rows + vrows if r["test"] == t.name]}
-    summary = {"command": "compare", "model": v.model(), "error_total": loop.errors(mean, cal),
+    summary = {"command": "compare", "model": v.model(), "verdict": verdict_of(adeq), "error_total": loop.errors(mean, cal),
                "validation_error": loop.errors(mean, val) if val else None, "adequacy": adeq, "tests": tests,
                "noise_dof": loop.noise_dof, "dem_runs": loop.dem_runs, "notes": loop.notes}
     figs = _overlays(loop, "model", "overlay_") + _where(loop, rows + vrows, "")
@@ -547,10 +544,11 @@ def _compare_gate(loop: Loop, per_seed: list[dict], keys, z) -> dict:
     simulated null (nothing fitted, no fresh seeds: the null replays the same seeds' role); the
     chi-square/F test on the diagonal noise with one seed."""
     from .likelihood import gate, synthetic_likelihood, with_outcomes, with_power
+    mixed = mixed_outcomes(loop)(per_seed)
     if not _gate_ok(loop):
-        return adequacy(z, 0, noise_dof=loop.noise_dof)
+        return with_outcomes(adequacy(z, 0, noise_dof=loop.noise_dof), mixed)
     sl = synthetic_likelihood(per_seed, {k: loop.measured[k] for k in keys}, _measurement_noise(loop, keys))
-    return with_outcomes(with_power(gate(sl, refit=False), sl, refit=False), mixed_outcomes(loop)(per_seed))
+    return with_outcomes(with_power(gate(sl, refit=False), sl, refit=False), mixed)
 
 
 def _fit_version(loop: Loop, version: Version, start: dict | None = None, max_iter: int = 20):
@@ -718,12 +716,15 @@ def _diagnose(loop: Loop, base: Version, res, refit_iterations: int = 8, names=N
                            mixed_outcomes=mixed_outcomes(loop))
 
 
-def mixed_outcomes(loop: Loop) -> Callable[[list[dict]], list[str]]:
-    """Per-seed features (`Loop.evaluate`) -> the tests whose packings disagree on their kind's outcome
-    (`liquefy.adapters.LoopAdapter.outcome_name`), as "liquefies on 2 of 4 packings in q25"."""
+def mixed_outcomes(loop: Loop, role: str | None = "calibration") -> Callable[[list[dict]], list[str]]:
+    """Per-seed features (`Loop.evaluate`) -> the tests of ``role`` (None: every test) whose packings
+    disagree on their kind's outcome (`liquefy.adapters.LoopAdapter.outcome_name`), as "liquefies on 2 of
+    4 packings in q25". The gates judge the calibration tests, so by default only those count."""
+    tests = loop.measurements.tests if role is None else loop.measurements.by_role(role)
+
     def mixed(per_seed: list[dict]) -> list[str]:
         out = []
-        for t in loop.measurements.tests:
+        for t in tests:
             name = dem.adapter_of(t.kind).outcome_name
             got = [f[f"{t.name}/{OUTCOME}"] for f in per_seed if f"{t.name}/{OUTCOME}" in f]
             if name and got and 0 < sum(got) < len(got):
@@ -932,7 +933,7 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
                           f"({versions[0]['error_total']:.4g}): model.toml is the fitted start, not the worse model")
         loop.log(f"note: {loop.notes[-1]}")
         fitted, res, label = start_fit
-        adeq = adequacy(res.residual, len(fitted.free), noise_dof=loop.noise_dof)
+        adeq = versions[0]["adequacy_own_noise"]     # the fitted start's own gate, as judged above
     write_model_toml(loop.out / "model.toml", loop.spec, fitted)
     plot_error_history(loop.out / "error_history.png", histories, title="error_total against fit iteration")
     keys = loop.keys("calibration")

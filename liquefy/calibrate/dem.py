@@ -266,10 +266,12 @@ def load_consolidated(path, model: dict, damping: float, stress: float, what: st
     sample was saved with the compaction law's step; a stiffer law, a higher modulus or Hertz,
     needs its own, or the run's start check refuses it), re-consolidated isotropically at
     ``stress`` [Pa] with the law (a stiffer or softer law is not in equilibrium on the compaction
-    law's overlaps; with that law it is a no-op within the 1 % tolerance), and the step after
-    consolidation of every effect that declares one (cohesion bonds). Raises `RunFailed`
+    law's overlaps; with that law it is a no-op within the 1 % tolerance), the step after
+    consolidation of every effect that declares one (cohesion bonds), and the time step re-estimated
+    if the consolidation left it above the critical one. Raises `RunFailed`
     (naming ``what``) when the consolidation does not converge. Shared by the loop and studies."""
     from liquefy import effects, io
+    from liquefy.checks import critical_timestep
     from liquefy.laws import ContactModel
     from liquefy.compression import isotropic_compression
     from liquefy.simulation import Simulation, resolved_timestep_rule
@@ -288,6 +290,11 @@ def load_consolidated(path, model: dict, damping: float, stress: float, what: st
         hook = getattr(effects.get(slot, name).module, "after_consolidation", None)
         if hook is not None:
             hook(sim)
+    # the servo refreshes the step every 20 checks, so a law whose stiffness grows with the overlap
+    # (Hertz) can end the consolidation just above its critical step, which the test's start check
+    # refuses; a step within it is left as it is (every such run unchanged)
+    if sim.dt > critical_timestep(sim):
+        sim.dt = sim.estimate_timestep()
     return sim
 
 

@@ -51,9 +51,9 @@ from . import dem
 from .diagnose import Candidate, diagnose as rank_candidates
 from .executor import Executor, Failed, Job
 from .fit import fit, parameter_intervals
-from .likelihood import MAX_SEEDS, verdict_of
+from .likelihood import MAX_SEEDS, N_DRAWS, verdict_of
 from .measurements import FreeParam, Measurements, ModelSpec, read_measurements, read_model
-from .noise import REL_FLOOR, adequacy, declared_noise, estimate_noise
+from .noise import ALPHA, REL_FLOOR, adequacy, declared_noise, estimate_noise
 
 __all__ = ["Loop", "compare", "diagnose", "calibrate", "effect_by_name", "write_model_toml"]
 
@@ -653,7 +653,7 @@ def _own_noise_adequacy(loop: Loop, version: Version, label: str, res) -> tuple[
     meas = {k: loop.measured[k] for k in keys}
     sig = np.array([loop.sigma[k] for k in keys])
     per_seed = _per_seed(loop, version, {}, loop.measurements.by_role("calibration"))
-    got = _evidence([(None, res)], meas, sig, per_seed, _measurement_noise(loop, keys), 0.05, 999,
+    got = _evidence([(None, res)], meas, sig, per_seed, _measurement_noise(loop, keys), ALPHA, N_DRAWS,
                     mixed_outcomes(loop))[0]
     if not isinstance(got, tuple):
         note = f"{label}: cannot be judged on fresh seeds ({got}); its adequacy is that of its own fit's noise"

@@ -333,8 +333,8 @@ class UndrainedAdapter(LoopAdapter):
     outcome_name = "liquefies statically"
 
     def outcome(self, scalars):
-        f = scalars
-        return features.statically_liquefied(f["q_end"], f["q_peak_pre_pt"], f["p_end"], f["p0"])
+        return features.statically_liquefied(scalars["q_end"], scalars["q_peak_pre_pt"], scalars["p_end"],
+                                             scalars["p0"])
 
     def scalar_features(self, conditions, curves):
         return features.undrained_features(np.asarray(curves["axial_strain"], float), np.asarray(curves["q"], float),

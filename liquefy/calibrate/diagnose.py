@@ -451,7 +451,7 @@ def diagnose(base: FitResult, measured: Mapping[str, float], sigma: Mapping[str,
                 first = {"n_seeds": ev0[1]["n_seeds"], "p_value": ev0[1]["p_value"]}
                 extend_fresh(S2)
                 ev1 = _evidence([(None, base)], measured, sig_vec, per_seed, measurement_noise, alpha, n_draws,
-                        mixed_outcomes)[0]
+                                mixed_outcomes)[0]
                 if isinstance(ev1, tuple):
                     ev0 = ev1
                     ev0[1]["first_look"] = first

@@ -506,7 +506,8 @@ def compare(model_toml, measurements_toml, out, **kw) -> dict:
             nr[y] = float(np.nanmean(vals))
         tests[t.name] = {"kind": t.kind, "role": t.role, "conditions": dict(t.conditions), "nrmse": nr,
                          "features": [r for r in rows + vrows if r["test"] == t.name]}
-    summary = {"command": "compare", "model": v.model(), "verdict": verdict_of(adeq), "error_total": loop.errors(mean, cal),
+    summary = {"command": "compare", "model": v.model(), "verdict": verdict_of(adeq),
+               "error_total": loop.errors(mean, cal),
                "validation_error": loop.errors(mean, val) if val else None, "adequacy": adeq, "tests": tests,
                "noise_dof": loop.noise_dof, "dem_runs": loop.dem_runs, "notes": loop.notes}
     figs = _overlays(loop, "model", "overlay_") + _where(loop, rows + vrows, "")
@@ -721,14 +722,15 @@ def mixed_outcomes(loop: Loop, role: str | None = "calibration") -> Callable[[li
     disagree on their kind's outcome (`liquefy.adapters.LoopAdapter.outcome_name`), as "liquefies on 2 of
     4 packings in q25". The gates judge the calibration tests, so by default only those count."""
     tests = loop.measurements.tests if role is None else loop.measurements.by_role(role)
+    named = [(t.name, dem.adapter_of(t.kind).outcome_name) for t in tests]
+    named = [(test, what) for test, what in named if what]
 
     def mixed(per_seed: list[dict]) -> list[str]:
         out = []
-        for t in tests:
-            name = dem.adapter_of(t.kind).outcome_name
-            got = [f[f"{t.name}/{OUTCOME}"] for f in per_seed if f"{t.name}/{OUTCOME}" in f]
-            if name and got and 0 < sum(got) < len(got):
-                out.append(f"{name} on {int(sum(got))} of {len(got)} packings in {t.name}")
+        for test, what in named:
+            got = [f[f"{test}/{OUTCOME}"] for f in per_seed if f"{test}/{OUTCOME}" in f]
+            if got and 0 < sum(got) < len(got):
+                out.append(f"{what} on {int(sum(got))} of {len(got)} packings in {test}")
         return out
     return mixed
 
@@ -943,7 +945,8 @@ def calibrate(model_toml, measurements_toml, out, *, add: str | None = None, aut
                       what="the calibrated model")
     figs = ["error_history.png"] + _overlays(loop, "start", "before_") + _overlays(loop, label, "after_")
     summary = {"command": "calibrate", "versions": versions, "calibrated": label, "adequate": bool(adeq["adequate"]),
-               "verdict": verdict_of(adeq), "adequacy": adeq, "diagnoses": diagnoses, "dem_runs": loop.dem_runs, "notes": loop.notes}
+               "verdict": verdict_of(adeq), "adequacy": adeq, "diagnoses": diagnoses, "dem_runs": loop.dem_runs,
+               "notes": loop.notes}
     write_summary(loop.out, summary)
     write_report(loop.out, title=f"calibrate: {loop.measurements.title}", rows=rows, validation_rows=vrows,
                  adequacy=adeq, versions=versions,

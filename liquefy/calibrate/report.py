@@ -168,8 +168,8 @@ def write_report(out_dir, *, title: str, rows: Sequence[Mapping] | None = None,
         md += ["## Prediction errors on the validation tests (never fitted)", "",
                markdown_table(validation_rows, ("test", "feature", "measured", "model", "error", "sigma", "z")), ""]
     if adequacy:
-        md += ["## Adequacy", "",
-               f"{verdict_of(adequacy)[0].upper() + verdict_of(adequacy)[1:]}. The gate: {adequacy['note']}.", ""]
+        said = verdict_of(adequacy)
+        md += ["## Adequacy", "", f"{said[:1].upper() + said[1:]}. The gate: {adequacy['note']}.", ""]
     if diagnosis:
         md += ["## Which effect is missing", "",
                f"**{diagnosis.get('verdict') or 'missing: ' + diagnosis['missing']}** (error_total of the fitted "
